@@ -1,0 +1,72 @@
+# Walker, controller and simulation parameters (ROS 2 parameter-file format).
+# Every node reads the section it needs; the in-process runner reads all of it.
+# Units: SI (kg, m, s, rad, N, N·m). Symbols follow Özyurt (2005).
+/**:
+  ros__parameters:
+    walker:
+      mass: 56.0            # m, total body mass [kg]
+      height: 1.60          # h, body height [m]
+      gravity: 9.81         # g [m/s^2], along -z
+      # Anthropometric fractions (Tables 2.4, 2.6, 2.7): mass fractions of m, lengths of h.
+      mass_fraction:
+        hat: 0.678          # m1
+        thigh: 0.100        # m4 = m5
+        shank: 0.0465       # m6 = m7
+        foot: 0.0145        # m10 = m11
+      length_fraction:
+        hip_width: 0.191    # a1 (hip to hip); a1l = a1r = a1/2
+        thigh: 0.245        # a4 = a5
+        shank: 0.246        # a6 = a7
+        ankle_height: 0.039 # a10 = a11
+        foot_length: 0.152  # d10 = d11 (heel to toe joint)
+      hat_com_fraction: 0.5 # c1 = 0.5 a1, above O1
+      # Principal inertias about the mass centres, body axes [kg m^2] (Table 2.5), for the
+      # reference body below; other sizes scale with m h^2.
+      inertia_reference: {mass: 56.0, height: 1.60}
+      inertia:
+        hat: [1.5139, 1.2851, 0.3594]
+        thigh: [0.07679, 0.07679, 0.00977]
+        shank: [0.03465, 0.03465, 0.00208]
+        foot: [0.00049, 0.00361, 0.00384]
+    gait:
+      start_phase: LDS
+      o1_height: 0.80         # O1 reference line height [m]
+      speed_ss: 0.2           # O1/G1 reference speed in single support [m/s]
+      speed_ds: 0.6           # ... in double support [m/s]
+      step_length: 0.4        # swing-heel travel along x in one swing [m]
+      swing_height: 0.06      # maximum swing-heel height [m]
+      swing_advance: 0.09     # pelvis advance u = X_O1 over which the swing completes [m]
+      touchdown_depth: 0.0005 # the heel path ends this far below ground, so contact is reached [m]
+      heel_rise: 0.03         # double support: the pivoting heel is lifted towards this height [m]
+      heel_rise_time: 0.25    # ... within this time [s]
+      speed_blend_time: 0.1   # reference speed blends to the phase's speed within this time [s]
+      start_speed: 0.3        # O1 forward speed in the starting posture [m/s]
+      stance_half_width: 0.08   # |y| of each heel in the starting posture [m]
+      start_stride: 0.2       # heel-to-heel distance in the starting LDS posture [m]
+      start_o1_behind_heel: 0.10  # front heel ahead of O1 at the start [m]
+    phase_selector:
+      heel_contact_height: 0.001   # heel on the ground when z <= this [m]
+      heel_o1_distance: 0.02       # DS->SS when heel - O1 (x) <= this [m]
+    opc:
+      dt_ss: 0.02              # prediction range in single support [s]
+      dt_ds: 0.05              # ... in double support [s]
+      # H = diag(h), R = dt^2 diag(r), S = 4 dt^4 diag(s)  (eqs. 3.136-3.149)
+      h_ss: [1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0]   # O1 xyz, swing heel xyz, G1 xyz
+      r_ss: [0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.1, 0.1, 0.1]
+      s_ss: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
+      h_ds: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]                  # O1 xyz, G1 xyz
+      r_ds: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+      s_ds: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
+      s_ds_pivot: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]   # pivot leg (loop-completed)
+      h_ds_heel: 0.05          # push-off: weight of the pivot-heel height term
+      r_ds_heel: 0.005
+    computed_torque:
+      # W = diag(w) in the order theta2..theta13 (double support, eqs. 3.123-3.135)
+      weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      power_weight: 0.0        # W_k = w_k (1 + power_weight * qd_k^2)
+    simulation:
+      dt: 0.01                 # fixed step [s]
+      integrator: euler        # euler (ode1) | rk4
+      substeps: 1              # internal plant substeps per tick
+      loop_tolerance: 1.0e-12  # double-support loop closure projected below this [m]
+      rank_tolerance: 1.0e-9   # relative singular-value cut-off of the rank-revealing solves

@@ -1,0 +1,1 @@
+"""Control laws: optimal predictive control (OPC) and computed torque."""

@@ -1,0 +1,37 @@
+"""Computed-torque stage (section 3.3): joint torques realising the command accelerations.
+
+SS: T = A^-1 (M u + B) (3.118), computed directly from the Newton-Euler system with the
+reactions as co-unknowns. DS: the weighted minimum-norm torques of 3.123-3.135 with
+W = diag(w_k (1 + power_weight * qd_k^2)) (the thesis's optional power weighting).
+See dynamics/solve.py for the reaction elimination.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..dynamics.kinematics import ChainKinematics
+from ..dynamics.solve import inverse_dynamics
+from ..model.names import phase_id
+from ..model.tree import WalkerModel
+
+
+class ComputedTorque:
+    name = "computed_torque"
+
+    def __init__(self, model: WalkerModel, ct: dict, rtol: float = 1e-9):
+        self.model = model
+        self.weights = np.asarray(ct["weights"], dtype=float)
+        self.power_weight = float(ct.get("power_weight", 0.0))
+        self.rtol = rtol
+        if self.weights.shape != (12,):
+            raise ValueError(f"computed_torque.weights must have 12 entries, got {self.weights.shape}")
+
+    def weighting(self, qd) -> np.ndarray:
+        return self.weights * (1.0 + self.power_weight * np.asarray(qd, float) ** 2)
+
+    def compute(self, phase, q, qd, u) -> np.ndarray:
+        chain = self.model.chain(phase_id(phase))
+        kin = ChainKinematics(self.model, chain, q, qd)
+        T, _, _ = inverse_dynamics(self.model, kin, u, self.model.params.gravity,
+                                   self.weighting(qd), self.rtol)
+        return T

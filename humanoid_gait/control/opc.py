@@ -1,0 +1,121 @@
+"""Optimal predictive control (section 3.4, eqs. 3.136-3.149).
+
+One-step prediction over Delta t with a second-order Taylor expansion:
+    p(t+dt) = p + 1/2 (J qd + J_p (qd + qdd dt)) dt,   v(t+dt) = J_p (qd + qdd dt)
+J at q, J_p at q + qd dt. Minimising
+    1/2 e_p' H e_p + 1/2 e_v' R e_v + 1/2 qdd' S qdd,  R = dt^2 diag(r),  S = 4 dt^4 diag(s)
+gives G qdd + K = 0 with
+    G = dt^4/4 J_p' H J_p + dt^2 J_p' R J_p + S,  K = dt^2/2 J_p' H L1 + dt J_p' R L2
+    L1 = p + 1/2 (J + J_p) qd dt - p*,  L2 = J_p qd - v*.
+SS: outputs O1, swing heel, G1 (9) over the chain's 10 joints.
+DS: outputs O1, G1 (6) driven by the 5 joints of the flat-foot leg; the other 6 command
+accelerations follow from the acceleration-level loop closure Phi qdd = -gamma.
+  Decision (documented in docs/conventions.md): the thesis solves the OPC for the five
+  flat-leg accelerations and then the 6 x 6 closure for the pivot leg. Without a hip yaw
+  joint that 6 x 6 block becomes singular as the roll angles go to zero, and the pivot
+  leg's accelerations blow up. We minimise the same cost over all 11 accelerations
+  subject to the closure as an equality (null-space method with a rank-revealing SVD of
+  Phi): qdd = qdd_p + N z, qdd_p = Phi^+ (-gamma), N spanning null(Phi). The pivot leg's six
+  joints carry a small acceleration weight s_ds_pivot; with it -> 0 and Phi regular this is
+  the thesis's solution. A low-weight term (h_ds_heel) lifts the pivoting heel towards
+  `gait.heel_rise`, the push-off that phase-selector rule 2/4 waits for (heel > 1 mm); the
+  thesis leaves this to the loop, which near zero roll no longer determines it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..dynamics.kinematics import ChainKinematics
+from ..gait.reference import Reference
+from ..model.names import KEY_POINTS, is_double_support, phase_id
+from ..model.tree import WalkerModel
+
+FLAT_HEEL = {0: KEY_POINTS.index("A10"), 1: KEY_POINTS.index("A10"),
+             2: KEY_POINTS.index("A11"), 3: KEY_POINTS.index("A11")}
+
+
+def root_origin_from_points(model: WalkerModel, phase: int, points: np.ndarray) -> np.ndarray:
+    """The welded foot's frame origin (its ankle) from its heel among the key points."""
+    return np.asarray(points, float)[FLAT_HEEL[phase]] + np.array([0.0, 0.0, model.params.a_ankle])
+
+
+def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
+    """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
+    p = model.params
+    o1 = kin.origin(1)
+    g1 = kin.com(1)
+    foot = kin.chain.end if not ds else kin.chain.steps[-2].to_body
+    heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
+    J_heel = kin.point_jacobian(foot, heel)
+    if ds:
+        pos = np.concatenate([o1, g1, heel[2:]])
+        jac = np.vstack([kin.point_jacobian(1, o1), kin.point_jacobian(1, g1), J_heel[2:]])
+    else:
+        pos = np.concatenate([o1, heel, g1])
+        jac = np.vstack([kin.point_jacobian(1, o1), J_heel, kin.point_jacobian(1, g1)])
+    return pos, jac
+
+
+def loop_acceleration_terms(kin: ChainKinematics):
+    """Phi (6 x n) and the right-hand side -gamma of Phi qdd = -gamma (toe welded)."""
+    end = kin.chain.end
+    x = kin.origin(end)
+    Phi = np.vstack([kin.angular_jacobian(end), kin.point_jacobian(end, x)])
+    rhs = -np.concatenate([kin.angular_bias(end), kin.point_bias(end, x)])
+    return Phi, rhs
+
+
+class OptimalPredictiveController:
+    """Command accelerations u (12-vector) from the joint state and the references."""
+
+    name = "opc"
+
+    def __init__(self, model: WalkerModel, opc: dict, rtol: float = 1e-9):
+        self.model = model
+        self.rtol = rtol
+        self.weights = {}
+        for tag in ("ss", "ds"):
+            self.weights[tag] = tuple(np.asarray(opc[f"{k}_{tag}"], dtype=float)
+                                      for k in ("h", "r", "s"))
+        h, r, s = self.weights["ds"]
+        self.weights["ds"] = (np.append(h, float(opc["h_ds_heel"])),
+                              np.append(r, float(opc["r_ds_heel"])),
+                              np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
+
+    def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
+        ph = phase_id(phase)
+        ds = is_double_support(ph)
+        chain = self.model.chain(ph)
+        root = root_origin_from_points(self.model, ph, points)
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        dt = ref.dt
+        h, r, s = self.weights["ds" if ds else "ss"]
+        kin = ChainKinematics(self.model, chain, q, qd, root)
+        q_pred = q + qd * dt
+        kin_p = ChainKinematics(self.model, chain, q_pred, None, root)
+        p_now, J = controlled_points(self.model, kin, ds)
+        _, Jp = controlled_points(self.model, kin_p, ds)
+        qd_u = qd[chain.active]
+        H = h
+        R = dt * dt * r
+        S = 4.0 * dt ** 4 * s
+        L1 = p_now + 0.5 * (J + Jp) @ qd_u * dt - ref.p_des
+        L2 = Jp @ qd_u - ref.v_des
+        JpH = Jp.T * H
+        JpR = Jp.T * R
+        G = 0.25 * dt ** 4 * JpH @ Jp + dt * dt * JpR @ Jp + np.diag(S)
+        K = 0.5 * dt * dt * JpH @ L1 + dt * JpR @ L2
+        if ds:
+            Phi, rhs = loop_acceleration_terms(kin)
+            U, sv, Vt = np.linalg.svd(Phi)
+            rank = int((sv > self.rtol * sv[0]).sum())
+            qdd_p = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])
+            N = Vt[rank:].T
+            z = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ qdd_p + K))
+            qdd = qdd_p + N @ z
+        else:
+            qdd = -np.linalg.solve(G, K)
+        u = np.zeros(12)
+        u[chain.active] = qdd
+        return u

@@ -1,0 +1,1 @@
+"""Recursive kinematics, Newton-Euler assembly and solves, loop closure, ground wrenches."""

@@ -1,0 +1,249 @@
+"""Plant simulator: holds the joint state of the current phase model and integrates it.
+
+Fixed step `dt` (0.01 s): explicit Euler (Simulink ode1, the thesis's solver) by default, or
+classical RK4; `substeps` internal steps per tick; the torques are held over the tick. In
+double support the state is projected back onto the closed loop after every (sub)step, so the
+loop-closure error never accumulates; its size after the projection is reported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..gait.reinit import TOE, reinitialise, hat_roll
+from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, phase_id)
+from ..model.tree import WalkerModel
+from .kinematics import ChainKinematics
+from .loop import project
+from .solve import DynamicsResult, direct_dynamics
+
+FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
+FOOT = {"left": 10, "right": 11}
+
+# A fixed layout of every joint reaction of every phase (zeros where a phase has none).
+REACTION_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee",
+                   "left_ankle", "right_ankle", "left_toe", "right_toe")
+
+
+class PlantError(RuntimeError):
+    """The plant cannot go on (non-finite input, singular model, diverging state, ...)."""
+
+
+class PhaseTransitionError(PlantError):
+    pass
+
+
+def reaction_layout(model: WalkerModel) -> tuple:
+    labels = []
+    for name in REACTION_JOINTS:
+        jt = model.physical_joints[name]
+        labels += [f"{name}.F{a}" for a in "xyz"]
+        labels += [f"{name}.M{'xyz'[int(np.argmax(ax))]}{b}" for b, ax in jt.constraint_axes]
+    return tuple(labels)
+
+
+@dataclass
+class StepOutput:
+    """What the plant computed for tick k (at the state of tick k, before integrating)."""
+
+    t: float
+    tick: int
+    phase: int
+    qdd: np.ndarray
+    torques: np.ndarray
+    reactions: np.ndarray                 # fixed layout, see `reaction_layout`
+    ground: dict = field(default_factory=dict)   # side -> GroundWrench
+    loop_error: float = 0.0               # toe position error after the step [m]
+    loop_orientation_error: float = 0.0   # [rad]
+    rank: int = 0
+    conditioning: float = 1.0
+
+
+class Plant:
+    name = "plant"
+
+    def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None):
+        self.model = model
+        self.dt = float(simulation["dt"])
+        self.integrator = str(simulation["integrator"]).lower()
+        if self.integrator not in ("euler", "rk4"):
+            raise ValueError(f"simulation.integrator: expected 'euler' or 'rk4', got {self.integrator!r}")
+        self.substeps = int(simulation["substeps"])
+        self.loop_tol = float(simulation["loop_tolerance"])
+        self.rtol = float(simulation["rank_tolerance"])
+        self.gait = gait
+        self.reaction_labels = reaction_layout(model)
+        self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
+        self.t = 0.0
+        self.tick = 0
+        self.phase = 0
+        self.q = np.zeros(12)
+        self.qd = np.zeros(12)
+        self.root_origin = np.zeros(3)
+        self.toe_anchor = np.zeros(3)
+        self.loop_error = 0.0
+        if gait is not None:
+            self.reset()
+
+    # -- state ------------------------------------------------------------------------
+    def reset(self):
+        """The starting posture (gait.start_phase, double support, at rest)."""
+        g = self.gait
+        ph = phase_id(g["start_phase"])
+        if not is_double_support(ph):
+            raise ValueError("gait.start_phase must be a double-support phase (LDS or RDS)")
+        w = float(g["stance_half_width"])
+        front = float(g["start_o1_behind_heel"])
+        stride = float(g["start_stride"])
+        y_flat = w if ph == 0 else -w
+        o1 = np.array([0.0, 0.0, float(g["o1_height"])])
+        flat_heel = np.array([front, y_flat, 0.0])
+        pivot_heel = np.array([front - stride, -y_flat, 0.0])
+        v_o1 = np.array([float(g["start_speed"]), 0.0, 0.0])
+        q, qd, root, toe, err = reinitialise(self.model, ph, o1, 0.0, flat_heel, pivot_heel,
+                                             v_o1, np.zeros(3), self.rtol, self.loop_tol)
+        self.set_state(0.0, 0, ph, q, qd, root, toe)
+        self.loop_error = err
+
+    def set_state(self, t, tick, phase, q, qd, root_origin, toe_anchor=None):
+        self.t, self.tick, self.phase = float(t), int(tick), phase_id(phase)
+        self.q = np.array(q, dtype=float)
+        self.qd = np.array(qd, dtype=float)
+        self.root_origin = np.array(root_origin, dtype=float)
+        self.toe_anchor = np.zeros(3) if toe_anchor is None else np.array(toe_anchor, float)
+
+    def state(self) -> dict:
+        return {"t": self.t, "tick": self.tick, "phase": self.phase, "q": self.q.copy(),
+                "qd": self.qd.copy(), "root_origin": self.root_origin.copy(),
+                "toe_anchor": self.toe_anchor.copy()}
+
+    def kinematics(self, with_velocity=True) -> ChainKinematics:
+        return ChainKinematics(self.model, self.model.chain(self.phase), self.q,
+                               self.qd if with_velocity else None, self.root_origin)
+
+    def key_points(self) -> np.ndarray:
+        return key_points(self.model, self.kinematics(False))
+
+    def key_point_velocities(self) -> np.ndarray:
+        return key_point_velocities(self.model, self.kinematics(True))
+
+    # -- phase switching ------------------------------------------------------------------
+    def set_phase(self, phase) -> bool:
+        """Switch the phase model. Entering double support re-initialises by inverse
+        kinematics; leaving it keeps the joint state. Returns True if the phase changed."""
+        new = phase_id(phase)
+        old = self.phase
+        if new == old:
+            return False
+        kin = self.kinematics()
+        flat_new = FLAT[new]
+        if is_double_support(new):
+            pivot = "right" if flat_new == "left" else "left"
+            p = self.model.params
+            heel = {s: kin.point(FOOT[s], (0.0, 0.0, -p.a_ankle)) for s in ("left", "right")}
+            flat_heel = np.array([heel[flat_new][0], heel[flat_new][1], 0.0])
+            pivot_heel = np.array([heel[pivot][0], heel[pivot][1], 0.0])
+            o1 = kin.origin(1)
+            v_o1 = kin.point_velocity(1, o1)
+            omega1 = kin.angular_velocity(1)
+            try:
+                q, qd, root, toe, err = reinitialise(
+                    self.model, new, o1, hat_roll(kin.rotation(1)), flat_heel, pivot_heel,
+                    v_o1, omega1, self.rtol, self.loop_tol)
+            except ValueError as exc:
+                raise PhaseTransitionError(
+                    f"tick {self.tick}: entering {PHASES[new]} failed: {exc}") from exc
+            self.q, self.qd, self.root_origin, self.toe_anchor = q, qd, root, toe
+            self.loop_error = err
+        elif FLAT[old] == flat_new and is_double_support(old):
+            pivot = "right" if flat_new == "left" else "left"
+            k = joint_index(TOE[pivot])
+            self.q[k] = 0.0            # the lifted foot is one rigid body in SS (toe unused)
+            self.qd[k] = 0.0
+            self.loop_error = 0.0
+        else:
+            raise PhaseTransitionError(
+                f"tick {self.tick}: no transition from {PHASES[old]} to {PHASES[new]}: the new "
+                f"stance foot ({flat_new}) is not flat on the ground")
+        self.phase = new
+        return True
+
+    # -- integration ------------------------------------------------------------------
+    def _dynamics(self, q, qd, torques) -> DynamicsResult:
+        kin = ChainKinematics(self.model, self.model.chain(self.phase), q, qd, self.root_origin)
+        res, _ = direct_dynamics(self.model, kin, torques, self.model.params.gravity, self.rtol)
+        return res
+
+    def step(self, torques) -> StepOutput:
+        T = np.asarray(torques, dtype=float)
+        if T.shape != (12,):
+            raise PlantError(f"tick {self.tick}: torques must have 12 entries, got {T.shape}")
+        if not np.all(np.isfinite(T)):
+            bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
+            raise PlantError(f"tick {self.tick}: non-finite torque on {', '.join(bad)}")
+        chain = self.model.chain(self.phase)
+        T = T.copy()
+        inactive = np.ones(12, bool)
+        inactive[chain.active] = False
+        T[inactive] = 0.0
+        first = self._dynamics(self.q, self.qd, T)
+        h = self.dt / self.substeps
+        q, qd = self.q.copy(), self.qd.copy()
+        pos_err = ori_err = 0.0
+        for i in range(self.substeps):
+            if self.integrator == "euler":
+                qdd = first.qdd if i == 0 else self._dynamics(q, qd, T).qdd
+                q, qd = q + h * qd, qd + h * qdd
+            else:
+                k1 = first.qdd if i == 0 else self._dynamics(q, qd, T).qdd
+                v1 = qd
+                k2 = self._dynamics(q + 0.5 * h * v1, qd + 0.5 * h * k1, T).qdd
+                v2 = qd + 0.5 * h * k1
+                k3 = self._dynamics(q + 0.5 * h * v2, qd + 0.5 * h * k2, T).qdd
+                v3 = qd + 0.5 * h * k2
+                k4 = self._dynamics(q + h * v3, qd + h * k3, T).qdd
+                v4 = qd + h * k3
+                q = q + h / 6.0 * (v1 + 2 * v2 + 2 * v3 + v4)
+                qd = qd + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if chain.closed:
+                q, qd, pos_err, ori_err = project(self.model, chain, q, qd, self.root_origin,
+                                                  self.toe_anchor, self.loop_tol, self.rtol)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise PlantError(f"tick {self.tick}: {PHASES[self.phase]}: state became non-finite")
+        out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
+                         self._fixed_reactions(first), first.ground, pos_err, ori_err,
+                         first.rank, first.conditioning)
+        self.q, self.qd = q, qd
+        self.tick += 1
+        self.t = self.tick * self.dt
+        self.loop_error = pos_err
+        return out
+
+    def _fixed_reactions(self, res: DynamicsResult) -> np.ndarray:
+        out = np.zeros(len(self.reaction_labels))
+        for lab, val in zip(res.reaction_labels, res.reactions):
+            out[self._reaction_index[lab]] = val
+        return out
+
+
+def key_points(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
+    """(6, 3): O1, G1, A10, A11, O12, O13 in the earth frame."""
+    p = model.params
+    heel = (0.0, 0.0, -p.a_ankle)
+    toe = (p.d_foot, 0.0, -p.a_ankle)
+    pts = np.empty((len(KEY_POINTS), 3))
+    pts[0] = kin.origin(1)
+    pts[1] = kin.com(1)
+    pts[2] = kin.point(10, heel)
+    pts[3] = kin.point(11, heel)
+    pts[4] = kin.point(10, toe)
+    pts[5] = kin.point(11, toe)
+    return pts
+
+
+def key_point_velocities(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
+    """(6, 3) velocities of the key points (same order as `key_points`)."""
+    pts = key_points(model, kin)
+    bodies = (1, 1, 10, 11, 10, 11)
+    return np.array([kin.point_velocity(b, x) for b, x in zip(bodies, pts)])

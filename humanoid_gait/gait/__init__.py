@@ -1,0 +1,1 @@
+"""Gait layer: reference paths, phase selection, double-support re-initialisation."""

@@ -1,0 +1,188 @@
+"""In-process runner: wires the stages tick by tick (the order the ROS graph follows) and
+records every signal. ``python -m humanoid_gait.sim --cycles 2`` prints a summary."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+
+from .config import load_config, parse_override
+from .control.computed_torque import ComputedTorque
+from .control.opc import OptimalPredictiveController
+from .dynamics.plant import Plant, PlantError
+from .gait.phase_selector import PhaseSelector
+from .gait.reference import ReferenceGenerator
+from .model.names import JOINT_NAMES, KEY_POINTS, PHASES, is_double_support
+from .model.parameters import WalkerParameters
+from .model.tree import WalkerModel
+
+
+def build_model(cfg: dict) -> WalkerModel:
+    return WalkerModel.from_parameters(WalkerParameters.from_config(cfg["walker"]))
+
+
+def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -> SimpleNamespace:
+    """The five stages of the loop, each a small object with explicit inputs and outputs."""
+    model = model or build_model(cfg)
+    rtol = float(cfg["simulation"]["rank_tolerance"])
+    return SimpleNamespace(
+        model=model,
+        plant=Plant(model, cfg["simulation"], cfg["gait"]),
+        selector=PhaseSelector.from_config(cfg["phase_selector"]),
+        reference=ReferenceGenerator(cfg["gait"], cfg["opc"], model.params.c_hat),
+        controller=controller or OptimalPredictiveController(model, cfg["opc"], rtol),
+        torque=ComputedTorque(model, cfg["computed_torque"], rtol),
+    )
+
+
+@dataclass
+class Record:
+    """Per-tick signals of a run (arrays with one row per tick)."""
+
+    joint_names: tuple = JOINT_NAMES
+    key_point_names: tuple = KEY_POINTS
+    reaction_labels: tuple = ()
+    rows: dict = field(default_factory=dict)
+    status: str = "ok"
+    message: str = ""
+    wall_time: float = 0.0
+    cycles: int = 0
+
+    def append(self, **signals):
+        for k, v in signals.items():
+            self.rows.setdefault(k, []).append(v)
+
+    def finish(self):
+        for k, v in list(self.rows.items()):
+            self.rows[k] = np.asarray(v)
+        return self
+
+    def __getitem__(self, key):
+        return self.rows[key]
+
+    def __contains__(self, key):
+        return key in self.rows
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.rows.get("t", ()))
+
+
+def tick_once(st: SimpleNamespace):
+    """One tick k of the loop. Returns (phase, points, ref, u, T, out)."""
+    pts = st.plant.key_points()
+    phase = st.selector.select(st.plant.phase, pts)
+    st.plant.set_phase(phase)
+    pts = st.plant.key_points()
+    vel = st.plant.key_point_velocities()
+    ref = st.reference.update(st.plant.t, phase, pts, vel)
+    u = st.controller.command(phase, st.plant.q, st.plant.qd, ref, pts)
+    T = st.torque.compute(phase, st.plant.q, st.plant.qd, u)
+    return phase, pts, ref, u, T
+
+
+class Simulation:
+    def __init__(self, cfg: dict | None = None, controller=None):
+        self.cfg = cfg if cfg is not None else load_config()
+        self.stages = build_stages(self.cfg, controller=controller)
+
+    def run(self, cycles: int | None = 2, duration: float | None = None,
+            progress=None, max_duration: float | None = None) -> Record:
+        """Run from the starting phase for `cycles` full gait cycles (a cycle ends when the
+        start phase comes round again) or `duration` seconds of simulated time."""
+        st = self.stages
+        rec = Record(reaction_labels=st.plant.reaction_labels)
+        start_phase = st.plant.phase
+        dt = st.plant.dt
+        if max_duration is None:
+            max_duration = duration if duration is not None else 4.0 * max(cycles or 1, 1) + 2.0
+        wall0 = time.perf_counter()
+        prev_phase = start_phase
+        completed = 0
+        try:
+            while True:
+                if duration is not None and st.plant.t >= duration - 1e-9:
+                    break
+                if st.plant.t > max_duration:
+                    rec.status, rec.message = "stalled", (
+                        f"gait did not complete {cycles} cycles within {max_duration:.1f} s")
+                    break
+                t, tick = st.plant.t, st.plant.tick
+                phase, pts, ref, u, T = tick_once(st)
+                if phase == start_phase and prev_phase != start_phase:
+                    completed += 1
+                    if cycles is not None and duration is None and completed >= cycles:
+                        break
+                prev_phase = phase
+                q, qd = st.plant.q.copy(), st.plant.qd.copy()
+                ref_p, ref_v = np.zeros(9), np.zeros(9)
+                if is_double_support(phase):
+                    ref_p[[0, 1, 2, 6, 7, 8, 5]] = ref.p_des
+                    ref_v[[0, 1, 2, 6, 7, 8, 5]] = ref.v_des
+                else:
+                    ref_p[:], ref_v[:] = ref.p_des, ref.v_des
+                out = st.plant.step(T)
+                ground = np.zeros((2, 10))            # fx fy fz mx my mz copx copy copz contact
+                for i, side in enumerate(("left", "right")):
+                    w = out.ground.get(side)
+                    if w is not None:
+                        ground[i] = np.concatenate([w.force, w.moment, w.cop, [1.0]])
+                rec.append(t=t, tick=tick, phase=phase, q=q, qd=qd, qdd=out.qdd, u=u,
+                           torques=T, reactions=out.reactions, ground=ground, points=pts,
+                           ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
+                           loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
+                           conditioning=out.conditioning)
+                if progress is not None:
+                    progress(t, phase, completed)
+        except PlantError as exc:
+            rec.status, rec.message = "failed", str(exc)
+        rec.cycles = completed
+        rec.wall_time = time.perf_counter() - wall0
+        return rec.finish()
+
+
+def summarize(rec: Record, dt: float = 0.01) -> dict:
+    t = rec["t"]
+    ph = rec["phase"]
+    pts = rec["points"]
+    changes = [PHASES[ph[0]]] + [PHASES[b] for a, b in zip(ph[:-1], ph[1:]) if a != b]
+    o1 = pts[:, 0]
+    dist = o1[-1, 0] - o1[0, 0]
+    dur = t[-1] + dt - t[0]
+    peak = np.abs(rec["torques"]).max(axis=0)
+    return {
+        "status": rec.status, "message": rec.message, "ticks": rec.n_ticks,
+        "cycles": rec.cycles, "duration_s": dur, "phases": changes,
+        "distance_m": dist, "speed_mps": dist / dur if dur > 0 else 0.0,
+        "o1_z_min": o1[:, 2].min(), "o1_z_max": o1[:, 2].max(),
+        "peak_torque": dict(zip(JOINT_NAMES, peak)),
+        "wall_time_s": rec.wall_time, "real_time_factor": dur / rec.wall_time if rec.wall_time else 0.0,
+        "max_loop_error_m": float(rec["loop_error"].max()),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m humanoid_gait.sim",
+                                 description="Run the walker in-process and print a summary.")
+    ap.add_argument("--cycles", type=int, default=2)
+    ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
+    ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
+    a = ap.parse_args(argv)
+    cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+    rec = Simulation(cfg).run(cycles=a.cycles)
+    s = summarize(rec, cfg["simulation"]["dt"])
+    for k, v in s.items():
+        if k == "peak_torque":
+            v = ", ".join(f"{n}={x:.1f}" for n, x in v.items())
+        elif k == "phases":
+            v = " ".join(v)
+        print(f"{k:18s} {v}")
+    return 0 if rec.status == "ok" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
