@@ -29,6 +29,10 @@
         shank: [0.03465, 0.03465, 0.00208]
         foot: [0.00049, 0.00361, 0.00384]
     gait:
+      # Lengths below are for reference_height; with scale_with_height they scale with the
+      # body height h (speeds and times with sqrt(h / reference_height)).
+      reference_height: 1.60
+      scale_with_height: true
       start_phase: LDS
       o1_height: 0.80         # O1 reference line height [m]
       speed_ss: 0.2           # O1/G1 reference speed in single support [m/s]
@@ -39,7 +43,7 @@
       touchdown_depth: 0.0005 # the heel path ends this far below ground, so contact is reached [m]
       heel_rise: 0.03         # double support: the pivoting heel is lifted towards this height [m]
       heel_rise_time: 0.25    # ... within this time [s]
-      speed_blend_time: 0.1   # reference speed blends to the phase's speed within this time [s]
+      speed_blend_time: 0.15  # reference speed blends to the phase's speed within this time [s]
       start_speed: 0.3        # O1 forward speed in the starting posture [m/s]
       stance_half_width: 0.08   # |y| of each heel in the starting posture [m]
       start_stride: 0.2       # heel-to-heel distance in the starting LDS posture [m]

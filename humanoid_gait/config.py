@@ -32,15 +32,15 @@ def default_config_path() -> Path:
 
 
 POSITIVE = {
-    "walker.mass", "walker.height", "walker.gravity", "walker.inertia_reference.mass",
+    "walker.mass", "walker.height", "walker.inertia_reference.mass",
     "walker.inertia_reference.height", "walker.hat_com_fraction",
-    "gait.o1_height", "gait.speed_ss", "gait.speed_ds", "gait.swing_height",
+    "gait.o1_height", "gait.reference_height", "gait.speed_ss", "gait.speed_ds", "gait.swing_height",
     "gait.swing_advance", "gait.stance_half_width", "gait.start_stride", "gait.heel_rise_time",
     "phase_selector.heel_contact_height", "phase_selector.heel_o1_distance",
     "opc.dt_ss", "opc.dt_ds", "simulation.dt", "simulation.loop_tolerance",
     "simulation.rank_tolerance",
 }
-NON_NEGATIVE = {"gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
+NON_NEGATIVE = {"walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
                       "opc.s_ds_pivot"}

@@ -16,6 +16,7 @@ from .control.opc import OptimalPredictiveController
 from .dynamics.plant import Plant, PlantError
 from .gait.phase_selector import PhaseSelector
 from .gait.reference import ReferenceGenerator
+from .gait.scaling import scaled_gait
 from .model.names import JOINT_NAMES, KEY_POINTS, PHASES, is_double_support
 from .model.parameters import WalkerParameters
 from .model.tree import WalkerModel
@@ -29,11 +30,13 @@ def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -
     """The five stages of the loop, each a small object with explicit inputs and outputs."""
     model = model or build_model(cfg)
     rtol = float(cfg["simulation"]["rank_tolerance"])
+    gait = scaled_gait(cfg["gait"], model.params.height)
     return SimpleNamespace(
         model=model,
-        plant=Plant(model, cfg["simulation"], cfg["gait"]),
+        gait=gait,
+        plant=Plant(model, cfg["simulation"], gait),
         selector=PhaseSelector.from_config(cfg["phase_selector"]),
-        reference=ReferenceGenerator(cfg["gait"], cfg["opc"], model.params.c_hat),
+        reference=ReferenceGenerator(gait, cfg["opc"], model.params.c_hat),
         controller=controller or OptimalPredictiveController(model, cfg["opc"], rtol),
         torque=ComputedTorque(model, cfg["computed_torque"], rtol),
     )
@@ -73,7 +76,8 @@ class Record:
 
 
 def tick_once(st: SimpleNamespace):
-    """One tick k of the loop. Returns (phase, points, ref, u, T, out)."""
+    """Tick k up to the torques (the plant then steps). Returns (phase, points, velocities,
+    ref, u, T)."""
     pts = st.plant.key_points()
     phase = st.selector.select(st.plant.phase, pts)
     st.plant.set_phase(phase)
@@ -82,7 +86,7 @@ def tick_once(st: SimpleNamespace):
     ref = st.reference.update(st.plant.t, phase, pts, vel)
     u = st.controller.command(phase, st.plant.q, st.plant.qd, ref, pts)
     T = st.torque.compute(phase, st.plant.q, st.plant.qd, u)
-    return phase, pts, ref, u, T
+    return phase, pts, vel, ref, u, T
 
 
 class Simulation:
@@ -112,7 +116,7 @@ class Simulation:
                         f"gait did not complete {cycles} cycles within {max_duration:.1f} s")
                     break
                 t, tick = st.plant.t, st.plant.tick
-                phase, pts, ref, u, T = tick_once(st)
+                phase, pts, vel, ref, u, T = tick_once(st)
                 if phase == start_phase and prev_phase != start_phase:
                     completed += 1
                     if cycles is not None and duration is None and completed >= cycles:
@@ -133,6 +137,7 @@ class Simulation:
                         ground[i] = np.concatenate([w.force, w.moment, w.cop, [1.0]])
                 rec.append(t=t, tick=tick, phase=phase, q=q, qd=qd, qdd=out.qdd, u=u,
                            torques=T, reactions=out.reactions, ground=ground, points=pts,
+                           point_velocities=vel,
                            ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
                            conditioning=out.conditioning)

@@ -31,6 +31,19 @@ def rot(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + s * k + (1 - c) * k @ k
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors or stacks of them (..., 3); np.cross costs ~20x more per call."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
@@ -83,8 +96,8 @@ class ChainKinematics:
             # v of each joint point: sum over earlier joints of w x (o_i - o_j) qd_j
             self.v_joint = np.zeros((n, 3))
             for i in range(1, n):
-                self.v_joint[i] = self.v_joint[i - 1] + np.cross(omega[i], O[i] - O[i - 1])
-            self._wdot_q = np.cross(omega[:-1], wq)              # (omega_{j-1} x w_j) qd_j
+                self.v_joint[i] = self.v_joint[i - 1] + cross(omega[i], O[i] - O[i - 1])
+            self._wdot_q = cross(omega[:-1], wq)              # (omega_{j-1} x w_j) qd_j
 
     # -- positions ----------------------------------------------------------------------
     def rotation(self, body: int) -> np.ndarray:
@@ -112,7 +125,7 @@ class ChainKinematics:
         """(3, n): velocity of the world point x fixed in `body`."""
         m = self.index[body]
         J = np.zeros((3, self.chain.n))
-        J[:, :m] = np.cross(self.W[:m], x_world - self.O[:m]).T
+        J[:, :m] = cross(self.W[:m], x_world - self.O[:m]).T
         return J
 
     # -- velocities and bias accelerations (need qd) --------------------------------------
@@ -123,7 +136,7 @@ class ChainKinematics:
         m = self.index[body]
         if m == 0:
             return np.zeros(3)
-        return self.v_joint[m - 1] + np.cross(self.omega[m], x_world - self.O[m - 1])
+        return self.v_joint[m - 1] + cross(self.omega[m], x_world - self.O[m - 1])
 
     def angular_bias(self, body: int) -> np.ndarray:
         """alpha_body at thetadd = 0."""
@@ -137,6 +150,6 @@ class ChainKinematics:
             return np.zeros(3)
         vx = self.point_velocity(body, x_world)
         qd = self.qd_active[:m, None]
-        t1 = np.cross(self._wdot_q[:m], x_world - self.O[:m])
-        t2 = np.cross(self.W[:m], vx - self.v_joint[:m]) * qd
+        t1 = cross(self._wdot_q[:m], x_world - self.O[:m])
+        t2 = cross(self.W[:m], vx - self.v_joint[:m]) * qd
         return (t1 + t2).sum(axis=0)

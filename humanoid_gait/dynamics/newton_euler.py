@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.tree import PhaseChain, WalkerModel
-from .kinematics import ChainKinematics, skew
+from .kinematics import ChainKinematics, cross, skew
 
 
 @dataclass
@@ -102,7 +102,7 @@ def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newton
         G[r0:r0 + 3, :n] = body.mass * Jv
         K[r0:r0 + 3] = body.mass * (g_vec - kin.point_bias(b, gpos))
         G[r0 + 3:r0 + 6, :n] = Iw @ Jw
-        K[r0 + 3:r0 + 6] = -Iw @ kin.angular_bias(b) - np.cross(omega, Iw @ omega)
+        K[r0 + 3:r0 + 6] = -Iw @ kin.angular_bias(b) - cross(omega, Iw @ omega)
         for jt in chain.joints:
             if jt.distal == b:
                 s = 1.0

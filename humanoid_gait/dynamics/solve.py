@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..model.tree import WalkerModel
-from .kinematics import ChainKinematics
+from .kinematics import ChainKinematics, cross
 from .newton_euler import NewtonEulerSystem, assemble, equilibrated_svd, least_norm_solve
 
 FOOT_SIDE = {10: "left", 11: "right", 12: "left", 13: "right"}
@@ -82,7 +82,7 @@ def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, to
     foot = model.bodies[root]
     gpos = kin.com(root)
     force = -reactions[fs] - foot.mass * g_vec
-    moment = -joint_moment(system, model, name, reactions, torques) - np.cross(
+    moment = -joint_moment(system, model, name, reactions, torques) - cross(
         gpos - o, foot.mass * g_vec)
     out[side] = _at_cop(force, moment, o)
     if chain.closed:
@@ -104,7 +104,7 @@ def _at_cop(force, moment_o, o) -> GroundWrench:
         dx = (moment_o[1] + o[2] * force[0]) / fz
         dy = (o[2] * force[1] - moment_o[0]) / fz
         cop = np.array([o[0] - dx, o[1] - dy, 0.0])
-    m_cop = moment_o + np.cross(o - cop, force)
+    m_cop = moment_o + cross(o - cop, force)
     return GroundWrench(force, m_cop, cop)
 
 

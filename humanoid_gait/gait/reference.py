@@ -7,10 +7,13 @@ and `speed_ds` in double support, starting each phase from the O1 position at it
 In double support the pivoting heel is lifted smoothly towards `heel_rise` within
 `heel_rise_time` (a low-weight push-off term of the OPC, see control/opc.py).
 
-Decision: the reference speed changes from the O1 speed at the phase start to the phase's
-speed smoothly within `speed_blend_time` (sigma below), not in one jump; the thesis's 0.6 ->
-0.2 m/s step at every DS -> SS switch otherwise asks for a ~40 m/s^2 deceleration for one
-tick. `speed_blend_time: 0` restores the step.
+Decision: references start where the walker is and blend into the lines within
+`speed_blend_time` T_b (by sigma below), not in one jump: the speed from the O1 speed at the
+phase start to the phase's speed, O1's y and z from their start values to the line, and the
+G1 - O1 offset from its start value to (0, 0, c1) (HAT upright). The thesis's 0.6 -> 0.2 m/s
+step at every DS -> SS switch, and the HAT pitch double support leaves behind, otherwise ask
+for one-tick accelerations of ~40 m/s^2 and ~100 rad/s^2 when the prediction range drops from
+0.05 to 0.02 s. `speed_blend_time: 0` restores the thesis's steps.
 
 The swing heel (single support) follows a path parametrised by the pelvis advance
 u = v_ss * tau (eq. 4.3, tau the phase time), s = u / `swing_advance` in [0, 1]:
@@ -37,6 +40,7 @@ import numpy as np
 from ..model.names import KEY_POINTS, is_double_support, phase_id
 
 I_O1 = KEY_POINTS.index("O1")
+I_G1 = KEY_POINTS.index("G1")
 HEEL = {0: KEY_POINTS.index("A11"), 1: KEY_POINTS.index("A11"),
         2: KEY_POINTS.index("A10"), 3: KEY_POINTS.index("A10")}   # swing/pivot heel per phase
 
@@ -135,10 +139,20 @@ class ReferenceGenerator:
         v = self.speed_ds if ds else self.speed_ss
         tp = tau + dt
         x0 = start[I_O1, 0]
-        adv, v_now = blended_advance(tp, start_velocity[I_O1, 0], v, self.speed_blend_time)
-        o1 = np.array([x0 + adv, 0.0, self.o1_height])
-        g1 = o1 + np.array([0.0, 0.0, self.c_hat])
+        Tb = self.speed_blend_time
+        adv, v_now = blended_advance(tp, start_velocity[I_O1, 0], v, Tb)
+        w, dw = (1.0, 0.0) if Tb <= 0.0 or tp >= Tb else smoothstep(tp / Tb)
+        dw = dw / Tb if Tb > 0.0 and tp < Tb else 0.0
+        line = np.array([0.0, 0.0, self.o1_height])
+        o1_start = start[I_O1]
+        off_start = start[I_G1] - start[I_O1]
+        off_line = np.array([0.0, 0.0, self.c_hat])
+        o1 = np.array([x0 + adv, 0.0, 0.0])
+        o1[1:] = o1_start[1:] + w * (line[1:] - o1_start[1:])
+        g1 = o1 + off_start + w * (off_line - off_start)
         vel = np.array([v_now, 0.0, 0.0])
+        vel[1:] = dw * (line[1:] - o1_start[1:])
+        vel_g1 = vel + dw * (off_line - off_start)
         if ds:
             s_raw = tp / self.heel_rise_time
             s = min(max(s_raw, 0.0), 1.0)
@@ -147,7 +161,7 @@ class ReferenceGenerator:
             heel_z = z0 + (self.heel_rise - z0) * sig
             heel_vz = (self.heel_rise - z0) * dsig / self.heel_rise_time if s_raw < 1.0 else 0.0
             return Reference(phase, DS_LABELS, np.concatenate([o1, g1, [heel_z]]),
-                             np.concatenate([vel, vel, [heel_vz]]), dt)
+                             np.concatenate([vel, vel_g1, [heel_vz]]), dt)
         h0 = start[HEEL[phase]]
         rate = v / self.swing_advance                    # ds/dt
         hv0 = start_velocity[HEEL[phase]] / rate          # lift-off velocity in d/ds
@@ -170,4 +184,4 @@ class ReferenceGenerator:
                                    hv0[1] * dfade,
                                    h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig])
         return Reference(phase, SS_LABELS, np.concatenate([o1, heel, g1]),
-                         np.concatenate([vel, heel_v, vel]), dt)
+                         np.concatenate([vel, heel_v, vel_g1]), dt)
