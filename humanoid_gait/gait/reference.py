@@ -167,7 +167,7 @@ class ReferenceGenerator:
         hv0 = start_velocity[HEEL[phase]] / rate          # lift-off velocity in d/ds
         s_raw = v * tp / self.swing_advance
         s = min(max(s_raw, 0.0), 1.0)
-        ds_dt = rate if 0.0 < s_raw < 1.0 else 0.0
+        ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
         sx = min(s / REACH_END, 1.0)
         sig, dsig = smoothstep(sx)
         dsig = dsig / REACH_END if s < REACH_END else 0.0
