@@ -70,9 +70,35 @@ class Record:
     def __contains__(self, key):
         return key in self.rows
 
+    def save(self, path) -> None:
+        """Every signal into one .npz (labels and status alongside)."""
+        np.savez_compressed(path, joint_names=np.array(self.joint_names),
+                            key_point_names=np.array(self.key_point_names),
+                            reaction_labels=np.array(self.reaction_labels),
+                            reference_labels=np.array(REF_LABELS),
+                            status=self.status, message=self.message, **self.rows)
+
     @property
     def n_ticks(self) -> int:
         return len(self.rows.get("t", ()))
+
+
+REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
+"""Fixed layout of recorded references: O1, swing (SS) / pivot (DS, z only) heel, G1."""
+
+
+def padded_reference(ref):
+    """Reference -> (p, v) in the fixed 9-layout; entries a phase does not control are NaN."""
+    p, v = np.full(9, np.nan), np.full(9, np.nan)
+    idx = [REF_LABELS.index(lab) for lab in ref.labels]
+    p[idx], v[idx] = ref.p_des, ref.v_des
+    return p, v
+
+
+def actual_outputs(points, phase) -> np.ndarray:
+    """O1, the swing/pivot heel and G1 in the 9-layout."""
+    heel = KEY_POINTS.index("A11") if phase in (0, 1) else KEY_POINTS.index("A10")
+    return np.concatenate([points[0], points[heel], points[1]])
 
 
 def tick_once(st: SimpleNamespace):
@@ -123,12 +149,10 @@ class Simulation:
                         break
                 prev_phase = phase
                 q, qd = st.plant.q.copy(), st.plant.qd.copy()
-                ref_p, ref_v = np.zeros(9), np.zeros(9)
-                if is_double_support(phase):
-                    ref_p[[0, 1, 2, 6, 7, 8, 5]] = ref.p_des
-                    ref_v[[0, 1, 2, 6, 7, 8, 5]] = ref.v_des
-                else:
-                    ref_p[:], ref_v[:] = ref.p_des, ref.v_des
+                ref_p, ref_v = padded_reference(ref)
+                now_p, _ = padded_reference(st.reference.desired_now(t))
+                actual = actual_outputs(pts, phase)
+                tracking = np.where(np.isnan(now_p), 0.0, actual - np.nan_to_num(now_p))
                 out = st.plant.step(T)
                 ground = np.zeros((2, 10))            # fx fy fz mx my mz copx copy copz contact
                 for i, side in enumerate(("left", "right")):
@@ -138,7 +162,7 @@ class Simulation:
                 rec.append(t=t, tick=tick, phase=phase, q=q, qd=qd, qdd=out.qdd, u=u,
                            torques=T, reactions=out.reactions, ground=ground, points=pts,
                            point_velocities=vel,
-                           ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
+                           ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt, tracking_error=tracking,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
                            conditioning=out.conditioning)
                 if progress is not None:
@@ -167,6 +191,7 @@ def summarize(rec: Record, dt: float = 0.01) -> dict:
         "peak_torque": dict(zip(JOINT_NAMES, peak)),
         "wall_time_s": rec.wall_time, "real_time_factor": dur / rec.wall_time if rec.wall_time else 0.0,
         "max_loop_error_m": float(rec["loop_error"].max()),
+        "tracking_rms_m": dict(zip(REF_LABELS, np.sqrt(np.mean(rec["tracking_error"] ** 2, axis=0)))),
     }
 
 
@@ -175,14 +200,17 @@ def main(argv=None) -> int:
                                  description="Run the walker in-process and print a summary.")
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
+    ap.add_argument("--save", metavar="NPZ", help="write every per-tick signal to this file")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
     cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
     rec = Simulation(cfg).run(cycles=a.cycles)
+    if a.save:
+        rec.save(a.save)
     s = summarize(rec, cfg["simulation"]["dt"])
     for k, v in s.items():
-        if k == "peak_torque":
-            v = ", ".join(f"{n}={x:.1f}" for n, x in v.items())
+        if k in ("peak_torque", "tracking_rms_m"):
+            v = ", ".join(f"{n}={x:.4g}" for n, x in v.items())
         elif k == "phases":
             v = " ".join(v)
         print(f"{k:18s} {v}")
