@@ -74,3 +74,5 @@
       substeps: 1              # internal plant substeps per tick
       loop_tolerance: 1.0e-12  # double-support loop closure projected below this [m]
       rank_tolerance: 1.0e-9   # relative singular-value cut-off of the rank-revealing solves
+      max_joint_speed: 100.0   # a joint faster than this [rad/s] stops the run (diverging)
+      loop_failure: 1.0e-6     # a loop-closure error above this [m] stops the run

@@ -8,6 +8,7 @@ anything moves.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import yaml
 
 
 class ConfigError(ValueError):
-    pass
+    """A parameter file or override is wrong; the message names key, value and expectation."""
 
 
 def default_config_path() -> Path:
@@ -38,7 +39,7 @@ POSITIVE = {
     "gait.swing_advance", "gait.stance_half_width", "gait.start_stride", "gait.heel_rise_time",
     "phase_selector.heel_contact_height", "phase_selector.heel_o1_distance",
     "opc.dt_ss", "opc.dt_ds", "simulation.dt", "simulation.loop_tolerance",
-    "simulation.rank_tolerance",
+    "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
 }
 NON_NEGATIVE = {"walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
@@ -187,7 +188,7 @@ def load_config(path=None, overrides=None) -> dict:
         user.pop(k)
     for key, value in user.items():
         if key not in flat_defaults:
-            near = [d for d in flat_defaults if d.split(".")[-1] == key.split(".")[-1]]
+            near = difflib.get_close_matches(key, list(flat_defaults), n=1, cutoff=0.75)
             hint = f" (did you mean {near[0]}?)" if near else ""
             raise ConfigError(f"{key} = {value!r}: unknown parameter{hint}")
         value = _check_value(key, value, flat_defaults[key])

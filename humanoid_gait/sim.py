@@ -13,7 +13,8 @@ import numpy as np
 from .config import load_config, parse_override
 from .control.computed_torque import ComputedTorque
 from .control.opc import OptimalPredictiveController
-from .dynamics.plant import Plant, PlantError
+from .dynamics.plant import Plant
+from .errors import GaitError, NumericalFailure
 from .gait.phase_selector import PhaseSelector
 from .gait.reference import ReferenceGenerator
 from .gait.scaling import scaled_gait
@@ -142,7 +143,11 @@ class Simulation:
                         f"gait did not complete {cycles} cycles within {max_duration:.1f} s")
                     break
                 t, tick = st.plant.t, st.plant.tick
-                phase, pts, vel, ref, u, T = tick_once(st)
+                try:
+                    phase, pts, vel, ref, u, T = tick_once(st)
+                except (np.linalg.LinAlgError, FloatingPointError) as exc:
+                    raise NumericalFailure(f"controller/torque stage: {exc}", tick,
+                                           PHASES[st.plant.phase]) from exc
                 if phase == start_phase and prev_phase != start_phase:
                     completed += 1
                     if cycles is not None and duration is None and completed >= cycles:
@@ -167,7 +172,7 @@ class Simulation:
                            conditioning=out.conditioning)
                 if progress is not None:
                     progress(t, phase, completed)
-        except PlantError as exc:
+        except GaitError as exc:
             rec.status, rec.message = "failed", str(exc)
         rec.cycles = completed
         rec.wall_time = time.perf_counter() - wall0

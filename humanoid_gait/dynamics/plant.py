@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import NumericalFailure, StartPostureError
 from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, phase_id)
 from ..model.tree import WalkerModel
@@ -26,7 +27,7 @@ REACTION_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee",
                    "left_ankle", "right_ankle", "left_toe", "right_toe")
 
 
-class PlantError(RuntimeError):
+class PlantError(NumericalFailure):
     """The plant cannot go on (non-finite input, singular model, diverging state, ...)."""
 
 
@@ -72,6 +73,8 @@ class Plant:
         self.substeps = int(simulation["substeps"])
         self.loop_tol = float(simulation["loop_tolerance"])
         self.rtol = float(simulation["rank_tolerance"])
+        self.max_joint_speed = float(simulation.get("max_joint_speed", 100.0))
+        self.loop_failure = float(simulation.get("loop_failure", 1e-6))
         self.gait = gait
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
@@ -101,8 +104,13 @@ class Plant:
         flat_heel = np.array([front, y_flat, 0.0])
         pivot_heel = np.array([front - stride, -y_flat, 0.0])
         v_o1 = np.array([float(g["start_speed"]), 0.0, 0.0])
-        q, qd, root, toe, err = reinitialise(self.model, ph, o1, 0.0, flat_heel, pivot_heel,
-                                             v_o1, np.zeros(3), self.rtol, self.loop_tol)
+        try:
+            q, qd, root, toe, err = reinitialise(self.model, ph, o1, 0.0, flat_heel, pivot_heel,
+                                                 v_o1, np.zeros(3), self.rtol, self.loop_tol)
+        except ValueError as exc:
+            raise StartPostureError(
+                f"starting posture ({PHASES[ph]}, O1 at {o1[2]:.3f} m, heels {front:.3f} and "
+                f"{front - stride:.3f} m, half width {w:.3f} m) is unreachable: {exc}") from exc
         self.set_state(0.0, 0, ph, q, qd, root, toe)
         self.loop_error = err
 
@@ -151,9 +159,9 @@ class Plant:
                 q, qd, root, toe, err = reinitialise(
                     self.model, new, o1, hat_roll(kin.rotation(1)), flat_heel, pivot_heel,
                     v_o1, omega1, self.rtol, self.loop_tol)
-            except ValueError as exc:
-                raise PhaseTransitionError(
-                    f"tick {self.tick}: entering {PHASES[new]} failed: {exc}") from exc
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise PhaseTransitionError(f"entering {PHASES[new]} failed: {exc}",
+                                           self.tick, PHASES[old]) from exc
             self.q, self.qd, self.root_origin, self.toe_anchor = q, qd, root, toe
             self.loop_error = err
         elif FLAT[old] == flat_new and is_double_support(old):
@@ -164,24 +172,32 @@ class Plant:
             self.loop_error = 0.0
         else:
             raise PhaseTransitionError(
-                f"tick {self.tick}: no transition from {PHASES[old]} to {PHASES[new]}: the new "
-                f"stance foot ({flat_new}) is not flat on the ground")
+                f"no transition from {PHASES[old]} to {PHASES[new]}: the new stance foot "
+                f"({flat_new}) is not flat on the ground", self.tick, PHASES[old])
         self.phase = new
         return True
 
     # -- integration ------------------------------------------------------------------
+    def _fail(self, reason: str):
+        raise PlantError(reason, self.tick, PHASES[self.phase])
+
     def _dynamics(self, q, qd, torques) -> DynamicsResult:
         kin = ChainKinematics(self.model, self.model.chain(self.phase), q, qd, self.root_origin)
-        res, _ = direct_dynamics(self.model, kin, torques, self.model.params.gravity, self.rtol)
+        try:
+            res, _ = direct_dynamics(self.model, kin, torques, self.model.params.gravity, self.rtol)
+        except np.linalg.LinAlgError as exc:
+            self._fail(f"singular Newton-Euler system ({exc})")
+        if not np.all(np.isfinite(res.qdd)):
+            self._fail("the Newton-Euler solve returned non-finite accelerations")
         return res
 
     def step(self, torques) -> StepOutput:
         T = np.asarray(torques, dtype=float)
         if T.shape != (12,):
-            raise PlantError(f"tick {self.tick}: torques must have 12 entries, got {T.shape}")
+            self._fail(f"torques must have 12 entries, got shape {T.shape}")
         if not np.all(np.isfinite(T)):
             bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
-            raise PlantError(f"tick {self.tick}: non-finite torque on {', '.join(bad)}")
+            self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
         T = T.copy()
         inactive = np.ones(12, bool)
@@ -210,7 +226,15 @@ class Plant:
                 q, qd, pos_err, ori_err = project(self.model, chain, q, qd, self.root_origin,
                                                   self.toe_anchor, self.loop_tol, self.rtol)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            raise PlantError(f"tick {self.tick}: {PHASES[self.phase]}: state became non-finite")
+            self._fail("the state became non-finite")
+        fastest = float(np.max(np.abs(qd)))
+        if fastest > self.max_joint_speed:
+            k = int(np.argmax(np.abs(qd)))
+            self._fail(f"diverging state: theta{k + 2} at {fastest:.1f} rad/s "
+                       f"(> simulation.max_joint_speed = {self.max_joint_speed:g})")
+        if chain.closed and pos_err > self.loop_failure:
+            self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
+                       f"(> simulation.loop_failure = {self.loop_failure:g})")
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first), first.ground, pos_err, ori_err,
                          first.rank, first.conditioning)

@@ -1,0 +1,37 @@
+"""Errors of the core. Every message names what was wrong; run-stopping failures carry the
+tick and phase at which they happened."""
+from __future__ import annotations
+
+
+class GaitError(RuntimeError):
+    """Base class: the run cannot go on."""
+
+
+class NumericalFailure(GaitError):
+    """A singular or ill-conditioned system, a diverging state, or an open loop."""
+
+    def __init__(self, reason: str, tick: int | None = None, phase: str | None = None):
+        self.reason, self.tick, self.phase = reason, tick, phase
+        where = []
+        if tick is not None:
+            where.append(f"tick {tick}")
+        if phase is not None:
+            where.append(phase)
+        super().__init__(f"{', '.join(where)}: {reason}" if where else reason)
+
+
+class StartPostureError(GaitError, ValueError):
+    """The configured starting posture cannot be reached (or only with a stretched knee)."""
+
+
+def check_vector(name: str, value, size: int = 12):
+    """A finite float vector of `size` entries, or ValueError naming the problem."""
+    import numpy as np
+
+    v = np.asarray(value, dtype=float)
+    if v.shape != (size,):
+        raise ValueError(f"{name}: expected {size} values, got shape {v.shape}")
+    bad = ~np.isfinite(v)
+    if bad.any():
+        raise ValueError(f"{name}: non-finite value at index {', '.join(map(str, np.flatnonzero(bad)))}")
+    return v
