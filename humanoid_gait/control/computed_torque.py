@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics
-from ..dynamics.solve import inverse_dynamics
+from ..dynamics.kinematics import ChainKinematics, chain_kinematics
+from ..dynamics.solve import dynamics_origin, inverse_dynamics
 from ..model.names import phase_id
 from ..model.tree import WalkerModel
 
@@ -31,7 +31,9 @@ class ComputedTorque:
 
     def compute(self, phase, q, qd, u) -> np.ndarray:
         chain = self.model.chain(phase_id(phase))
-        kin = ChainKinematics(self.model, chain, q, qd)
+        # dynamics are translation invariant: evaluate them with the welded heel at the origin
+        # (the plant does the same, so one tick assembles the Newton-Euler system once)
+        kin = chain_kinematics(self.model, chain, q, qd, dynamics_origin(self.model))
         T, _, _ = inverse_dynamics(self.model, kin, u, self.model.params.gravity,
                                    self.weighting(qd), self.rtol)
         return T

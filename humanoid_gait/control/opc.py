@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics
+from ..dynamics.kinematics import ChainKinematics, chain_kinematics
 from ..gait.reference import Reference
 from ..model.names import KEY_POINTS, is_double_support, phase_id
 from ..model.tree import WalkerModel
@@ -91,9 +91,9 @@ class OptimalPredictiveController:
         qd = np.asarray(qd, float)
         dt = ref.dt
         h, r, s = self.weights["ds" if ds else "ss"]
-        kin = ChainKinematics(self.model, chain, q, qd, root)
+        kin = chain_kinematics(self.model, chain, q, qd, root)
         q_pred = q + qd * dt
-        kin_p = ChainKinematics(self.model, chain, q_pred, None, root)
+        kin_p = chain_kinematics(self.model, chain, q_pred, None, root)
         p_now, J = controlled_points(self.model, kin, ds)
         _, Jp = controlled_points(self.model, kin_p, ds)
         qd_u = qd[chain.active]

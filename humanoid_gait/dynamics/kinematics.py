@@ -48,6 +48,34 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+_CACHE: dict = {}
+_CACHE_SIZE = 8
+
+
+def chain_kinematics(model, chain, q, qd=None, root_origin=(0.0, 0.0, 0.0)) -> "ChainKinematics":
+    """ChainKinematics, memoised on exact inputs: one tick asks for the same state from the
+    selector, the controller, the computed torque and the plant. A result computed with
+    velocities also answers a position-only request."""
+    q = np.asarray(q, dtype=float)
+    root = np.asarray(root_origin, dtype=float)
+    idx = chain.active
+    base = (id(model), chain.phase, q[idx].tobytes(), root.tobytes())
+    if qd is None:
+        hit = _CACHE.get(base + (None,)) or next(
+            (v for k, v in _CACHE.items() if k[:4] == base), None)
+        key = base + (None,)
+    else:
+        key = base + (np.asarray(qd, dtype=float)[idx].tobytes(),)
+        hit = _CACHE.get(key)
+    if hit is not None:
+        return hit
+    kin = ChainKinematics(model, chain, q, qd, root)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = kin
+    return kin
+
+
 class ChainKinematics:
     """Positions, orientations, Jacobians and bias accelerations of one chain at (q, qd).
 
@@ -87,17 +115,18 @@ class ChainKinematics:
                 W[i] = -(Rp @ jt.axis)
                 O[i] = P[i]
         self.R, self.P, self.W, self.O = R, P, W, O
-        self.index = {b: i for i, b in enumerate(chain.bodies)}
+        self.index = chain.body_index
         if self.qd_active is not None:
             wq = W * self.qd_active[:, None]
             omega = np.zeros((n + 1, 3))
             omega[1:] = np.cumsum(wq, axis=0)
             self.omega = omega                                   # per chain body
-            # v of each joint point: sum over earlier joints of w x (o_i - o_j) qd_j
+            # v of joint point i: v_{i-1} + omega_i x (o_i - o_{i-1})
             self.v_joint = np.zeros((n, 3))
-            for i in range(1, n):
-                self.v_joint[i] = self.v_joint[i - 1] + cross(omega[i], O[i] - O[i - 1])
+            self.v_joint[1:] = np.cumsum(cross(omega[1:n], O[1:] - O[:-1]), axis=0)
             self._wdot_q = cross(omega[:-1], wq)              # (omega_{j-1} x w_j) qd_j
+            self._alpha_bias = np.zeros((n + 1, 3))
+            self._alpha_bias[1:] = np.cumsum(self._wdot_q, axis=0)
 
     # -- positions ----------------------------------------------------------------------
     def rotation(self, body: int) -> np.ndarray:
@@ -140,8 +169,34 @@ class ChainKinematics:
 
     def angular_bias(self, body: int) -> np.ndarray:
         """alpha_body at thetadd = 0."""
-        m = self.index[body]
-        return self._wdot_q[:m].sum(axis=0)
+        return self._alpha_bias[self.index[body]]
+
+    # -- batches (one call for many points; the Newton-Euler assembly uses these) ---------
+    def batch_jacobians(self, m: np.ndarray, X: np.ndarray):
+        """Point Jacobians (P, 3, n) and, with velocities, bias accelerations (P, 3) of the
+        world points X (P, 3) fixed in chain bodies m (P,)."""
+        n = self.chain.n
+        mask = (np.arange(n)[None, :] < m[:, None])[..., None]      # (P, n, 1)
+        D = X[:, None, :] - self.O[None, :, :]                       # (P, n, 3)
+        C = cross(self.W[None, :, :], D) * mask
+        J = C.transpose(0, 2, 1)
+        if self.qd_active is None:
+            return J, None
+        prev = np.maximum(m - 1, 0)
+        vx = self.v_joint[prev] + cross(self.omega[m], X - self.O[prev])
+        vx[m == 0] = 0.0
+        t1 = cross(self._wdot_q[None, :, :], D)
+        t2 = cross(self.W[None, :, :], vx[:, None, :] - self.v_joint[None, :, :])
+        t2 *= self.qd_active[None, :, None]
+        bias = ((t1 + t2) * mask).sum(axis=1)
+        return J, bias
+
+    def batch_angular(self, m: np.ndarray):
+        """Angular Jacobians (P, 3, n) and bias accelerations (P, 3) of chain bodies m."""
+        n = self.chain.n
+        mask = (np.arange(n)[None, :] < m[:, None])[..., None]
+        J = (self.W[None, :, :] * mask).transpose(0, 2, 1)
+        return J, (None if self.qd_active is None else self._alpha_bias[m])
 
     def point_bias(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """Acceleration of the world point x fixed in `body` at thetadd = 0."""

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from ..model.tree import PhaseChain, WalkerModel
 from .kinematics import ChainKinematics, cross, skew
@@ -71,55 +72,95 @@ def reaction_layout(chain: PhaseChain):
     return tuple(labels), slices
 
 
+class _Layout:
+    """What does not change from tick to tick for one chain: the row and column layout,
+    the body-joint incidences and the mass properties."""
+
+    def __init__(self, model: WalkerModel, chain: PhaseChain):
+        self.labels, self.slices = reaction_layout(chain)
+        self.n = chain.n
+        self.n_react = len(self.labels)
+        bodies = [model.bodies[b] for b in chain.moving_bodies]
+        self.m = np.array([chain.body_index[b] for b in chain.moving_bodies])
+        self.mass = np.array([b.mass for b in bodies])
+        self.com = np.array([b.com for b in bodies])
+        self.inertia = np.array([b.inertia for b in bodies])
+        self.n_rows = 6 * len(bodies) + (6 if chain.closed else 0)
+        # (body row, joint index, sign, force column, first mu column)
+        self.incidence = []
+        for ib, b in enumerate(chain.moving_bodies):
+            for ij, jt in enumerate(chain.joints):
+                s = 1.0 if jt.distal == b else (-1.0 if jt.proximal == b else 0.0)
+                if s:
+                    fs, ms = self.slices[jt.name]
+                    self.incidence.append((6 * ib, ij, s, self.n + fs.start, self.n + ms.start))
+        self.joint_point_index = np.array([chain.body_index[jt.point_body] for jt in chain.joints])
+        self.cons = [[(chain.body_index[b], ax) for b, ax in jt.constraint_axes]
+                     for jt in chain.joints]
+        self.acts = [[(k - 2, chain.body_index[model.joints[k].parent], model.joints[k].axis)
+                      for k in jt.thetas] for jt in chain.joints]
+
+
+_LAYOUTS: dict = {}
+
+
+def _layout(model: WalkerModel, chain: PhaseChain) -> _Layout:
+    key = (id(model), chain.phase)
+    lay = _LAYOUTS.get(key)
+    if lay is None:
+        lay = _LAYOUTS[key] = _Layout(model, chain)
+    return lay
+
+
 def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
+    """The Newton-Euler system at the state of `kin` (memoised on it: the computed torque
+    and the plant assemble the same state in one tick)."""
+    memo = kin.__dict__.setdefault("_systems", {})
+    system = memo.get(gravity)
+    if system is None:
+        system = memo[gravity] = _assemble(model, kin, gravity)
+    return system
+
+
+def _assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
     chain = kin.chain
-    n = chain.n
-    labels, slices = reaction_layout(chain)
-    n_react = len(labels)
-    n_rows = 6 * len(chain.moving_bodies) + (6 if chain.closed else 0)
-    G = np.zeros((n_rows, n + n_react))
-    K = np.zeros(n_rows)
-    A = np.zeros((n_rows, 12))
+    lay = _layout(model, chain)
+    n = lay.n
+    G = np.zeros((lay.n_rows, n + lay.n_react))
+    K = np.zeros(lay.n_rows)
+    A = np.zeros((lay.n_rows, 12))
     g_vec = np.array([0.0, 0.0, -gravity])
+    nb = len(lay.m)
 
-    # joint geometry in the world frame
-    jpoint, jaxes, jcons = {}, {}, {}
-    for jt in chain.joints:
-        jpoint[jt.name] = kin.origin(jt.point_body)
-        jaxes[jt.name] = [(k, kin.rotation(model.joints[k].parent) @ model.joints[k].axis)
-                          for k in jt.thetas]
-        jcons[jt.name] = [kin.rotation(b) @ ax for b, ax in jt.constraint_axes]
+    Rb = kin.R[lay.m]                                               # (B, 3, 3)
+    gpos = kin.P[lay.m] + np.einsum("bij,bj->bi", Rb, lay.com)      # mass centres
+    Iw = np.einsum("bij,bj,bkj->bik", Rb, lay.inertia, Rb)          # R J R'
+    Jv, a_bias = kin.batch_jacobians(lay.m, gpos)
+    Jw, al_bias = kin.batch_angular(lay.m)
+    omega = kin.omega[lay.m]
+    Iw_omega = np.einsum("bij,bj->bi", Iw, omega)
+    rows = G[: 6 * nb].reshape(nb, 6, -1)
+    rows[:, :3, :n] = lay.mass[:, None, None] * Jv
+    rows[:, 3:, :n] = np.einsum("bij,bjk->bik", Iw, Jw)
+    Kb = K[: 6 * nb].reshape(nb, 6)
+    Kb[:, :3] = lay.mass[:, None] * (g_vec - a_bias)
+    Kb[:, 3:] = -np.einsum("bij,bj->bi", Iw, al_bias) - cross(omega, Iw_omega)
 
-    for ib, b in enumerate(chain.moving_bodies):
-        body = model.bodies[b]
-        r0 = 6 * ib
-        Rb = kin.rotation(b)
-        gpos = kin.com(b)
-        Iw = (Rb * body.inertia) @ Rb.T
-        omega = kin.angular_velocity(b)
-        Jv = kin.point_jacobian(b, gpos)
-        Jw = kin.angular_jacobian(b)
-        G[r0:r0 + 3, :n] = body.mass * Jv
-        K[r0:r0 + 3] = body.mass * (g_vec - kin.point_bias(b, gpos))
-        G[r0 + 3:r0 + 6, :n] = Iw @ Jw
-        K[r0 + 3:r0 + 6] = -Iw @ kin.angular_bias(b) - cross(omega, Iw @ omega)
-        for jt in chain.joints:
-            if jt.distal == b:
-                s = 1.0
-            elif jt.proximal == b:
-                s = -1.0
-            else:
-                continue
-            fs, ms = slices[jt.name]
-            G[r0:r0 + 3, n + fs.start:n + fs.stop] = -s * np.eye(3)
-            G[r0 + 3:r0 + 6, n + fs.start:n + fs.stop] = -s * skew(jpoint[jt.name] - gpos)
-            for i, c in enumerate(jcons[jt.name]):
-                G[r0 + 3:r0 + 6, n + ms.start + i] = -s * c
-            for k, a in jaxes[jt.name]:
-                A[r0 + 3:r0 + 6, k - 2] += s * a
+    jpoint = kin.P[lay.joint_point_index]
+    cons = [[kin.R[i] @ ax for i, ax in c] for c in lay.cons]
+    acts = [[(col, kin.R[i] @ ax) for col, i, ax in a] for a in lay.acts]
+    eye3 = np.eye(3)
+    for r0, ij, s, fcol, mcol in lay.incidence:
+        ib = r0 // 6
+        G[r0:r0 + 3, fcol:fcol + 3] = -s * eye3
+        G[r0 + 3:r0 + 6, fcol:fcol + 3] = -s * skew(jpoint[ij] - gpos[ib])
+        for i, c in enumerate(cons[ij]):
+            G[r0 + 3:r0 + 6, mcol + i] = -s * c
+        for col, a in acts[ij]:
+            A[r0 + 3:r0 + 6, col] += s * a
 
     if chain.closed:
-        r0 = 6 * len(chain.moving_bodies)
+        r0 = 6 * nb
         end = chain.end
         x = kin.origin(end)
         G[r0:r0 + 3, :n] = kin.angular_jacobian(end)
@@ -127,7 +168,7 @@ def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newton
         G[r0 + 3:r0 + 6, :n] = kin.point_jacobian(end, x)
         K[r0 + 3:r0 + 6] = -kin.point_bias(end, x)
 
-    return NewtonEulerSystem(chain, kin, G, K, A, 6 * len(chain.moving_bodies), labels, slices)
+    return NewtonEulerSystem(chain, kin, G, K, A, 6 * nb, lay.labels, lay.slices)
 
 
 def equilibrated_svd(M: np.ndarray):
@@ -142,7 +183,21 @@ def equilibrated_svd(M: np.ndarray):
 
 def least_norm_solve(M: np.ndarray, rhs: np.ndarray, rtol: float):
     """Rank-revealing solve of M x = rhs: the least-squares, least-(scaled-)norm solution.
-    Returns (x, rank, smallest kept/largest singular value ratio)."""
+    Returns (x, rank, conditioning).
+
+    Fast path: LU of the column-equilibrated matrix with LAPACK's reciprocal condition
+    estimate (dgecon); when that is above `rtol` the LU solution is the exact one and
+    `conditioning` is the estimate. Otherwise the SVD decides the rank and `conditioning` is the
+    smallest kept / largest singular value."""
+    scale = np.linalg.norm(M, axis=0)
+    scale[scale == 0.0] = 1.0
+    Ms = M / scale
+    lu, piv, info = dgetrf(Ms)
+    if info == 0:
+        rcond, _ = dgecon(lu, np.abs(Ms).sum(axis=0).max(), norm="1")
+        if rcond > rtol:
+            y, _ = dgetrs(lu, piv, rhs)
+            return y / scale, M.shape[1], float(rcond)
     U, s, Vt, scale = equilibrated_svd(M)
     keep = s > rtol * s[0]
     r = int(keep.sum())

@@ -15,9 +15,9 @@ from ..errors import NumericalFailure, StartPostureError
 from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, phase_id)
 from ..model.tree import WalkerModel
-from .kinematics import ChainKinematics
+from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
-from .solve import DynamicsResult, direct_dynamics
+from .solve import DynamicsResult, direct_dynamics, dynamics_origin
 
 FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
 FOOT = {"left": 10, "right": 11}
@@ -127,7 +127,7 @@ class Plant:
                 "toe_anchor": self.toe_anchor.copy()}
 
     def kinematics(self, with_velocity=True) -> ChainKinematics:
-        return ChainKinematics(self.model, self.model.chain(self.phase), self.q,
+        return chain_kinematics(self.model, self.model.chain(self.phase), self.q,
                                self.qd if with_velocity else None, self.root_origin)
 
     def key_points(self) -> np.ndarray:
@@ -182,13 +182,19 @@ class Plant:
         raise PlantError(reason, self.tick, PHASES[self.phase])
 
     def _dynamics(self, q, qd, torques) -> DynamicsResult:
-        kin = ChainKinematics(self.model, self.model.chain(self.phase), q, qd, self.root_origin)
+        # translation invariant: solved with the welded heel at the origin (as the computed
+        # torque does), then the centres of pressure are moved to where the foot is
+        origin = dynamics_origin(self.model)
+        kin = chain_kinematics(self.model, self.model.chain(self.phase), q, qd, origin)
         try:
             res, _ = direct_dynamics(self.model, kin, torques, self.model.params.gravity, self.rtol)
         except np.linalg.LinAlgError as exc:
             self._fail(f"singular Newton-Euler system ({exc})")
         if not np.all(np.isfinite(res.qdd)):
             self._fail("the Newton-Euler solve returned non-finite accelerations")
+        shift = self.root_origin - origin
+        for w in res.ground.values():
+            w.cop = w.cop + shift
         return res
 
     def step(self, torques) -> StepOutput:

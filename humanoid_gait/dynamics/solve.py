@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import qr, solve_triangular
 
 from ..model.tree import WalkerModel
 from .kinematics import ChainKinematics, cross
@@ -49,6 +50,11 @@ class GroundWrench:
     force: np.ndarray
     moment: np.ndarray
     cop: np.ndarray
+
+
+def dynamics_origin(model: WalkerModel) -> np.ndarray:
+    """Root origin used for dynamics: the welded foot's heel at the earth origin."""
+    return np.array([0.0, 0.0, model.params.a_ankle])
 
 
 def joint_moment(system: NewtonEulerSystem, model: WalkerModel, name: str,
@@ -152,9 +158,19 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
         torques[act] = y[:n]
         reactions = y[n:]
         return torques, reactions, system
-    U, s, Vt, scale = equilibrated_svd(Gp)
-    r = int((s > rtol * s[0]).sum())
-    U2 = U[:, r:]
+    # left null space of Gamma_P: pivoted QR when it has full column rank, SVD otherwise
+    scale = np.linalg.norm(Gp, axis=0)
+    scale[scale == 0.0] = 1.0
+    Q, R, perm = qr(Gp / scale, pivoting=True, mode="full", check_finite=False)
+    d = np.abs(np.diag(R))
+    full_rank = d[-1] > rtol * d[0]
+    if full_rank:
+        r = Gp.shape[1]
+        U2 = Q[:, r:]
+    else:
+        U, s, Vt, scale = equilibrated_svd(Gp)
+        r = int((s > rtol * s[0]).sum())
+        U2 = U[:, r:]
     A = U2.T @ A_T                      # thesis's A (5 x 11 when Gamma_P has full rank)
     C = -U2.T @ rhs                     # thesis's C = M u + B
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)[act]
@@ -165,8 +181,14 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
     lam = np.linalg.lstsq(AWA, C, rcond=None)[0]
     T = Winv * (A.T @ lam)
     torques[act] = T
-    # reactions: least-norm solution of Gamma_P P = rhs + A_T T
+    # reactions: (least-norm) solution of Gamma_P P = rhs + A_T T
     b = rhs + A_T @ T
-    y = (U[:, :r].T @ b) / s[:r]
-    reactions = (Vt[:r].T @ y) / scale
+    if full_rank:
+        y = solve_triangular(R[:r, :r], Q[:, :r].T @ b, check_finite=False)
+        reactions = np.empty(r)
+        reactions[perm] = y
+        reactions /= scale
+    else:
+        y = (U[:, :r].T @ b) / s[:r]
+        reactions = (Vt[:r].T @ y) / scale
     return torques, reactions, system

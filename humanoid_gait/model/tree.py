@@ -102,6 +102,15 @@ class PhaseChain:
     def bodies(self) -> tuple:
         return (self.root,) + tuple(s.to_body for s in self.steps)
 
+    @property
+    def body_index(self) -> dict:
+        """Body number -> position in the chain (0 = the welded root)."""
+        cached = self.__dict__.get("_body_index")
+        if cached is None:
+            cached = {b: i for i, b in enumerate(self.bodies)}
+            object.__setattr__(self, "_body_index", cached)
+        return cached
+
 
 @dataclass
 class WalkerModel:
