@@ -64,11 +64,26 @@
       s_ds_pivot: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]   # pivot leg (loop-completed)
       h_ds_heel: 0.05          # push-off: weight of the pivot-heel height term
       r_ds_heel: 0.005
+    resolved_acceleration:
+      # Alternative law (control/resolved_acceleration.py): a_des = a_ff + Kp (p* - p) +
+      # Kd (v* - v), reference moved from t + dt to t. Task order SS: O1 xyz, swing heel xyz,
+      # G1 xyz; DS: O1 xyz, G1 xyz, pivot heel z.
+      kp_ss: [900.0, 900.0, 900.0, 2500.0, 2500.0, 2500.0, 900.0, 900.0, 900.0]   # [1/s^2]
+      kd_ss: [60.0, 60.0, 60.0, 100.0, 100.0, 100.0, 60.0, 60.0, 60.0]            # [1/s]
+      w_ss: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]                      # task weights
+      kp_ds: [400.0, 400.0, 400.0, 400.0, 400.0, 400.0, 400.0]
+      kd_ds: [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0]
+      w_ds: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.05]   # last: pivot-heel push-off (low weight)
+      damping: 0.01            # lambda of the damped pseudo-inverse
+      kp_posture: 25.0         # null-space posture PD towards the phase-start angles [1/s^2]
+      kd_posture: 10.0         # [1/s]
+      feedforward: true        # a_ff from the reference stream
     computed_torque:
       # W = diag(w) in the order theta2..theta13 (double support, eqs. 3.123-3.135)
       weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       power_weight: 0.0        # W_k = w_k (1 + power_weight * qd_k^2)
     simulation:
+      controller: opc          # opc | resolved_acceleration | package.module:Class | entry-point name
       dt: 0.01                 # fixed step [s]
       integrator: euler        # euler (ode1) | rk4
       substeps: 1              # internal plant substeps per tick

@@ -41,10 +41,12 @@ POSITIVE = {
     "opc.dt_ss", "opc.dt_ds", "simulation.dt", "simulation.loop_tolerance",
     "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
 }
-NON_NEGATIVE = {"walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
+NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
+                "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
-                      "opc.s_ds_pivot"}
+                      "opc.s_ds_pivot"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
+                                           for p in ("ss", "ds")}
 POSITIVE_LISTS = {"computed_torque.weights"}
 CHOICES = {"simulation.integrator": ("euler", "rk4"),
            "gait.start_phase": ("LDS", "RDS")}

@@ -12,7 +12,6 @@ import numpy as np
 
 from .config import load_config, parse_override
 from .control.computed_torque import ComputedTorque
-from .control.opc import OptimalPredictiveController
 from .dynamics.plant import Plant
 from .errors import GaitError, NumericalFailure
 from .gait.phase_selector import PhaseSelector
@@ -28,8 +27,13 @@ def build_model(cfg: dict) -> WalkerModel:
 
 
 def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -> SimpleNamespace:
-    """The five stages of the loop, each a small object with explicit inputs and outputs."""
+    """The five stages of the loop, each a small object with explicit inputs and outputs.
+    `controller` is a controller object or a spec for control.registry.load_controller;
+    by default `simulation.controller` (the OPC)."""
     model = model or build_model(cfg)
+    if controller is None or isinstance(controller, str):
+        from .control.registry import load_controller
+        controller = load_controller(controller or cfg["simulation"]["controller"], model, cfg)
     rtol = float(cfg["simulation"]["rank_tolerance"])
     gait = scaled_gait(cfg["gait"], model.params.height)
     return SimpleNamespace(
@@ -38,7 +42,7 @@ def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -
         plant=Plant(model, cfg["simulation"], gait),
         selector=PhaseSelector.from_config(cfg["phase_selector"]),
         reference=ReferenceGenerator(gait, cfg["opc"], model.params.c_hat),
-        controller=controller or OptimalPredictiveController(model, cfg["opc"], rtol),
+        controller=controller,
         torque=ComputedTorque(model, cfg["computed_torque"], rtol),
     )
 
@@ -206,10 +210,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
     ap.add_argument("--save", metavar="NPZ", help="write every per-tick signal to this file")
+    ap.add_argument("--controller", help="control law: opc | resolved_acceleration | "
+                                         "package.module:Class | entry-point name")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
     cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
-    rec = Simulation(cfg).run(cycles=a.cycles)
+    rec = Simulation(cfg, controller=a.controller).run(cycles=a.cycles)
     if a.save:
         rec.save(a.save)
     s = summarize(rec, cfg["simulation"]["dt"])

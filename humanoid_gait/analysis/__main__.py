@@ -1,0 +1,58 @@
+"""Run the walker in-process and write metrics, per-tick CSV, figures and (optionally) a GIF.
+
+    python -m humanoid_gait.analysis --cycles 2 --controller opc --out /tmp/figs [--gif]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..config import load_config, parse_override
+from ..control.registry import load_controller
+from ..sim import Simulation, build_model
+from .metrics import compute_metrics, write_metrics_json, write_ticks_csv
+from .progress import ProgressLine
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m humanoid_gait.analysis", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cycles", type=int, default=2)
+    ap.add_argument("--controller", default="opc",
+                    help="opc | resolved_acceleration | package.module:Class | entry-point name")
+    ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
+    ap.add_argument("--out", default="figs", help="output directory")
+    ap.add_argument("--gif", action="store_true", help="also write gait.gif")
+    ap.add_argument("--fps", type=int, default=20)
+    ap.add_argument("--ticks-per-frame", type=int, default=5)
+    ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
+    a = ap.parse_args(argv)
+    cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+    model = build_model(cfg)
+    controller = load_controller(a.controller, model, cfg)
+    bar = ProgressLine(f"simulate {controller.name}")
+    rec = Simulation(cfg, controller=controller).run(cycles=a.cycles,
+                                                    progress=bar.for_simulation())
+    bar.close()
+    if rec.n_ticks < 2:
+        print(f"run {rec.status}: {rec.message}", file=sys.stderr)
+        return 1
+    out = Path(a.out)
+    metrics = compute_metrics(rec.rows, model.params.total_mass, model.params.gravity)
+    metrics.update(controller=controller.name, status=rec.status, message=rec.message,
+                   cycles=rec.cycles)
+    print(write_metrics_json(metrics, out / "metrics.json"))
+    print(write_ticks_csv(rec.rows, out / "ticks.csv", rec.reaction_labels))
+    from .figures import write_figures
+    for p in write_figures(rec.rows, model, out, progress=ProgressLine("figures")).values():
+        print(p)
+    if a.gif:
+        from .animation import write_gif
+        print(write_gif(rec.rows, model, out / "gait.gif", fps=a.fps,
+                        ticks_per_frame=a.ticks_per_frame, progress=ProgressLine("gif")))
+    return 0 if rec.status == "ok" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,281 @@
+"""Gait metrics from per-tick signal arrays.
+
+Input: a mapping of per-tick arrays as `Record.rows` holds them (N ticks):
+    t (N,) [s], phase (N,) ids 0..3, q, qd, qdd, u, torques (N, 12), ground (N, 2, 10)
+    [fx fy fz mx my mz copx copy copz contact] per foot (left, right), points and
+    point_velocities (N, 6, 3) (KEY_POINTS order), ref_p, ref_v (N, 9) in the layout
+    O1 xyz, heel xyz, G1 xyz (NaN, or in double support heel x/y, where a phase controls
+    nothing), ref_dt (N,) [s], loop_error (N,) [m]. Missing optional keys skip their metrics.
+
+Tracking. The reference of tick k is the desired value at t_k + Delta t_k (the OPC's
+prediction range), so it is compared with the actual point at t_k + Delta t_k, linearly
+interpolated between the recorded ticks of the same phase run. Targets beyond the phase's last
+tick are dropped: the next phase has its own reference, and entering double support
+re-initialises the joints (the points may jump). 'heel' is the swing heel in single support
+and the pivoting heel (z only) in double support. RMS and peak are over the compared ticks.
+
+Work. Joint power P_j = T_j thetad_j [W]; mechanical work W = int sum_j |P_j| dt and positive
+work W+ = int sum_j max(P_j, 0) dt, by the trapezoidal rule over the recorded ticks.
+Cost of transport COT = W+ / (m g d), d the forward travel of O1.
+
+Steps. A step ends at each heel strike, the first tick of a double-support phase: step
+length = x-advance of the new flat heel over the previous one, step time = time between the
+two; cadence = 60 / mean step time [steps/min].
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..gait.reference import HEEL
+from ..model.names import JOINT_NAMES, KEY_POINTS, PHASES
+
+REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
+"""Layout of ref_p / ref_v: O1, heel (swing in SS, pivot in DS), G1."""
+I_O1, I_G1 = KEY_POINTS.index("O1"), KEY_POINTS.index("G1")
+FLAT_HEEL_OF = {0: KEY_POINTS.index("A10"), 2: KEY_POINTS.index("A11")}   # LDS, RDS
+DS_UNTRACKED = (3, 4)          # heel x, y are not controlled in double support
+
+
+def phase_runs(phase) -> list:
+    """[(phase, first tick, end tick)] of consecutive equal phases."""
+    phase = np.asarray(phase).astype(int)
+    if len(phase) == 0:
+        return []
+    starts = [0] + [k for k in range(1, len(phase)) if phase[k] != phase[k - 1]]
+    ends = starts[1:] + [len(phase)]
+    return [(int(phase[a]), a, b) for a, b in zip(starts, ends)]
+
+
+def tick_period(t) -> float:
+    t = np.asarray(t, float)
+    return float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+
+
+def actual_outputs(points, phase) -> np.ndarray:
+    """(N, 9) actual O1, heel (HEEL[phase]) and G1, in the reference layout."""
+    pts = np.asarray(points, float)
+    heel_idx = np.array([HEEL[int(p)] for p in np.asarray(phase).astype(int)])
+    heel = pts[np.arange(len(pts)), heel_idx]
+    return np.concatenate([pts[:, I_O1], heel, pts[:, I_G1]], axis=1)
+
+
+def reference_mask(phase, ref_p) -> np.ndarray:
+    """(N, 9) True where tick k's reference prescribes the output."""
+    ref_p = np.asarray(ref_p, float)
+    mask = np.isfinite(ref_p)
+    ds = np.isin(np.asarray(phase).astype(int), (0, 2))
+    for j in DS_UNTRACKED:
+        mask[ds, j] = False
+    return mask
+
+
+def tracking_errors(rows) -> np.ndarray:
+    """(N, 9) actual(t_k + dt_k) - ref_p[k]; NaN where not prescribed or not comparable."""
+    t = np.asarray(rows["t"], float)
+    phase = np.asarray(rows["phase"]).astype(int)
+    ref_p = np.asarray(rows["ref_p"], float)
+    ref_dt = np.broadcast_to(np.asarray(rows["ref_dt"], float), t.shape)
+    actual = actual_outputs(rows["points"], phase)
+    mask = reference_mask(phase, ref_p)
+    err = np.full(ref_p.shape, np.nan)
+    for _, a, b in phase_runs(phase):
+        target = t[a:b] + ref_dt[a:b]
+        ok = target <= t[b - 1] + 1e-9
+        if not ok.any():
+            continue
+        for j in range(9):
+            at_target = np.interp(target[ok], t[a:b], actual[a:b, j])
+            e = at_target - ref_p[a:b][ok, j]
+            col = err[a:b, j]
+            col[np.flatnonzero(ok)] = np.where(mask[a:b][ok, j], e, np.nan)
+    return err
+
+
+def _rms_peak(e: np.ndarray) -> dict:
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return {"rms": None, "peak": None, "n": 0}
+    return {"rms": float(np.sqrt(np.mean(e ** 2))), "peak": float(np.max(np.abs(e))), "n": int(e.size)}
+
+
+def tracking_metrics(rows) -> dict:
+    err = tracking_errors(rows)
+    ds = np.isin(np.asarray(rows["phase"]).astype(int), (0, 2))
+    out = {"all": {}, "single_support": {}, "double_support": {}}
+    for j, lab in enumerate(REF_LABELS):
+        out["all"][lab] = _rms_peak(err[:, j])
+        out["single_support"][lab] = _rms_peak(err[~ds, j])
+        out["double_support"][lab] = _rms_peak(err[ds, j])
+    return out
+
+
+def joint_power(rows) -> np.ndarray:
+    """(N, 12) P = T thetad [W]."""
+    return np.asarray(rows["torques"], float) * np.asarray(rows["qd"], float)
+
+
+def work_metrics(rows, mass: float, gravity: float, distance: float) -> dict:
+    t = np.asarray(rows["t"], float)
+    P = joint_power(rows)
+    abs_j = np.trapezoid(np.abs(P), t, axis=0)
+    pos_j = np.trapezoid(np.maximum(P, 0.0), t, axis=0)
+    w_pos = float(pos_j.sum())
+    cot = w_pos / (mass * gravity * distance) if distance > 0 and mass > 0 and gravity > 0 else None
+    return {
+        "mechanical_work_J": float(abs_j.sum()),
+        "positive_work_J": w_pos,
+        "mechanical_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, abs_j))),
+        "positive_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, pos_j))),
+        "cost_of_transport": cot,
+    }
+
+
+def step_metrics(rows) -> dict:
+    t = np.asarray(rows["t"], float)
+    pts = np.asarray(rows["points"], float)
+    strikes = [(a, ph) for ph, a, _ in phase_runs(rows["phase"]) if ph in FLAT_HEEL_OF]
+    x = np.array([pts[a, FLAT_HEEL_OF[ph], 0] for a, ph in strikes])
+    ts = np.array([t[a] for a, _ in strikes])
+    lengths, times = np.diff(x), np.diff(ts)
+    return {
+        "heel_strikes": len(strikes) - 1,          # the first DS is the start posture
+        "step_lengths_m": lengths.tolist(),
+        "step_length_m": float(lengths.mean()) if lengths.size else None,
+        "step_times_s": times.tolist(),
+        "cadence_steps_per_min": float(60.0 / times.mean()) if times.size else None,
+    }
+
+
+def phase_metrics(rows, last_run_complete: bool) -> dict:
+    t = np.asarray(rows["t"], float)
+    dt = tick_period(t)
+    runs = phase_runs(rows["phase"])
+    listed = []
+    for i, (ph, a, b) in enumerate(runs):
+        end = t[b] if b < len(t) else t[-1] + dt
+        listed.append({"phase": PHASES[ph], "start_s": float(t[a]), "duration_s": float(end - t[a]),
+                       "ticks": int(b - a), "complete": bool(b < len(t) or last_run_complete)})
+    mean = {}
+    for name in PHASES:
+        d = [r["duration_s"] for r in listed if r["phase"] == name and r["complete"]]
+        mean[name] = float(np.mean(d)) if d else None
+    return {"sequence": listed, "mean_duration_s": mean}
+
+
+def compute_metrics(rows, mass: float, gravity: float = 9.81,
+                    last_run_complete: bool = True) -> dict:
+    """Every metric of a run as a JSON-ready dict. `mass` is the walker's total mass m [kg];
+    `last_run_complete`: whether the last phase run ended inside the recording (the in-process
+    runner stops at a phase switch; a bag may be cut anywhere)."""
+    t = np.asarray(rows["t"], float)
+    pts = np.asarray(rows["points"], float)
+    dt = tick_period(t)
+    duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    distance = float(pts[-1, I_O1, 0] - pts[0, I_O1, 0])
+    out = {
+        "ticks": int(len(t)),
+        "tick_period_s": dt,
+        "duration_s": duration,
+        "distance_m": distance,
+        "speed_m_s": distance / duration if duration > 0 else None,
+        "mass_kg": float(mass),
+    }
+    out["steps"] = step_metrics(rows)
+    out["phases"] = phase_metrics(rows, last_run_complete)
+    if "ref_p" in rows and "ref_dt" in rows:
+        out["tracking_m"] = tracking_metrics(rows)
+    if "tracking_error" in rows:                # the runner's comparison at t itself
+        te = np.asarray(rows["tracking_error"], float)
+        out["recorded_tracking_rms_m"] = {lab: float(np.sqrt(np.mean(te[:, j] ** 2)))
+                                          for j, lab in enumerate(REF_LABELS)}
+    if "torques" in rows:
+        T = np.asarray(rows["torques"], float)
+        out["torque_Nm"] = {n: {"rms": float(np.sqrt(np.mean(T[:, j] ** 2))),
+                                "peak": float(np.max(np.abs(T[:, j])))}
+                            for j, n in enumerate(JOINT_NAMES)}
+        if "qd" in rows:
+            out["work"] = work_metrics(rows, mass, gravity, distance)
+    if "ground" in rows:
+        g = np.asarray(rows["ground"], float)
+        out["ground_peak_fz_N"] = {"left": float(g[:, 0, 2].max()), "right": float(g[:, 1, 2].max())}
+    if "loop_error" in rows:
+        ds = np.isin(np.asarray(rows["phase"]).astype(int), (0, 2))
+        le = np.asarray(rows["loop_error"], float)[ds]
+        out["loop_closure_error_m"] = {"max": float(le.max()) if le.size else 0.0,
+                                       "rms": float(np.sqrt(np.mean(le ** 2))) if le.size else 0.0}
+    return out
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def write_metrics_json(metrics: dict, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+    return path
+
+
+def column_names(key: str, shape: tuple) -> list:
+    """CSV column names of one per-tick signal with trailing shape `shape`."""
+    if shape == ():
+        return [key]
+    if key in ("q", "qd", "qdd", "u", "torques") and shape == (12,):
+        return [f"{key}.{n}" for n in JOINT_NAMES]
+    if key in ("points", "point_velocities") and shape == (6, 3):
+        return [f"{key}.{p}.{a}" for p in KEY_POINTS for a in "xyz"]
+    if key in ("ref_p", "ref_v", "tracking_error") and shape == (9,):
+        return [f"{key}.{lab}" for lab in REF_LABELS]
+    if key == "ground" and shape == (2, 10):
+        cols = ("fx", "fy", "fz", "mx", "my", "mz", "copx", "copy", "copz", "contact")
+        return [f"ground.{s}.{c}" for s in ("left", "right") for c in cols]
+    return [f"{key}.{'.'.join(map(str, i))}" for i in np.ndindex(*shape)]
+
+
+def write_ticks_csv(rows, path, reaction_labels=None) -> Path:
+    """One row per tick, every signal flattened into named columns (phase also by name)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = len(rows["t"])
+    header, blocks = [], []
+    for key, val in rows.items():
+        arr = np.asarray(val)
+        if arr.ndim == 0 or arr.shape[0] != n or arr.dtype.kind not in "biuf":
+            continue
+        trailing = arr.shape[1:]
+        if key == "reactions" and reaction_labels is not None and trailing == (len(reaction_labels),):
+            names = [f"reactions.{lab}" for lab in reaction_labels]
+        else:
+            names = column_names(key, trailing)
+        header += names
+        blocks.append(arr.reshape(n, -1).astype(float))
+        if key == "phase":
+            header.append("phase_name")
+            blocks.append(None)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for k in range(n):
+            row = []
+            for blk in blocks:
+                if blk is None:
+                    row.append(PHASES[int(rows["phase"][k])])
+                else:
+                    row.extend(f"{v:.9g}" for v in blk[k])
+            w.writerow(row)
+    return path

@@ -1,0 +1,201 @@
+"""Resolved-acceleration control: task-space PD on O1, G1 and the swing heel.
+
+A second control law with the OPC's contract (control/opc.py): joint state, phase, the
+Reference and the key points in, command accelerations u (12,) out.
+
+Task accelerations. For each controlled point p (SS: O1, swing heel, G1; DS: O1, G1 and the
+pivot heel's height, as the OPC)
+
+    a_des = a_ff + Kp (p_ref - p) + Kd (v_ref - v).
+
+Timing. The Reference holds p*, v* for t + Delta t (the OPC's prediction range), not for t.
+We move it back to the tick time with the reference's own acceleration a_ff (constant over
+Delta t):
+
+    v_ref(t) = v*(t+dt) - a_ff dt,    p_ref(t) = p*(t+dt) - v*(t+dt) dt + 1/2 a_ff dt^2,
+
+exact for references that are quadratic over Delta t. a_ff is the backward difference of v*
+between consecutive ticks of the same phase and prediction range, divided by the tick period
+(shifting a signal in time does not change its derivative; the O(dt jerk) lead is accepted).
+On the first tick of a phase there is no history and a_ff = 0; the references start where
+the walker is and blend in (gait/reference.py), so the gap is small.
+
+Joint accelerations. With the task Jacobian J (rows of the controlled points over the chain's
+joints), its bias Jdot qd, task weights W = diag(w) and an SVD of A = W^1/2 J N,
+
+    qdd = qdd_p + N z,    z = A^+_lambda W^1/2 (a_des - Jdot qd - J qdd_p) + N_A N' qdd_post
+    A^+_lambda = V diag(sigma / (sigma^2 + lambda^2)) U',  N_A = V diag(lambda^2 / (sigma^2 + lambda^2)) V'
+
+(a damped pseudo-inverse and its matching damped null-space projector, N_A = I - A^+_lambda A).
+O1 and G1 are both on the HAT and |G1 - O1| = c1, so their six rows have rank 5 at best: the
+damping makes that structural singularity harmless. The posture term
+qdd_post = Kp_q (q_start - q) - Kd_q qd, q_start the joint angles at the phase's first tick,
+only acts in the task null space (SS: the swing foot's pitch and roll, which no task fixes).
+
+SS: N = I, qdd_p = 0 (10 joints, 9 task rows).
+DS: the acceleration-level loop closure Phi qdd = -gamma holds exactly, as in the OPC:
+qdd_p = Phi^+ (-gamma) by a rank-revealing SVD, N spans null(Phi). The pivot heel's height has
+a low weight (w_ds's last entry): it is the push-off that phase-selector rules 2/4 need
+(heel > 1 mm), which the loop alone no longer determines near zero roll (opc.py's docstring).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..dynamics.kinematics import ChainKinematics
+from ..gait.reference import Reference
+from ..model.names import is_double_support, phase_id
+from ..model.tree import WalkerModel
+from .opc import loop_acceleration_terms, root_origin_from_points
+
+SECTION = "resolved_acceleration"
+
+DEFAULTS = {
+    # Task order SS: O1 xyz, swing heel xyz, G1 xyz; DS: O1 xyz, G1 xyz, pivot heel z.
+    "kp_ss": [900.0, 900.0, 900.0, 2500.0, 2500.0, 2500.0, 900.0, 900.0, 900.0],   # [1/s^2]
+    "kd_ss": [60.0, 60.0, 60.0, 100.0, 100.0, 100.0, 60.0, 60.0, 60.0],           # [1/s]
+    "w_ss": [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],                     # task weights
+    "kp_ds": [400.0, 400.0, 400.0, 400.0, 400.0, 400.0, 400.0],
+    "kd_ds": [40.0, 40.0, 40.0, 40.0, 40.0, 40.0, 40.0],
+    "w_ds": [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.05],
+    "damping": 0.01,          # lambda of the damped pseudo-inverse [units of sqrt(w) * m/rad]
+    "kp_posture": 25.0,       # null-space posture PD [1/s^2]
+    "kd_posture": 10.0,       # [1/s]
+    "feedforward": True,      # a_ff from the reference stream (else a_ff = 0)
+}
+KEYS = tuple(DEFAULTS)
+LIST_LENGTHS = {"kp_ss": 9, "kd_ss": 9, "w_ss": 9, "kp_ds": 7, "kd_ds": 7, "w_ds": 7}
+
+
+def controlled_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
+    """(positions, velocities, Jacobian, bias Jdot qd) of the controlled points in the
+    Reference's label order: SS O1, swing heel, G1 (9); DS O1, G1, pivot heel z (7)."""
+    p = model.params
+    o1 = kin.origin(1)
+    g1 = kin.com(1)
+    foot = kin.chain.end if not ds else kin.chain.steps[-2].to_body
+    heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
+    rows = [(1, o1), (foot, heel), (1, g1)] if not ds else [(1, o1), (1, g1), (foot, heel)]
+    pos = np.concatenate([x for _, x in rows])
+    vel = np.concatenate([kin.point_velocity(b, x) for b, x in rows])
+    jac = np.vstack([kin.point_jacobian(b, x) for b, x in rows])
+    bias = np.concatenate([kin.point_bias(b, x) for b, x in rows])
+    if ds:                                   # only the pivot heel's height is a task
+        keep = np.r_[0:6, 8]
+        pos, vel, jac, bias = pos[keep], vel[keep], jac[keep], bias[keep]
+    return pos, vel, jac, bias
+
+
+def damped_solve(A: np.ndarray, b: np.ndarray, lam: float, z_post: np.ndarray) -> np.ndarray:
+    """z = A^+_lambda b + (I - A^+_lambda A) z_post via one SVD of A."""
+    U, sv, Vt = np.linalg.svd(A, full_matrices=True)
+    n = A.shape[1]
+    s_full = np.zeros(n)
+    s_full[:len(sv)] = sv
+    gain = s_full / (s_full ** 2 + lam ** 2)
+    leak = lam ** 2 / (s_full ** 2 + lam ** 2)          # damped null-space weights
+    Ub = np.zeros(n)
+    k = min(A.shape[0], n)
+    Ub[:k] = U[:, :k].T @ b
+    return Vt.T @ (gain * Ub) + Vt.T @ (leak * (Vt @ z_post))
+
+
+def _section(cfg_section: dict | None) -> dict:
+    cfg = dict(DEFAULTS)
+    unknown = sorted(set(cfg_section or {}) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"{SECTION}: unknown key(s) {', '.join(unknown)}; "
+                         f"expected some of {', '.join(KEYS)}")
+    cfg.update(cfg_section or {})
+    for key, n in LIST_LENGTHS.items():
+        if len(cfg[key]) != n:
+            raise ValueError(f"{SECTION}.{key}: expected {n} numbers, got {len(cfg[key])}")
+    return cfg
+
+
+class ResolvedAccelerationController:
+    """Command accelerations u (12,) by task-space PD and a damped pseudo-inverse.
+
+    `cfg_section` is the `resolved_acceleration:` parameter section (missing keys take
+    DEFAULTS); `tick_period` is the loop's tick (simulation.dt) used to differentiate the
+    reference stream for a_ff.
+    """
+
+    name = "resolved_acceleration"
+
+    def __init__(self, model: WalkerModel, cfg_section: dict | None = None, rtol: float = 1e-9,
+                 tick_period: float = 0.01):
+        self.model = model
+        self.rtol = float(rtol)
+        c = _section(cfg_section)
+        self.gains = {
+            "ss": tuple(np.asarray(c[k], float) for k in ("kp_ss", "kd_ss", "w_ss")),
+            "ds": tuple(np.asarray(c[k], float) for k in ("kp_ds", "kd_ds", "w_ds")),
+        }
+        self.damping = float(c["damping"])
+        self.kp_posture = float(c["kp_posture"])
+        self.kd_posture = float(c["kd_posture"])
+        self.feedforward = bool(c["feedforward"])
+        self.tick_period = float(tick_period)
+        if self.tick_period <= 0.0:
+            raise ValueError(f"tick_period must be > 0, got {tick_period!r}")
+        self.reset()
+
+    def reset(self):
+        """Forget the reference history and the phase-start posture."""
+        self._prev = None            # (phase, dt, v_des) of the previous tick
+        self._posture = None         # (phase, q at the phase's first tick)
+
+    def feedforward_acceleration(self, phase: int, ref: Reference) -> np.ndarray:
+        """a_ff: backward difference of the reference velocity (0 on a phase's first tick)."""
+        v = np.asarray(ref.v_des, float)
+        prev = self._prev
+        self._prev = (phase, float(ref.dt), v.copy())
+        if (not self.feedforward or prev is None or prev[0] != phase
+                or prev[1] != float(ref.dt) or prev[2].shape != v.shape):
+            return np.zeros_like(v)
+        return (v - prev[2]) / self.tick_period
+
+    def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
+        ph = phase_id(phase)
+        ds = is_double_support(ph)
+        chain = self.model.chain(ph)
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        kin = ChainKinematics(self.model, chain, q, qd, root_origin_from_points(self.model, ph, points))
+        kp, kd, w = self.gains["ds" if ds else "ss"]
+        pos, vel, J, bias = controlled_point_terms(self.model, kin, ds)
+
+        # reference moved from t + dt back to t (module docstring)
+        dt = float(ref.dt)
+        a_ff = self.feedforward_acceleration(ph, ref)
+        v_star = np.asarray(ref.v_des, float)
+        v_ref = v_star - a_ff * dt
+        p_ref = np.asarray(ref.p_des, float) - v_star * dt + 0.5 * a_ff * dt * dt
+        a_des = a_ff + kp * (p_ref - pos) + kd * (v_ref - vel)
+
+        # null-space posture: hold the phase's starting joint angles, damp the rest
+        if self._posture is None or self._posture[0] != ph:
+            self._posture = (ph, q.copy())
+        idx = chain.active
+        qdd_post = (self.kp_posture * (self._posture[1][idx] - q[idx])
+                    - self.kd_posture * qd[idx])
+
+        n = chain.n
+        if ds:
+            Phi, rhs = loop_acceleration_terms(kin)
+            U, sv, Vt = np.linalg.svd(Phi)
+            rank = int((sv > self.rtol * sv[0]).sum())
+            qdd_p = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])
+            N = Vt[rank:].T
+        else:
+            qdd_p = np.zeros(n)
+            N = np.eye(n)
+        sw = np.sqrt(w)
+        A = sw[:, None] * (J @ N)
+        b = sw * (a_des - bias - J @ qdd_p)
+        z = damped_solve(A, b, self.damping, N.T @ qdd_post)
+        qdd = qdd_p + N @ z
+        u = np.zeros(12)
+        u[idx] = qdd
+        return u
