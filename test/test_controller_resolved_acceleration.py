@@ -14,7 +14,7 @@ from humanoid_gait.gait.reference import Reference
 from humanoid_gait.sim import Simulation, build_stages, tick_once
 from test_gait import check_gait
 
-CONTROLLERS_YAML = Path(__file__).resolve().parents[1] / "config" / "controllers.yaml"
+WALKER_YAML = Path(__file__).resolve().parents[1] / "config" / "walker.yaml"
 
 
 def make(model, cfg, **section):
@@ -22,8 +22,8 @@ def make(model, cfg, **section):
                                           tick_period=cfg["simulation"]["dt"])
 
 
-def test_defaults_match_config_controllers_yaml():
-    doc = yaml.safe_load(CONTROLLERS_YAML.read_text())
+def test_defaults_match_the_config_file():
+    doc = yaml.safe_load(WALKER_YAML.read_text())
     section = doc["/**"]["ros__parameters"]["resolved_acceleration"]
     assert set(section) == set(DEFAULTS)
     for key, value in DEFAULTS.items():
