@@ -1,0 +1,31 @@
+# make run  : set up .venv (if needed) and run the ROS 2 graph for two gait cycles, recording bags/<run>.mcap
+# make test : set up .venv (if needed) and run the test suite
+PYTHON ?= python3
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+# The stamp is keyed on the dependency pins and the package metadata, so an unchanged
+# venv costs one hash and one file test.
+DEPS_HASH := $(shell cat requirements.txt setup.py setup.cfg package.xml | sha256sum | cut -c1-16)
+STAMP  := $(VENV)/.installed-$(DEPS_HASH)
+ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+
+.PHONY: run test venv clean-venv
+
+venv: $(STAMP)
+
+$(STAMP):
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+run: $(STAMP)
+	mkdir -p bags
+	$(ROS_ENV) $(VPY) -m humanoid_gait.bringup --bag-dir bags $(ARGS)
+
+test: $(STAMP)
+	$(ROS_ENV) $(VPY) -m pytest -q test
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,17 @@
+# Parameters of the humanoid_gait nodes (ROS 2 parameter-file format). The core's own parameters
+# are in walker.yaml. Override any of them on the command line: `key:=value` or `--ros-args -p key:=value`.
+/**:
+  ros__parameters:
+    tick_period: 0.01        # s (100 Hz); sim time of tick k is k * tick_period
+    use_sim_time: true       # every node but the plant (the clock source) follows /clock
+plant:
+  ros__parameters:
+    use_sim_time: false      # the plant publishes /clock
+    real_time: false         # true: pace ticks to the wall clock and count deadline misses
+    cycles: 2                # gait cycles to run (0 = no limit)
+    seconds: 0.0             # sim seconds to run (0 = no limit)
+    max_ticks: 0             # ticks to run (0 = no limit)
+    status_every: 100        # ticks between /humanoid_gait/status messages
+recorder:
+  ros__parameters:
+    drain_timeout: 10.0      # wall s to wait at the end for messages still in flight

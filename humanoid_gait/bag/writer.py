@@ -1,0 +1,72 @@
+"""MCAP writer for serialized (CDR) ROS 2 messages, as rosbag2 writes them (profile "ros2")."""
+from __future__ import annotations
+
+import os
+from collections import Counter
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from .schema import schema_text
+
+
+def best_compression() -> CompressionType:
+    """zstd if its module is importable, else lz4, else none (what mcap can use here)."""
+    try:
+        import zstandard  # noqa: F401
+        return CompressionType.ZSTD
+    except ImportError:
+        pass
+    try:
+        import lz4.frame  # noqa: F401
+        return CompressionType.LZ4
+    except ImportError:
+        return CompressionType.NONE
+
+
+class RawMcapWriter:
+    """Writes already-serialized CDR messages; one channel per topic, one schema per type."""
+
+    def __init__(self, path: str | os.PathLike, compression: CompressionType | None = None,
+                 chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp_path = self.path.with_suffix(self.path.suffix + ".part")
+        self._file = open(self._tmp_path, "wb")
+        self.compression = best_compression() if compression is None else compression
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=self.compression)
+        self._writer.start(profile="ros2", library="humanoid_gait")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: Counter = Counter()
+        self.counts: Counter = Counter()
+        self.closed = False
+
+    def add_topic(self, topic: str, type_name: str, offered_qos: str = "") -> None:
+        """Register a channel for `topic` carrying `type_name` ('pkg/msg/Type')."""
+        if topic in self._channels:
+            return
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._writer.register_schema(
+                name=type_name, encoding="ros2msg", data=schema_text(type_name).encode())
+        metadata = {"offered_qos_profiles": offered_qos} if offered_qos else {}
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name], metadata=metadata)
+        self.counts[topic] += 0
+
+    def write(self, topic: str, cdr: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        self._writer.add_message(
+            channel_id=self._channels[topic], log_time=log_time_ns, data=cdr,
+            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
+            sequence=self._sequence[topic])
+        self._sequence[topic] += 1
+        self.counts[topic] += 1
+
+    def close(self) -> Path:
+        """Write the summary and index (`finish()`), then move the file into place."""
+        if not self.closed:
+            self.closed = True
+            self._writer.finish()
+            self._file.close()
+            os.replace(self._tmp_path, self.path)
+        return self.path

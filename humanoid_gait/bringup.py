@@ -1,0 +1,482 @@
+"""Start the humanoid_gait graph, run it for N gait cycles (or seconds), record a bag, print a summary.
+
+    humanoid-gait bringup [options] [key:=value ...] [--ros-args -p key:=value ...]
+    python -m humanoid_gait.bringup ...        ros2 run humanoid_gait bringup ...
+
+By default every node is its own OS process (one process group, ended by PID at the end);
+`--composed` runs them all in this process on one executor. Start-up is deterministic: every node
+announces on the latched /humanoid_gait/ready topic once all its links are matched, and the plant
+starts tick 0 only when it has heard from all. The end is deterministic too: the plant reports,
+then every node reports what it published, the recorder drains to those counts, finalises the bag
+and reports what it recorded. SIGINT/SIGTERM asks the plant to stop at the next tick boundary and
+goes through the same end; a second signal, or a deadline, ends the children by PID.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+NODE_MODULES = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque")
+STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop request
+EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
+PACKAGE_DIR = Path(__file__).resolve().parent
+NODE_PARAMETER_FILE = "nodes.yaml"
+
+
+# --- configuration ------------------------------------------------------------------------------
+def config_dir() -> Path:
+    """config/ of a source checkout, else share/humanoid_gait/config of the install."""
+    source = PACKAGE_DIR.parent / "config"
+    if source.is_dir():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory("humanoid_gait")) / "config"
+    except Exception:
+        return Path(sys.prefix) / "share" / "humanoid_gait" / "config"
+
+
+def parse_value(text: str) -> Any:
+    """A command-line parameter value, typed as ROS 2 types it (YAML)."""
+    return yaml.safe_load(text) if text != "" else ""
+
+
+def flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:
+    """Parameters of a ROS 2 parameter file that apply to `node` ('/**' then the node's own section)."""
+    doc = yaml.safe_load(Path(path).read_text()) or {}
+    params: dict[str, Any] = {}
+    for scope in ("/**", "**", node, f"/{node}" if node else None):
+        if scope and isinstance(doc.get(scope), dict):
+            params.update(flatten(doc[scope].get("ros__parameters", {}) or {}))
+    return params
+
+
+def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """`key:=value` items and `--ros-args -p key:=value --params-file f` into (overrides, files)."""
+    overrides, files, i = {}, [], 0
+    while i < len(items):
+        item = items[i]
+        if item in ("--ros-args", "--"):
+            i += 1
+            continue
+        if item in ("-p", "--param") and i + 1 < len(items):
+            item = items[i + 1]
+            i += 1
+        elif item == "--params-file" and i + 1 < len(items):
+            files.append(items[i + 1])
+            i += 2
+            continue
+        if ":=" not in item:
+            raise SystemExit(f"bringup: cannot read parameter {item!r} (expected key:=value)")
+        key, value = item.split(":=", 1)
+        overrides[key] = parse_value(value)
+        i += 1
+    return overrides, files
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """Whether some DDS participant already holds the first unicast discovery port of the domain
+    (RTPS port mapping: 7400 + 250 d + 10 for participant 0)."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("0.0.0.0", 7400 + 250 * domain_id + 10))
+        except OSError:
+            return True
+    return False
+
+
+def free_domain_id() -> int:
+    """A domain id for this run: ROS_DOMAIN_ID if set, else a random one in 1..101 (valid with the
+    default port mapping; 0, the common default, avoided) that no participant on this host uses."""
+    env = os.environ.get("ROS_DOMAIN_ID")
+    if env:
+        return int(env)
+    candidates = random.sample(range(1, 102), 101)
+    return next((d for d in candidates if not domain_in_use(d)), candidates[0])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="humanoid-gait bringup", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--composed", action="store_true", help="run all nodes in this process (one executor)")
+    p.add_argument("--cycles", type=int, default=None, help="gait cycles to run (default 2)")
+    p.add_argument("--seconds", type=float, default=None, help="sim seconds to run instead of cycles")
+    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
+    p.add_argument("--real-time", action="store_true", help="pace the plant to the wall clock (100 Hz)")
+    p.add_argument("--bag-dir", default="bags", help="directory of the recorded bag (default bags/)")
+    p.add_argument("--run-name", default=None, help="bag name without .mcap (default run-<time>)")
+    p.add_argument("--no-bag", action="store_true", help="run without the recorder")
+    p.add_argument("--walker-config", default=None, help="core config file (default config/walker.yaml)")
+    p.add_argument("--params-file", action="append", default=[], help="extra ROS 2 parameter file")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or random)")
+    p.add_argument("--startup-timeout", type=float, default=120.0, help="wall s to wait for all nodes")
+    p.add_argument("--summary-json", default=None, help="where to write the summary (default next to the bag)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
+    return p
+
+
+def parse_args(argv: list[str]) -> tuple[argparse.Namespace, dict[str, Any], list[str]]:
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
+    args = build_parser().parse_args(argv)
+    overrides, files = split_cli_overrides(list(args.overrides) + ros_args)
+    return args, overrides, list(args.params_file) + files
+
+
+class RunPlan:
+    """Everything a run needs to know, resolved once: parameters per node, paths, environment."""
+
+    def __init__(self, args: argparse.Namespace, overrides: dict[str, Any], param_files: list[str]):
+        self.args = args
+        self.composed = args.composed
+        self.record = not args.no_bag
+        self.domain_id = args.domain_id if args.domain_id is not None else free_domain_id()
+        self.run_name = args.run_name or time.strftime("run-%Y%m%d-%H%M%S") + f"-{os.getpid()}"
+        self.bag_dir = Path(args.bag_dir).resolve()
+        self.bag_path = self.bag_dir / f"{self.run_name}.mcap"
+        self.summary_path = Path(args.summary_json) if args.summary_json else self.bag_dir / f"{self.run_name}.summary.json"
+        self.log_dir = self.bag_dir / f"{self.run_name}.logs"
+        cfg_dir = config_dir()
+        walker = args.walker_config or (cfg_dir / "walker.yaml")
+        # node parameters: config/nodes.yaml, then the given files; the core's own files
+        # (walker.yaml and any others) are read by the core's load_config
+        self.files = [f for f in [cfg_dir / NODE_PARAMETER_FILE] if f.is_file()] + [Path(f) for f in param_files]
+        common: dict[str, Any] = {}
+        if Path(walker).is_file():
+            common["walker_config"] = str(Path(walker).resolve())
+        run_limits = {"cycles": args.cycles, "seconds": args.seconds, "max_ticks": args.max_ticks}
+        if args.seconds is not None and args.cycles is None:
+            run_limits["cycles"] = 0
+        common.update({k: v for k, v in run_limits.items() if v is not None})
+        if args.real_time:
+            common["real_time"] = True
+        common["expect_recorder"] = self.record
+        common["bag_path"] = str(self.bag_path)
+        self.node_names = list(NODE_MODULES) + (["recorder"] if self.record else [])
+        self.parameters: dict[str, dict[str, Any]] = {}
+        for node in self.node_names:
+            params: dict[str, Any] = {}
+            for f in self.files:
+                params.update(read_parameter_file(f, node))
+            params.update(common)
+            params.update(overrides)
+            self.parameters[node] = params
+
+    def environment(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(PACKAGE_DIR / "nodes" / "fastdds_fast_discovery.xml"))
+        env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+        env["PYTHONUNBUFFERED"] = "1"
+        # one BLAS thread per node process: six processes share two cores, and idle BLAS
+        # worker threads spinning on them would starve the loop
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, "1")
+        return env
+
+    def write_parameter_file(self, node: str) -> Path:
+        """The node's resolved parameters as a ROS 2 parameter file for its process."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        path = self.log_dir / f"{node}.params.yaml"
+        path.write_text(yaml.safe_dump({node: {"ros__parameters": ros_parameter_values(self.parameters[node])}},
+                                       sort_keys=True))
+        return path
+
+
+def ros_parameter_values(params: dict[str, Any]) -> dict[str, Any]:
+    """Values as ROS 2 parameters accept them: homogeneous lists (ints promoted to floats)."""
+    out = {}
+    for key, value in params.items():
+        if isinstance(value, (list, tuple)) and any(isinstance(v, float) for v in value):
+            value = [float(v) for v in value]
+        out[key] = value
+    return out
+
+
+# --- the supervisor -------------------------------------------------------------------------------
+class Supervisor:
+    """Starts the graph, follows the handshake topics, ends the graph, and summarises the run."""
+
+    def __init__(self, plan: RunPlan):
+        self.plan = plan
+        self.children: dict[str, subprocess.Popen] = {}
+        self.nodes: list = []
+        self.reports: dict[str, dict] = {}
+        self.ready: set[str] = set()
+        self.ready_s: dict[str, float] = {}        # wall s from start to each node's ready
+        self.stop_requested = ""
+        self.stop_deadline = None
+        self.signals = 0
+        self.last_progress = 0.0
+        self.failure = ""
+        self.wall_start = time.perf_counter()
+
+    # signals: the handler only records; the heartbeat timer acts on it from the executor
+    def on_signal(self, signum, _frame) -> None:
+        self.signals += 1
+        if not self.stop_requested:
+            self.stop_requested = signal.Signals(signum).name
+
+    def start(self) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from humanoid_gait.nodes import contract as c
+        from humanoid_gait.nodes.base import make_executor, wall_clock
+
+        os.environ.update({k: v for k, v in self.plan.environment().items()
+                           if k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+        signal.signal(signal.SIGINT, self.on_signal)
+        signal.signal(signal.SIGTERM, self.on_signal)
+        if not self.plan.composed:
+            self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
+        rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.c = c
+        from rclpy.parameter import Parameter
+        self.node = rclpy.create_node("bringup", start_parameter_services=False, enable_rosout=False,
+                                      parameter_overrides=[Parameter("start_type_description_service", value=False)])
+        self.stop_pub = self.node.create_publisher(c.CONTROL_TYPE, c.STOP, c.LATCHED_QOS)
+        self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
+        self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
+        self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)
+        self.node.create_timer(0.05, self._heartbeat, clock=wall_clock())
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+        self.done = rclpy.task.Future()
+        if self.plan.composed:
+            self._compose()
+
+    def _compose(self) -> None:
+        from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
+        from humanoid_gait.nodes.opc_controller import OpcControllerNode
+        from humanoid_gait.nodes.phase_selector import PhaseSelectorNode
+        from humanoid_gait.nodes.plant import PlantNode
+        from humanoid_gait.nodes.recorder import RecorderNode
+        from humanoid_gait.nodes.reference_generator import ReferenceGeneratorNode
+        classes = {"plant": PlantNode, "phase_selector": PhaseSelectorNode,
+                   "reference_generator": ReferenceGeneratorNode, "opc_controller": OpcControllerNode,
+                   "computed_torque": ComputedTorqueNode, "recorder": RecorderNode}
+        for name in reversed(self.plan.node_names):       # recorder first, plant last
+            node = classes[name](parameters=ros_parameter_values(self.plan.parameters[name]))
+            self.nodes.append(node)
+            self.executor.add_node(node)
+
+    def _spawn(self) -> None:
+        env = self.plan.environment()
+        group = None
+        for name in reversed(self.plan.node_names):
+            params = self.plan.write_parameter_file(name)
+            log = open(self.plan.log_dir / f"{name}.log", "wb")
+            cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params)]
+            proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                    process_group=0 if group is None else group,
+                                    preexec_fn=_die_with_parent)
+            log.close()
+            group = proc.pid if group is None else group
+            self.children[name] = proc
+            self._say(f"started {name} (pid {proc.pid})")
+
+    # handshake callbacks
+    def _on_ready(self, msg) -> None:
+        name = json.loads(msg.data).get("node")
+        if name not in self.ready:
+            self.ready.add(name)
+            self.ready_s[name] = time.perf_counter() - self.wall_start
+            if set(self.plan.node_names) <= self.ready:
+                self._say(f"all {len(self.ready)} nodes ready after {time.perf_counter() - self.wall_start:.2f} s "
+                          f"(domain {self.plan.domain_id}, {'composed' if self.plan.composed else 'processes'})")
+
+    def _on_status(self, msg) -> None:
+        status = json.loads(msg.data)
+        now = time.perf_counter()
+        if now - self.last_progress >= 1.0:
+            self.last_progress = now
+            from humanoid_gait.model.names import PHASES
+            rate = status["tick"] / status["wall_s"] if status["wall_s"] > 0 else 0.0
+            self._say(f"tick {status['tick']:6d}  t = {status['t']:7.2f} s  phase {PHASES[status['phase']]}  "
+                      f"cycles {status['cycles']}  {rate:6.0f} ticks/s")
+
+    def _on_report(self, msg) -> None:
+        body = json.loads(msg.data)
+        self.reports[body["node"]] = body
+        final = "recorder" if self.plan.record else "plant"
+        if final in self.reports and (not self.plan.record or set(self.plan.node_names) <= set(self.reports)):
+            self._finish()
+
+    def _finish(self) -> None:
+        if not self.done.done():
+            self.done.set_result(True)
+
+    def _heartbeat(self) -> None:
+        now = time.perf_counter()
+        if self.stop_requested and self.stop_deadline is None:
+            self.stop_deadline = now + STOP_DEADLINE
+            self._say(f"{self.stop_requested}: stopping the plant at the next tick boundary")
+            self.stop_pub.publish(self.c.CONTROL_TYPE(data=json.dumps({"reason": self.stop_requested})))
+        if self.signals >= 2 or (self.stop_deadline is not None and now > self.stop_deadline):
+            self.failure = self.failure or "stopped before the graph ended cleanly"
+            self._finish()
+        for name, proc in self.children.items():
+            if proc.poll() is not None and name not in self.reports:
+                self.failure = f"{name} exited early with code {proc.returncode} (see {self.plan.log_dir / (name + '.log')})"
+                self._finish()
+        missing = set(self.plan.node_names) - self.ready
+        if missing and now - self.wall_start > self.plan.args.startup_timeout:
+            self.failure = f"nodes not ready after {self.plan.args.startup_timeout} s: {sorted(missing)}"
+            self._finish()
+
+    def run(self) -> None:
+        from humanoid_gait.nodes.base import spin_until
+        spin_until(self.executor, self.done)
+
+    def stop(self) -> None:
+        """End every child (SIGINT, deadline, SIGKILL, all by PID) and the in-process nodes."""
+        for proc in self.children.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + EXIT_DEADLINE
+        for name, proc in self.children.items():
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+            except subprocess.TimeoutExpired:
+                self._say(f"{name} (pid {proc.pid}) did not exit in {EXIT_DEADLINE} s: killing it")
+                proc.kill()
+                proc.wait()
+        for node in self.nodes:
+            node.close()
+            self.executor.remove_node(node)
+            node.destroy_node()
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+    def _say(self, text: str) -> None:
+        if not self.plan.args.quiet:
+            print(f"[bringup] {text}", flush=True)
+
+
+try:
+    import ctypes
+    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)     # loaded before any fork
+except OSError:
+    _LIBC = None
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """Child set-up (between fork and exec): receive SIGTERM if bringup dies, so no node outlives it."""
+    if _LIBC is not None:
+        _LIBC.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+
+
+# --- summary ------------------------------------------------------------------------------------------
+def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
+    from humanoid_gait.model.names import PHASES
+    plant = sup.reports.get("plant", {})
+    published: dict[str, int] = {}
+    for name in ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque"):
+        published.update(sup.reports.get(name, {}).get("published", {}))
+    recorder = sup.reports.get("recorder", {})
+    summary = {
+        "run_name": plan.run_name, "mode": "composed" if plan.composed else "processes",
+        "domain_id": plan.domain_id, "ok": not sup.failure and bool(plant), "failure": sup.failure,
+        "stop_reason": plant.get("stop_reason", sup.stop_requested),
+        "ticks": plant.get("ticks", 0), "t_end": plant.get("t_end", 0.0), "cycles": plant.get("cycles", 0),
+        "phases": [PHASES[p] for p, _ in plant.get("phase_runs", [])],
+        "phase_runs": plant.get("phase_runs", []),
+        "loop_wall_s": plant.get("wall_s", 0.0), "ticks_per_s": plant.get("ticks_per_s", 0.0),
+        "real_time_factor": (plant.get("t_end", 0.0) / plant["wall_s"]) if plant.get("wall_s") else 0.0,
+        "real_time": plant.get("real_time", False), "deadline_misses": plant.get("deadline_misses", 0),
+        "wall_s": wall, "published": published,
+        "ready_s": sup.ready_s,
+        "pids": {name: proc.pid for name, proc in sup.children.items()},
+        "exit_codes": {name: proc.returncode for name, proc in sup.children.items()},
+        "lockstep_errors": {n: r.get("lockstep_errors", []) for n, r in sup.reports.items() if r.get("lockstep_errors")},
+        "bag": recorder.get("bag") or (str(plan.bag_path) if plan.bag_path.exists() else None),
+        "bag_bytes": recorder.get("bag_bytes"), "recorded": recorder.get("recorded"),
+        "missing": recorder.get("missing"), "compression": recorder.get("compression"),
+    }
+    if summary["bag"] and Path(summary["bag"]).exists():
+        try:
+            from humanoid_gait.bag.analyze import analyze_bag
+            summary["analysis"] = analyze_bag(summary["bag"])
+        except Exception as error:          # the summary must not hide the run's own result
+            summary["analysis"] = {"error": repr(error)}
+    return summary
+
+
+def print_summary(s: dict) -> None:
+    a = s.get("analysis") or {}
+    lines = [
+        f"run {s['run_name']} ({s['mode']}): {'ok' if s['ok'] else 'FAILED: ' + s['failure']}",
+        f"  stopped: {s['stop_reason']}; {s['ticks']} ticks, t = {s['t_end']:.2f} s, {s['cycles']} gait cycles",
+        f"  phases: {' '.join(s['phases'])}",
+    ]
+    if "distance_m" in a:
+        lines.append(f"  distance {a['distance_m']:.3f} m, speed {a['speed_m_s']:.3f} m/s (O1, x)")
+    if "peak_torque_Nm" in a:
+        peak = a["peak_torque_Nm"]
+        lines.append("  peak |torque| N m: " + ", ".join(f"{k} {v:.1f}" for k, v in peak.items()))
+    if "tracking_rms_m" in a:
+        lines.append("  tracking RMS mm: " + ", ".join(f"{k} {1e3 * v:.2f}" for k, v in a["tracking_rms_m"].items()))
+    lines.append(f"  wall {s['wall_s']:.2f} s (loop {s['loop_wall_s']:.2f} s), {s['ticks_per_s']:.0f} ticks/s, "
+                 f"real-time factor {s['real_time_factor']:.2f}"
+                 + (f", deadline misses {s['deadline_misses']}" if s["real_time"] else ""))
+    if s.get("bag"):
+        total = sum((s.get("recorded") or {}).values())
+        lines.append(f"  bag {s['bag']} ({s.get('bag_bytes') or 0} bytes, {total} messages, "
+                     f"{s.get('compression')}); missing: {s.get('missing') or 'none'}")
+    print("\n".join(lines), flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args, overrides, files = parse_args(argv)
+    plan = RunPlan(args, overrides, files)
+    wall = time.perf_counter()
+    sup = Supervisor(plan)
+    from humanoid_gait.config import ConfigError
+    try:
+        sup.start()
+        sup.run()
+    except ConfigError as error:          # composed mode: a bad parameter, said in one line
+        sup.failure = f"configuration: {error}"
+    finally:
+        sup.stop()
+    summary = summarise(plan, sup, time.perf_counter() - wall)
+    plan.summary_path.parent.mkdir(parents=True, exist_ok=True)
+    plan.summary_path.write_text(json.dumps(summary, indent=2))
+    if not args.quiet:
+        print_summary(summary)
+        print(f"[bringup] summary: {plan.summary_path}")
+    return 0 if summary["ok"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""Live view of a running graph: a node that subscribes raw (serialized CDR) to the run's topics and
+forwards every message to a Foxglove WebSocket server (humanoid_gait.live.foxglove_server), with its
+sim-time stamp as log time. It only subscribes, so it never holds up the lockstep loop.
+
+In a supervisor (bringup --live), on its executor:
+
+    from humanoid_gait.live.live_node import LiveNode
+    from humanoid_gait.live.foxglove_server import FoxgloveLive
+    live = FoxgloveLive(port=args.live_port)              # 127.0.0.1 by default
+    node = LiveNode(live)                                 # default context; context=... otherwise
+    executor.add_node(node)
+    ...
+    executor.remove_node(node); node.destroy_node(); live.close()
+
+On its own, in the run's ROS domain (same ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST):
+
+    python -m humanoid_gait.live.live_node [--port 8765] [--host 127.0.0.1] [--ros-args ...]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Iterable, Optional
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from humanoid_gait.bag.schema import ros_type_name, schema_text
+from humanoid_gait.nodes import contract as c
+
+from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
+from .stamps import stamp_reader
+
+NODE_NAME = "foxglove_live"
+
+
+def default_topics() -> list[tuple[str, type]]:
+    """Every data topic of the contract, plus the visualizer's topics."""
+    from humanoid_gait.nodes.visualizer import VIZ_TOPICS
+    topics = [(t.name, t.msg_type) for t in c.TOPICS]
+    names = {name for name, _ in topics}
+    topics += [(t.name, t.msg_type) for t in VIZ_TOPICS if t.name not in names]
+    return topics
+
+
+class LiveNode(Node):
+    """Raw subscriptions to `topics` [(name, message class)], forwarded to `live`."""
+
+    def __init__(self, live: FoxgloveLive, topics: Optional[Iterable[tuple[str, type]]] = None, *,
+                 tick_period: float = 0.01, qos=c.DATA_QOS, context=None, node_name: str = NODE_NAME,
+                 use_global_arguments: bool = False):
+        super().__init__(node_name, context=context, start_parameter_services=False, enable_rosout=False,
+                         use_global_arguments=use_global_arguments,
+                         parameter_overrides=[Parameter("start_type_description_service", value=False)],
+                         automatically_declare_parameters_from_overrides=True)
+        self.live = live
+        self.tick_period_ns = int(round(tick_period * c.NS_PER_S))
+        self.latest_ns = 0
+        self.forwarded = 0
+        self.errors = 0
+        for name, msg_type in (default_topics() if topics is None else topics):
+            type_name = ros_type_name(msg_type)
+            schema = schema_text(type_name)
+            live.channel(name, type_name, schema)        # advertised before the first message
+            self.create_subscription(msg_type, name, self._forwarder(name, type_name, schema), qos, raw=True)
+
+    def _forwarder(self, topic: str, type_name: str, schema: str):
+        stamp_of = stamp_reader(type_name, self.tick_period_ns)
+        forward = self.live.forward
+
+        def on_message(data: bytes) -> None:
+            try:
+                stamp = stamp_of(data)
+                if stamp is None:
+                    stamp = self.latest_ns
+                elif stamp > self.latest_ns:
+                    self.latest_ns = stamp
+                forward(topic, type_name, schema, data, stamp)
+                self.forwarded += 1
+            except Exception as error:        # a viewer problem must never take the run down
+                self.errors += 1
+                if self.errors <= 5:
+                    self.get_logger().error(f"{topic}: cannot forward: {error!r}")
+        return on_message
+
+
+def spin(executor) -> None:
+    """Until Ctrl-C / SIGTERM: the graph's own spin loop where it has one (humanoid_gait.nodes.base),
+    else spin_once in slices (this rclpy's EventsExecutor misbehaves under a bare spin())."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        from humanoid_gait.nodes.base import spin_until
+    except ImportError:
+        spin_until = None
+    try:
+        if spin_until is not None:
+            spin_until(executor)
+            return
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.25)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from humanoid_gait.nodes.base import make_executor
+
+    argv = sys.argv[1:] if argv is None else argv
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
+    p = argparse.ArgumentParser(prog="python -m humanoid_gait.live.live_node",
+                                description="Forward a running humanoid_gait graph to Foxglove over WebSocket")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"WebSocket port (default {DEFAULT_PORT}; 0 = any free port)")
+    p.add_argument("--host", default=DEFAULT_HOST, help=f"interface to listen on (default {DEFAULT_HOST}, loopback only)")
+    p.add_argument("--tick-period", type=float, default=0.01, help="s per tick (stamps of array messages)")
+    args = p.parse_args(argv)
+    rclpy.init(args=["live_node"] + ros_args)
+    live = FoxgloveLive(port=args.port, host=args.host)
+    node = None
+    try:
+        node = LiveNode(live, tick_period=args.tick_period, use_global_arguments=True)
+        print(f"[live] Foxglove WebSocket server on {live.url}", flush=True)
+        executor = make_executor()
+        executor.add_node(node)
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        live.close()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""computed_torque node: the core's inverse dynamics (command accelerations -> joint torques) on topics.
+
+In:  /gait/phase, /joint_states, /control/command_accel (tick k)
+Out: /control/torques (T, N m, theta2..theta13)
+"""
+from __future__ import annotations
+
+import sys
+
+from . import codec
+from . import contract as c
+from .base import LockstepError, StageNode, TickInputs, run_node
+
+
+class ComputedTorqueNode(StageNode):
+    def __init__(self, parameters=None):
+        super().__init__(c.TORQUE, parameters)
+        from humanoid_gait.sim import build_stages
+        self.torque = build_stages(self.core_config()).torque
+        self.inputs = TickInputs(["phase", "joints", "accel"])
+        self.joints_in = codec.JointStateCodec(self.tick_clock)
+        self.torque_out = codec.joint_vector_codec()
+        for topic in c.outputs_of(c.TORQUE):
+            self.add_output(topic)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
+        self.add_input(c.TOPIC["/joint_states"], self._on_joints)
+        self.add_input(c.TOPIC["/control/command_accel"], self._on_accel)
+        self.start_link_check()
+
+    def _on_phase(self, msg) -> None:
+        tick, _, phase = codec.decode_phase(msg)
+        self._offer(tick, "phase", phase)
+
+    def _on_joints(self, msg) -> None:
+        tick, q, qd = self.joints_in.decode(msg)
+        self._offer(tick, "joints", (q, qd))
+
+    def _on_accel(self, msg) -> None:
+        tick, t, u, _ = c.decode_array(msg)
+        self._offer(tick, "accel", (t, u.reshape(-1)))
+
+    def _offer(self, tick, name, value) -> None:
+        try:
+            ready = self.inputs.put(tick, name, value)
+        except LockstepError as error:
+            self.lockstep_error(error)
+            return
+        if ready is None:
+            return
+        q, qd = ready["joints"]
+        t, u = ready["accel"]
+        torques = self.torque.compute(ready["phase"], q, qd, u)
+        self.publish_data("/control/torques", self.torque_out.encode(tick, t, torques))
+
+    def ticks_done(self) -> int:
+        return self.inputs.next_tick
+
+
+def main(argv=None) -> int:
+    return run_node(ComputedTorqueNode, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""phase_selector node: the core's phase selector (the thesis's four switching rules) on topics.
+
+In:  /plant/pre_switch/phase, /plant/pre_switch/key_points (tick k, before any switch)
+Out: /gait/phase (phase id of tick k)
+"""
+from __future__ import annotations
+
+import sys
+
+from . import codec
+from . import contract as c
+from .base import LockstepError, StageNode, TickInputs, run_node
+
+
+class PhaseSelectorNode(StageNode):
+    def __init__(self, parameters=None):
+        super().__init__(c.SELECTOR, parameters)
+        from humanoid_gait.sim import build_stages
+        self.selector = build_stages(self.core_config()).selector
+        self.inputs = TickInputs(["phase", "key_points"])
+        self.phase_out = codec.phase_codec()
+        for topic in c.outputs_of(c.SELECTOR):
+            self.add_output(topic)
+        self.add_input(c.TOPIC["/plant/pre_switch/phase"], self._on_plant_phase)
+        self.add_input(c.TOPIC["/plant/pre_switch/key_points"], self._on_key_points)
+        self.start_link_check()
+
+    def _on_plant_phase(self, msg) -> None:
+        tick, t, phase = codec.decode_phase(msg)
+        self._offer(tick, "phase", (t, phase))
+
+    def _on_key_points(self, msg) -> None:
+        tick, t, points, _ = c.decode_array(msg)
+        self._offer(tick, "key_points", points)
+
+    def _offer(self, tick, name, value) -> None:
+        try:
+            ready = self.inputs.put(tick, name, value)
+        except LockstepError as error:
+            self.lockstep_error(error)
+            return
+        if ready is None:
+            return
+        t, plant_phase = ready["phase"]
+        phase = self.selector.select(plant_phase, ready["key_points"])
+        self.publish_data("/gait/phase", self.phase_out.encode(tick, t, [int(phase)]))
+
+    def ticks_done(self) -> int:
+        return self.inputs.next_tick
+
+
+def main(argv=None) -> int:
+    return run_node(PhaseSelectorNode, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

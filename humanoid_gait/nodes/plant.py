@@ -1,0 +1,246 @@
+"""plant node: the core's plant (phase models, Newton-Euler dynamics, integration) on topics, and the
+graph's clock. It owns the tick: it starts tick k, waits for the phase of tick k, then for the
+torques of tick k, integrates to k + 1, and starts the next tick (at once, or on the wall-clock
+beat when real_time is true).
+
+Out (start of tick k):  /clock, /plant/pre_switch/phase, /plant/pre_switch/key_points
+In:  /gait/phase        -> switch model (IK re-initialisation entering DS)
+Out:                       /joint_states (q, qd), /plant/key_points
+In:  /control/torques   -> step
+Out (results of tick k): /plant/applied_effort, /plant/joint_accel, /plant/reactions,
+                         /plant/loop_error, /plant/ground_wrench/{left,right} (feet in contact),
+                         /plant/ground_cop
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from . import codec
+from . import contract as c
+from .base import GraphNode, LockstepError, run_node, wall_clock
+
+FEET = ("left", "right")
+IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
+
+
+def completed_cycle(start_phase: int, previous_phase: int, phase: int) -> bool:
+    """A gait cycle ends when the start phase comes round again (as in humanoid_gait.sim)."""
+    return phase == start_phase and previous_phase != start_phase
+
+
+class PlantNode(GraphNode):
+    def __init__(self, parameters=None):
+        # The plant is the clock source: it runs on its own tick counter, not on /clock.
+        super().__init__(c.PLANT, parameters, sim_time_default=False)
+        from humanoid_gait.dynamics.plant import PlantError
+        from humanoid_gait.sim import build_stages
+        self.plant_error = PlantError
+        self.plant = build_stages(self.core_config()).plant
+        core_dt = getattr(self.plant, "dt", None)
+        if core_dt is not None and abs(core_dt - self.tick_clock.period_ns / c.NS_PER_S) > 1e-12:
+            raise ValueError(f"tick_period {self.param('tick_period')} s differs from the core's dt {core_dt} s")
+        self.real_time = bool(self.param("real_time"))
+        self.cycles_wanted = int(self.param("cycles"))
+        self.seconds_wanted = float(self.param("seconds"))
+        self.max_ticks = int(self.param("max_ticks"))
+        self.status_every = max(int(self.param("status_every")), 1)
+
+        self.phase_out = codec.phase_codec()
+        self.points_out = codec.key_points_codec()
+        self.point_states_out = codec.key_point_states_codec()
+        self.joint_out = codec.JointStateCodec(self.tick_clock)
+        self.effort_out = codec.JointStateCodec(self.tick_clock)
+        self.accel_out = codec.joint_vector_codec()
+        self.loop_error_out = c.ArrayCodec([("loop_error",)])
+        self.cop_out = c.ArrayCodec([FEET, ("x", "y", "z")])
+        self.reactions_out = c.ArrayCodec([tuple(self.plant.reaction_labels)])
+        self.clock_msg = ClockMsg()
+        self.wrench_msgs = {foot: WrenchStamped() for foot in FEET}
+        for foot in FEET:
+            self.wrench_msgs[foot].header.frame_id = f"{foot}_foot_cop"
+
+        for topic in c.outputs_of(c.PLANT):
+            self.add_output(topic)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
+        self.add_input(c.TOPIC["/control/torques"], self._on_torques)
+        self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
+        self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
+        self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
+
+        self.waiting_for = set(c.STAGE_NODES) | ({c.RECORDER} if self.param("expect_recorder") else set())
+        self.state = IDLE
+        self.started = False
+        self.stop_reason = ""
+        self.cycles_done = 0
+        self.start_phase = self.previous_phase = int(self.plant.phase)
+        # like the in-process runner: a run for N cycles that has not ended by then has stalled
+        self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
+        self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
+        self.deadline_misses = 0
+        self._late = False
+        self._beat = None
+        self.wall_start = self.wall_end = 0.0
+        self.start_link_check()
+
+    # --- start-up ---------------------------------------------------------------------------------
+    def _on_ready(self, msg) -> None:
+        self.waiting_for.discard(json.loads(msg.data).get("node"))
+        self._maybe_start()
+
+    def on_links_ready(self) -> None:
+        self._maybe_start()
+
+    def _maybe_start(self) -> None:
+        if self.started or self.waiting_for:
+            return
+        self.started = True
+        self.get_logger().info("all nodes ready: starting tick 0")
+        self.wall_start = time.perf_counter()
+        if self.real_time:
+            self._beat = self.create_timer(self.tick_clock.period_ns / c.NS_PER_S, self._on_beat,
+                                           clock=wall_clock())
+        self._start_tick()
+
+    def _on_stop(self, msg) -> None:
+        if not self.stop_reason:
+            self.stop_reason = json.loads(msg.data).get("reason", "stop requested")
+        if self.state == IDLE:
+            self._finish()
+
+    # --- the tick -----------------------------------------------------------------------------
+    def _on_beat(self) -> None:
+        if self.state == IDLE:
+            self._start_tick()
+        elif self.state != DONE and not self._late:
+            self._late = True          # the previous tick overran its 10 ms slot
+            self.deadline_misses += 1
+
+    def _end_reason(self) -> str:
+        if self.stop_reason:
+            return self.stop_reason
+        if self.seconds_wanted and self.plant.t >= self.seconds_wanted - 1e-9:
+            return f"{self.seconds_wanted} s"
+        if self.plant.t > self.max_duration:
+            return f"stalled: {self.cycles_wanted} gait cycles not completed within {self.max_duration:.1f} s"
+        if self.max_ticks and self.plant.tick >= self.max_ticks:
+            return f"{self.max_ticks} ticks"
+        return ""
+
+    def _start_tick(self) -> None:
+        self._late = False
+        reason = self._end_reason()
+        if reason:
+            self.stop_reason = reason
+            self._finish()
+            return
+        tick, t = self.plant.tick, self.plant.t
+        self.tick_clock.fill(self.clock_msg.clock, tick)
+        self.publish_data("/clock", self.clock_msg)
+        self.publish_data("/plant/pre_switch/phase", self.phase_out.encode(tick, t, [self.plant.phase]))
+        self.publish_data("/plant/pre_switch/key_points", self.points_out.encode(tick, t, self.plant.key_points()))
+        self.state = WAIT_PHASE
+
+    def _expect(self, state: str, tick: int, what: str) -> bool:
+        if self.state == state and tick == self.plant.tick:
+            return True
+        self.lockstep_error(LockstepError(
+            f"{what} of tick {tick} while at tick {self.plant.tick} in state {self.state}"))
+        return False
+
+    def _on_phase(self, msg) -> None:
+        tick, _, phase = codec.decode_phase(msg)
+        if not self._expect(WAIT_PHASE, tick, "phase"):
+            return
+        self.plant.set_phase(phase)
+        if not self.phase_runs or phase != self.phase_runs[-1][0]:
+            self.phase_runs.append([int(phase), tick])
+        if completed_cycle(self.start_phase, self.previous_phase, phase):
+            self.cycles_done += 1
+            if not self.seconds_wanted and self.cycles_wanted and self.cycles_done >= self.cycles_wanted:
+                # the run ends here, before tick k is stepped, exactly as the in-process runner ends
+                self.stop_reason = f"{self.cycles_done} gait cycles"
+                if self.phase_runs[-1][1] == tick:
+                    self.phase_runs.pop()         # tick k is not part of the run
+                self._finish()
+                return
+        self.previous_phase = int(phase)
+        t = self.plant.t
+        self.publish_data("/joint_states", self.joint_out.encode(tick, self.plant.q, self.plant.qd))
+        point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
+        self.publish_data("/plant/key_points", self.point_states_out.encode(tick, t, point_states))
+        self.state = WAIT_TORQUES
+
+    def _on_torques(self, msg) -> None:
+        tick, t, torques, _ = c.decode_array(msg)
+        if not self._expect(WAIT_TORQUES, tick, "torques"):
+            return
+        torques = torques.reshape(-1)
+        try:
+            out = self.plant.step(torques)
+        except self.plant_error as error:
+            self.stop_reason = f"plant failed: {error}"
+            self._finish()
+            return
+        self._publish_results(tick, t, torques, out)
+        self.state = IDLE
+        if self.plant.tick % self.status_every == 0:
+            self._publish_status()
+        if not self.real_time or self._late or self.stop_reason:
+            self._start_tick()
+
+    def _publish_results(self, tick: int, t: float, torques, out) -> None:
+        self.publish_data("/plant/applied_effort", self.effort_out.encode(tick, effort=torques))
+        self.publish_data("/plant/joint_accel", self.accel_out.encode(tick, t, out.qdd))
+        self.publish_data("/plant/reactions", self.reactions_out.encode(tick, t, out.reactions))
+        self.publish_data("/plant/loop_error", self.loop_error_out.encode(tick, t, [out.loop_error]))
+        cop = np.full((2, 3), np.nan)
+        for i, foot in enumerate(FEET):
+            ground = out.ground.get(foot)
+            if ground is None:
+                continue
+            force, moment, cop[i] = ground.force, ground.moment, ground.cop
+            msg = self.wrench_msgs[foot]
+            self.tick_clock.fill(msg.header.stamp, tick)
+            w = msg.wrench
+            w.force.x, w.force.y, w.force.z = map(float, force)
+            w.torque.x, w.torque.y, w.torque.z = map(float, moment)
+            self.publish_data(f"/plant/ground_wrench/{foot}", msg)
+        self.publish_data("/plant/ground_cop", self.cop_out.encode(tick, t, cop))
+
+    def _status(self) -> dict:
+        return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),
+                "cycles": self.cycles_done, "wall_s": time.perf_counter() - self.wall_start}
+
+    def _publish_status(self) -> None:
+        self.status_pub.publish(c.CONTROL_TYPE(data=json.dumps(self._status())))
+
+    # --- the end ------------------------------------------------------------------------------
+    def _finish(self) -> None:
+        if self.state == DONE:
+            return
+        self.state = DONE
+        self.wall_end = time.perf_counter()
+        if self._beat is not None:
+            self.destroy_timer(self._beat)
+        wall = self.wall_end - self.wall_start if self.started else 0.0
+        ticks = int(self.plant.tick)
+        self._publish_status()
+        self.report(ticks=ticks, t_end=float(self.plant.t), cycles=self.cycles_done,
+                    phase_runs=self.phase_runs, stop_reason=self.stop_reason,
+                    wall_s=wall, ticks_per_s=ticks / wall if wall > 0 else 0.0,
+                    real_time=self.real_time, deadline_misses=self.deadline_misses)
+        self.get_logger().info(f"run ended after {ticks} ticks ({self.stop_reason})")
+
+
+def main(argv=None) -> int:
+    return run_node(PlantNode, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

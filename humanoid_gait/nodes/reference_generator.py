@@ -1,0 +1,58 @@
+"""reference_generator node: the core's reference paths on topics.
+
+In:  /gait/phase, /plant/key_points (positions and velocities of tick k, after the switch; the
+     header carries the plant's t)
+Out: /gait/reference (p_des, v_des for t_k + dt, labelled)
+"""
+from __future__ import annotations
+
+import sys
+
+from . import codec
+from . import contract as c
+from .base import LockstepError, StageNode, TickInputs, run_node
+
+
+class ReferenceGeneratorNode(StageNode):
+    def __init__(self, parameters=None):
+        super().__init__(c.REFERENCE, parameters)
+        from humanoid_gait.sim import build_stages
+        self.reference = build_stages(self.core_config()).reference
+        self.inputs = TickInputs(["phase", "key_points"])
+        self.reference_out = codec.ReferenceCodec()
+        for topic in c.outputs_of(c.REFERENCE):
+            self.add_output(topic)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
+        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points)
+        self.start_link_check()
+
+    def _on_phase(self, msg) -> None:
+        tick, _, phase = codec.decode_phase(msg)
+        self._offer(tick, "phase", phase)
+
+    def _on_key_points(self, msg) -> None:
+        tick, t, point_states, _ = c.decode_array(msg)
+        self._offer(tick, "key_points", (t, point_states))
+
+    def _offer(self, tick, name, value) -> None:
+        try:
+            ready = self.inputs.put(tick, name, value)
+        except LockstepError as error:
+            self.lockstep_error(error)
+            return
+        if ready is None:
+            return
+        t, point_states = ready["key_points"]
+        ref = self.reference.update(t, ready["phase"], point_states[0], point_states[1])
+        self.publish_data("/gait/reference", self.reference_out.encode(tick, t, ref))
+
+    def ticks_done(self) -> int:
+        return self.inputs.next_tick
+
+
+def main(argv=None) -> int:
+    return run_node(ReferenceGeneratorNode, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""Helpers of the ROS tests: a private domain per run, bringup as a child process, clean-up by PID."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+_used_domains: set[int] = set()
+
+
+def private_domain_id() -> int:
+    """A ROS domain id for one run (102..230: above the usual 0..101, below the Linux port limit)."""
+    from humanoid_gait.bringup import domain_in_use
+    rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
+    while True:
+        domain = rng.randint(102, 230)
+        if domain not in _used_domains and not domain_in_use(domain):
+            _used_domains.add(domain)
+            return domain
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def start_bringup(out_dir: Path, run_name: str, *args: str, domain_id: int | None = None,
+                  command: list[str] | None = None, env: dict | None = None) -> subprocess.Popen:
+    domain_id = private_domain_id() if domain_id is None else domain_id
+    cmd = (command or [sys.executable, "-m", "humanoid_gait.bringup"]) + [
+        "--bag-dir", str(out_dir), "--run-name", run_name, "--domain-id", str(domain_id), *args]
+    return subprocess.Popen(cmd, cwd=REPO, env=env or ros_env(domain_id), stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def end_process(proc: subprocess.Popen, deadline: float = 30.0) -> None:
+    """SIGTERM, a deadline, then SIGKILL: a test never leaves its bringup behind."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=deadline)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run_bringup(out_dir: Path, run_name: str, *args: str, timeout: float = 600.0) -> tuple[dict, str]:
+    """Run bringup to its end; (summary, output)."""
+    proc = start_bringup(out_dir, run_name, *args)
+    try:
+        output, _ = proc.communicate(timeout=timeout)
+    finally:
+        end_process(proc)
+    summary_path = out_dir / f"{run_name}.summary.json"
+    assert proc.returncode == 0, f"bringup exited {proc.returncode}:\n{output}\n{_child_logs(out_dir, run_name)}"
+    return json.loads(summary_path.read_text()), output
+
+
+def _child_logs(out_dir: Path, run_name: str) -> str:
+    logs = sorted((out_dir / f"{run_name}.logs").glob("*.log"))
+    return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in logs)
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:   # a zombie is dead for our purposes
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return False

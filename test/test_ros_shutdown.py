@@ -1,0 +1,50 @@
+"""SIGTERM to bringup in the middle of a run: the bag is finalised and readable, no node survives."""
+from __future__ import annotations
+
+import json
+import re
+import signal
+import time
+
+from ros_support import end_process, pid_alive, start_bringup
+
+from humanoid_gait.bag.reader import read_messages
+
+
+def _wait_for_line(proc, pattern: str, deadline_s: float) -> list[str]:
+    """Read bringup's output until a line matches (polling with a deadline)."""
+    lines, deadline = [], time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if re.search(pattern, line):
+            return lines
+    raise AssertionError(f"no line matching {pattern!r} within {deadline_s} s:\n{''.join(lines)}")
+
+
+def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
+    # a long run, so that SIGTERM lands while the loop is running
+    proc = start_bringup(tmp_path, "sigterm", "--cycles", "0", "--seconds", "600")
+    try:
+        lines = _wait_for_line(proc, r"\] tick +\d+", 120.0)
+        pids = {m.group(1): int(m.group(2)) for m in
+                (re.search(r"started (\w+) \(pid (\d+)\)", line) for line in lines) if m}
+        assert set(pids) == {"plant", "phase_selector", "reference_generator", "opc_controller",
+                             "computed_torque", "recorder"}
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        end_process(proc)
+    assert proc.returncode == 0, output
+    summary = json.loads((tmp_path / "sigterm.summary.json").read_text())
+    assert summary["stop_reason"] == "SIGTERM"
+    assert 0 < summary["ticks"] < 60_000
+    assert not [name for name, pid in pids.items() if pid_alive(pid)], "node processes outlived bringup"
+    bag = tmp_path / "sigterm.mcap"
+    assert bag.exists() and not (tmp_path / "sigterm.mcap.part").exists()
+    msgs = read_messages(bag)
+    recorded = {topic: len(items) for topic, items in msgs.items()}
+    assert recorded == {t: n for t, n in summary["published"].items() if n}
+    assert len(msgs["/joint_states"]) == summary["ticks"]
