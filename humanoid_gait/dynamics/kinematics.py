@@ -37,7 +37,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     b = np.asarray(b)
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a1 * b2 - a2 * b1
     out[..., 1] = a2 * b0 - a0 * b2
     out[..., 2] = a0 * b1 - a1 * b0
@@ -46,6 +46,31 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class _ChainGeometry:
+    """Per-chain constants of the recursion (axes, offsets, directions)."""
+
+    def __init__(self, model, chain):
+        steps = chain.steps
+        self.forward = np.array([st.forward for st in steps])
+        self.sign = np.where(self.forward, 1.0, -1.0)
+        self.axes = np.array([model.joints[st.k].axis for st in steps])
+        self.offsets = np.array([model.joints[st.k].offset for st in steps])
+        self.is_x = self.axes[:, 0] == 1.0
+        if not np.all(self.is_x | (self.axes[:, 1] == 1.0)):
+            raise ValueError("the walker's joints turn about x or y only")
+
+
+_GEOMETRY: dict = {}
+
+
+def _geometry(model, chain) -> _ChainGeometry:
+    key = (id(model), chain.phase)
+    geo = _GEOMETRY.get(key)
+    if geo is None:
+        geo = _GEOMETRY[key] = _ChainGeometry(model, chain)
+    return geo
 
 
 _CACHE: dict = {}
@@ -93,27 +118,36 @@ class ChainKinematics:
         idx = chain.active
         self.q_active = q[idx]
         self.qd_active = None if qd is None else np.asarray(qd, dtype=float)[idx]
-        joints = model.joints
+        geo = _geometry(model, chain)
+        # relative rotations of all joints at once: exp(+-u~ theta) about x or y
+        ang = np.where(geo.forward, self.q_active, -self.q_active)
+        c, sn = np.cos(ang), np.sin(ang)
+        Rrel = np.zeros((n, 3, 3))
+        x, y = geo.is_x, ~geo.is_x
+        Rrel[x, 0, 0] = 1.0
+        Rrel[x, 1, 1] = c[x]
+        Rrel[x, 1, 2] = -sn[x]
+        Rrel[x, 2, 1] = sn[x]
+        Rrel[x, 2, 2] = c[x]
+        Rrel[y, 1, 1] = 1.0
+        Rrel[y, 0, 0] = c[y]
+        Rrel[y, 0, 2] = sn[y]
+        Rrel[y, 2, 0] = -sn[y]
+        Rrel[y, 2, 2] = c[y]
         R = np.empty((n + 1, 3, 3))
-        P = np.empty((n + 1, 3))
-        W = np.empty((n, 3))
-        O = np.empty((n, 3))
         R[0] = np.eye(3)
+        for i in range(n):                      # the only sequential part: C_{i+1} = C_i e^(u~th)
+            R[i + 1] = R[i] @ Rrel[i]
+        # joint offsets in the earth frame: forward steps by the parent's frame, reversed
+        # steps (walking child -> parent) subtract the offset seen in the new body's frame
+        frame = np.where(geo.forward[:, None, None], R[:-1], R[1:])
+        step = np.einsum("nij,nj->ni", frame, geo.offsets) * geo.sign[:, None]
+        P = np.empty((n + 1, 3))
         P[0] = root_origin
-        for i, step in enumerate(chain.steps):
-            jt = joints[step.k]
-            th = self.q_active[i]
-            Rp = R[i]
-            if step.forward:
-                P[i + 1] = P[i] + Rp @ jt.offset
-                R[i + 1] = Rp @ rot(jt.axis, th)
-                W[i] = Rp @ jt.axis
-                O[i] = P[i + 1]
-            else:
-                R[i + 1] = Rp @ rot(jt.axis, -th)
-                P[i + 1] = P[i] - R[i + 1] @ jt.offset
-                W[i] = -(Rp @ jt.axis)
-                O[i] = P[i]
+        np.cumsum(step, axis=0, out=P[1:])
+        P[1:] += P[0]
+        W = np.einsum("nij,nj->ni", R[:-1], geo.axes) * geo.sign[:, None]
+        O = np.where(geo.forward[:, None], P[1:], P[:-1])
         self.R, self.P, self.W, self.O = R, P, W, O
         self.index = chain.body_index
         if self.qd_active is not None:
