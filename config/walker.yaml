@@ -62,6 +62,7 @@
       r_ds: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
       s_ds: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
       s_ds_pivot: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]   # pivot leg (loop-completed)
+      ds_mode: constrained     # constrained (default, see control/opc.py) | thesis (literal 3.4.2)
       h_ds_heel: 0.05          # push-off: weight of the pivot-heel height term
       r_ds_heel: 0.005
     resolved_acceleration:

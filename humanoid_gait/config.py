@@ -48,7 +48,7 @@ NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds"
                       "opc.s_ds_pivot"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
                                            for p in ("ss", "ds")}
 POSITIVE_LISTS = {"computed_torque.weights"}
-CHOICES = {"simulation.integrator": ("euler", "rk4"),
+CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrained", "thesis"),
            "gait.start_phase": ("LDS", "RDS")}
 RANGES = {"simulation.substeps": (1, 1000)}
 

@@ -168,3 +168,30 @@ def test_entering_double_support_keeps_the_pelvis(cfg):
         assert np.linalg.norm(pts[k, 0] - predicted) < 2e-4      # O1 goes on (IK keeps it)
         heel = I["A11"] if ph[k] == 2 else I["A10"]
         assert pts[k, heel, 2] == 0.0                           # the landing foot is flat
+
+
+def test_double_support_opc_reduces_to_the_thesis_two_step_solution(cfg):
+    """With the pivot-leg weights -> 0, no push-off term and a regular loop, the constrained
+    DS OPC equals the thesis's literal version (flat-leg OPC, then the 6 x 6 closure)."""
+    import copy
+
+    from humanoid_gait.control.opc import OptimalPredictiveController, loop_acceleration_terms
+    from humanoid_gait.sim import build_stages, tick_once
+
+    st = build_stages(cfg)
+    for _ in range(5):                                   # a moving DS state
+        *_, T = tick_once(st)
+        st.plant.step(T)
+    pts = st.plant.key_points()
+    ref = st.reference.update(st.plant.t, 0, pts, st.plant.key_point_velocities())
+    opc = copy.deepcopy(cfg["opc"])
+    opc.update(s_ds_pivot=[1e-14] * 6, h_ds_heel=0.0, r_ds_heel=0.0)
+    u_c = OptimalPredictiveController(st.model, opc).command(0, st.plant.q, st.plant.qd, ref, pts)
+    opc["ds_mode"] = "thesis"
+    u_t = OptimalPredictiveController(st.model, opc).command(0, st.plant.q, st.plant.qd, ref, pts)
+    np.testing.assert_allclose(u_c, u_t, rtol=1e-6, atol=1e-6)
+    kin = ChainKinematics(st.model, st.model.chain(0), st.plant.q, st.plant.qd,
+                          st.plant.root_origin)
+    Phi, rhs = loop_acceleration_terms(kin)
+    idx = st.model.chain(0).active
+    assert np.linalg.norm(Phi @ u_t[idx] - rhs) < 1e-8

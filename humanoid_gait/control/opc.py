@@ -77,6 +77,9 @@ class OptimalPredictiveController:
         for tag in ("ss", "ds"):
             self.weights[tag] = tuple(np.asarray(opc[f"{k}_{tag}"], dtype=float)
                                       for k in ("h", "r", "s"))
+        self.ds_mode = str(opc.get("ds_mode", "constrained"))
+        if self.ds_mode not in ("constrained", "thesis"):
+            raise ValueError(f"opc.ds_mode = {self.ds_mode!r}: expected 'constrained' or 'thesis'")
         h, r, s = self.weights["ds"]
         self.weights["ds"] = (np.append(h, float(opc["h_ds_heel"])),
                               np.append(r, float(opc["r_ds_heel"])),
@@ -106,7 +109,18 @@ class OptimalPredictiveController:
         JpR = Jp.T * R
         G = 0.25 * dt ** 4 * JpH @ Jp + dt * dt * JpR @ Jp + np.diag(S)
         K = 0.5 * dt * dt * JpH @ L1 + dt * JpR @ L2
-        if ds:
+        if ds and self.ds_mode == "thesis":
+            # 3.144-3.149 over the flat leg's five joints (O1, G1 only), then the 6 x 6 closure
+            Phi, rhs = loop_acceleration_terms(kin)
+            f = slice(0, 5)
+            G6 = (0.25 * dt ** 4 * (Jp[:6, f].T * H[:6]) @ Jp[:6, f]
+                  + dt * dt * (Jp[:6, f].T * R[:6]) @ Jp[:6, f] + np.diag(S[f]))
+            K6 = (0.5 * dt * dt * (Jp[:6, f].T * H[:6]) @ L1[:6]
+                  + dt * (Jp[:6, f].T * R[:6]) @ L2[:6])
+            qdd = np.zeros(chain.n)
+            qdd[f] = -np.linalg.solve(G6, K6)
+            qdd[5:] = np.linalg.solve(Phi[:, 5:], rhs - Phi[:, f] @ qdd[f])
+        elif ds:
             Phi, rhs = loop_acceleration_terms(kin)
             U, sv, Vt = np.linalg.svd(Phi)
             rank = int((sv > self.rtol * sv[0]).sum())
