@@ -232,3 +232,36 @@ def test_reaction_vector_has_the_thesis_unknown_counts(model):
         assert sum(".F" in lab for lab in labels) == n_f
         assert sum(".M" in lab for lab in labels) == n_m
         assert system.gamma.shape == (n_q + n_f + n_m,) * 2
+
+
+def test_step_output_joint_wrenches_balance_each_body(cfg, model):
+    """The plant's per-joint wrenches (force and full moment) satisfy each moving body's
+    Newton-Euler equations with the accelerations it returns (action = reaction per joint)."""
+    from humanoid_gait.sim import Simulation
+
+    sim = Simulation(cfg)
+    sim.run(cycles=None, duration=0.3)                 # into single support
+    plant = sim.stages.plant
+    q, qd, phase = plant.q.copy(), plant.qd.copy(), plant.phase
+    kin = ChainKinematics(model, model.chain(phase), q, qd, plant.root_origin)
+    T, _, _ = inverse_dynamics(model, kin, np.zeros(12), model.params.gravity)
+    out = plant.step(T)
+    chain = model.chain(phase)
+    g = np.array([0.0, 0.0, -model.params.gravity])
+    for b in chain.moving_bodies:
+        body = model.bodies[b]
+        G = kin.com(b)
+        a = kin.point_jacobian(b, G) @ out.qdd[chain.active] + kin.point_bias(b, G)
+        alpha = kin.angular_jacobian(b) @ out.qdd[chain.active] + kin.angular_bias(b)
+        R = kin.rotation(b)
+        Iw = (R * body.inertia) @ R.T
+        w = kin.angular_velocity(b)
+        F, M = body.mass * g, np.zeros(3)
+        for jt in chain.joints:
+            s = 1.0 if jt.distal == b else (-1.0 if jt.proximal == b else 0.0)
+            if s:
+                jw = out.joints[jt.name]
+                F = F + s * jw.force
+                M = M + s * (jw.moment + np.cross(jw.point - G, jw.force))
+        np.testing.assert_allclose(F, body.mass * a, atol=1e-8)
+        np.testing.assert_allclose(M, Iw @ alpha + np.cross(w, Iw @ w), atol=1e-8)

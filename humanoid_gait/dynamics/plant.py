@@ -17,7 +17,7 @@ from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, p
 from ..model.tree import WalkerModel
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
-from .solve import DynamicsResult, direct_dynamics, dynamics_origin
+from .solve import DynamicsResult, direct_dynamics, dynamics_origin, joint_wrenches
 
 FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
 FOOT = {"left": 10, "right": 11}
@@ -59,6 +59,7 @@ class StepOutput:
     loop_orientation_error: float = 0.0   # [rad]
     rank: int = 0
     conditioning: float = 1.0
+    joints: dict = field(default_factory=dict)   # joint name -> JointWrench (proximal on distal)
 
 
 class Plant:
@@ -187,7 +188,8 @@ class Plant:
         origin = dynamics_origin(self.model)
         kin = chain_kinematics(self.model, self.model.chain(self.phase), q, qd, origin)
         try:
-            res, _ = direct_dynamics(self.model, kin, torques, self.model.params.gravity, self.rtol)
+            res, system = direct_dynamics(self.model, kin, torques, self.model.params.gravity,
+                                          self.rtol)
         except np.linalg.LinAlgError as exc:
             self._fail(f"singular Newton-Euler system ({exc})")
         if not np.all(np.isfinite(res.qdd)):
@@ -195,6 +197,7 @@ class Plant:
         shift = self.root_origin - origin
         for w in res.ground.values():
             w.cop = w.cop + shift
+        res.system = system
         return res
 
     def step(self, torques) -> StepOutput:
@@ -241,9 +244,13 @@ class Plant:
         if chain.closed and pos_err > self.loop_failure:
             self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
                        f"(> simulation.loop_failure = {self.loop_failure:g})")
+        joints = joint_wrenches(first.system, self.model, first.reactions, T)
+        shift = self.root_origin - dynamics_origin(self.model)
+        for w in joints.values():
+            w.point = w.point + shift
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first), first.ground, pos_err, ori_err,
-                         first.rank, first.conditioning)
+                         first.rank, first.conditioning, joints)
         self.q, self.qd = q, qd
         self.tick += 1
         self.t = self.tick * self.dt

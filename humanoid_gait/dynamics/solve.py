@@ -71,6 +71,28 @@ def joint_moment(system: NewtonEulerSystem, model: WalkerModel, name: str,
     return m
 
 
+@dataclass
+class JointWrench:
+    """Wrench the proximal body exerts on the distal one at a joint, earth frame: force [N],
+    full moment [N m] (actuated + reaction components) about the joint point [m]."""
+
+    force: np.ndarray
+    moment: np.ndarray
+    point: np.ndarray
+
+
+def joint_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques) -> dict:
+    """Every joint of the phase: name -> JointWrench."""
+    kin = system.kin
+    out = {}
+    for jt in system.chain.joints:
+        fs, _ = system.joint_slices[jt.name]
+        out[jt.name] = JointWrench(reactions[fs].copy(),
+                                   joint_moment(system, model, jt.name, reactions, torques),
+                                   kin.origin(jt.point_body).copy())
+    return out
+
+
 def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,
                     gravity: float) -> dict:
     """Ground reaction on the welded foot (through its ankle, plus the foot's weight) and, in
