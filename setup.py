@@ -4,8 +4,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "humanoid_gait"
-NODE_EXECUTABLES = ("plant", "phase_selector", "reference_generator", "opc_controller",
-                    "computed_torque", "recorder")
+NODE_EXECUTABLES = ("plant", "phase_selector", "reference_generator", "opc_controller", "controller",
+                    "computed_torque", "recorder", "visualizer")
 
 setup(
     name=PACKAGE,

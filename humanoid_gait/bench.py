@@ -16,8 +16,10 @@ Sections (all figures SI; the table prints each one beside its target with PASS/
              `--composed`, beside an EMPTY pipeline of the same nodes, topics, message types, QoS
              and lockstep hops with no computation (the middleware floor; this module's own rclpy
              nodes, `python -m humanoid_gait.bench --empty-node ROLE`), processes and composed.
-  realtime   the graph paced at 100 Hz (bringup --real-time): missed deadlines (the plant's own
-             count) and the tick-start jitter seen by a /clock subscriber in its own process.
+  realtime   the graph paced at 100 Hz (bringup --real-time), processes and composed: missed
+             deadlines (the plant's own count), tick jitter |interval between tick starts - 10 ms|
+             and the lag behind the 100 Hz grid, both from the arrival of /clock at a subscriber in
+             its own process.
   footprint  (from the ros and realtime runs) peak RSS per node (VmHWM from /proc, polled while the
              processes live), bag bytes per simulated second, start-up time to the first tick.
 
@@ -69,7 +71,7 @@ TARGET_BAG_B_PER_SIM_S = 1e6
 
 DEFAULTS = {        # full / quick
     "cycles": (10, 1), "ros_seconds": (10.0, 1.0), "rt_seconds": (60.0, 3.0), "repeats": (2, 1),
-    "startup_timeout": (60.0, 30.0),
+    "startup_timeout": (60.0, 30.0), "rt_composed": (True, False),
 }
 
 
@@ -110,6 +112,20 @@ def _say(text: str) -> None:
     print(f"[bench] {text}", flush=True)
 
 
+def cpu_idle_fraction(window: float = 1.0) -> float | None:
+    """Share of CPU time idle over `window` s (/proc/stat): how quiet the machine was."""
+    def sample():
+        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+        return sum(fields), fields[3] + fields[4]
+    try:
+        total0, idle0 = sample()
+        time.sleep(window)                          # the measurement window (no synchronisation)
+        total1, idle1 = sample()
+    except (OSError, ValueError):
+        return None
+    return (idle1 - idle0) / (total1 - total0) if total1 > total0 else None
+
+
 def machine_info() -> dict:
     cpu = "unknown"
     try:
@@ -124,6 +140,7 @@ def machine_info() -> dict:
         "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         "platform": platform.platform(), "python": platform.python_version(), "numpy": np.__version__,
         "load_average_at_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "cpu_idle_at_start": cpu_idle_fraction(),
         "blas_threads": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")},
     }
     from importlib import metadata
@@ -150,23 +167,26 @@ def machine_info() -> dict:
 # =============================================================================================
 # 1. core tick
 # =============================================================================================
+def _timed(bound, name: str, current: dict):
+    clock = time.perf_counter
+
+    def call(*args, **kwargs):
+        t0 = clock()
+        try:
+            return bound(*args, **kwargs)
+        finally:
+            current[name] += clock() - t0
+    return call
+
+
 class _TimedStage:
-    """A stage object seen through a proxy that times some of its methods; every other attribute
-    is the stage's own (read through)."""
+    """A stage object (one that refuses new attributes, e.g. a frozen dataclass) seen through a
+    proxy whose timed methods are its own attributes; anything else reads through."""
 
     def __init__(self, stage, timed: dict, current: dict):
         object.__setattr__(self, "_stage", stage)
-        clock = time.perf_counter
         for method, name in timed.items():
-            bound = getattr(stage, method)
-
-            def call(*args, _bound=bound, _name=name, **kwargs):
-                t0 = clock()
-                try:
-                    return _bound(*args, **kwargs)
-                finally:
-                    current[_name] += clock() - t0
-            object.__setattr__(self, method, call)
+            object.__setattr__(self, method, _timed(getattr(stage, method), name, current))
 
     def __getattr__(self, name):
         return getattr(self._stage, name)
@@ -176,8 +196,10 @@ class _TimedStage:
 
 
 class StageTimer:
-    """Puts timing proxies in front of the stages `sim.tick_once` calls (and the plant's step) and
-    sums their wall time per tick; about 1 us of overhead per call, ~8 calls per tick."""
+    """Times the stage calls of `sim.tick_once` (and the plant's step) and sums them per tick: the
+    methods are shadowed on the stage instance (the plant, whose attributes tick_once also reads), or
+    the stage is put behind a proxy (frozen stages, only called). About 0.4 us per timed call, 8
+    calls per tick."""
 
     TIMED = {"selector": {"select": "select"},
              "plant": {"set_phase": "set_phase", "key_points": "key_points",
@@ -191,7 +213,16 @@ class StageTimer:
         self.samples: dict[str, dict[str, list]] = {n: {"SS": [], "DS": []} for n in self.NAMES}
         self.stages = SimpleNamespace(**vars(stages))
         for attr, timed in self.TIMED.items():
-            setattr(self.stages, attr, _TimedStage(getattr(stages, attr), timed, self.current))
+            stage = getattr(stages, attr)
+            wrappers = {m: _timed(getattr(stage, m), name, self.current) for m, name in timed.items()}
+            try:
+                for method, wrapper in wrappers.items():
+                    setattr(stage, method, wrapper)
+            except AttributeError:            # frozen: a proxy instead
+                for method in wrappers:
+                    stage.__dict__.pop(method, None)
+                stage = _TimedStage(stage, timed, self.current)
+            setattr(self.stages, attr, stage)
 
     def begin(self) -> None:
         for name in self.NAMES:
@@ -210,8 +241,8 @@ def run_core(cfg: dict, cycles: int, collect_states: bool = True) -> tuple[dict,
 
     raw = build_stages(cfg)
     timer = StageTimer(raw)
-    st = timer.stages                   # the same stages behind timing proxies
-    plant = raw.plant                   # state reads go to the plant itself
+    st = timer.stages                   # the same stages, their calls timed
+    plant = raw.plant
     dt = plant.dt
     start_phase = previous = plant.phase
     completed = 0
@@ -357,7 +388,13 @@ def pinocchio_chain(p, phase: str):
 
 
 class PinocchioPhase:
-    """Pinocchio doing the plant's work for one phase: accelerations and every joint wrench."""
+    """Pinocchio doing the plant's work for one phase: accelerations and every joint wrench.
+
+    SS: `aba`, then `rnea` (the joint wrenches, in data.f). DS, two ways: Pinocchio's own
+    `constraintDynamics` with a 6-D weld of the toe joint (LOCAL frame), then `rnea` with the toe
+    wrench as external force (the joint wrenches); and the KKT of test/pinocchio_reference.py
+    (crba + rnea + toe Jacobian, assembled and solved in numpy), then the same `rnea`. Each returns
+    (a, tau from the wrench pass), the latter equal to the applied torques."""
 
     def __init__(self, params, phase_name: str):
         import pinocchio as pin
@@ -371,15 +408,33 @@ class PinocchioPhase:
             self.fext = pin.StdVec_Force()
             for _ in range(self.model.njoints):
                 self.fext.append(pin.Force.Zero())
-            self.kkt = np.zeros((self.nv + 6, self.nv + 6))
+            self.kkt_matrix = np.zeros((self.nv + 6, self.nv + 6))
+            weld = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, self.model, self.toe_joint,
+                                            pin.SE3.Identity(), pin.ReferenceFrame.LOCAL)
+            self.welds = pin.StdVec_RigidConstraintModel()
+            self.welds.append(weld)
+            self.weld_data = pin.StdVec_RigidConstraintData()
+            self.weld_data.append(weld.createData())
+            self.cd_data = self.model.createData()
+            pin.initConstraintDynamics(self.model, self.cd_data, self.welds, self.weld_data)
+            self.prox = pin.ProximalSettings(1e-12, 0.0, 1)      # mu = 0: the exact KKT, one pass
 
     def solve(self, q, v, tau):
-        """(a, joint torques from the wrench pass) -- the latter must equal tau."""
-        pin, m, d = self.pin, self.model, self.data
+        """SS: aba + rnea; DS: constraintDynamics + rnea."""
+        pin, m = self.pin, self.model
         if self.toe_frame is None:
+            d = self.data
             a = pin.aba(m, d, q, v, tau)
-            tau_check = pin.rnea(m, d, q, v, a)          # joint wrenches in d.f
-            return a, tau_check
+            return a, pin.rnea(m, d, q, v, a)             # joint wrenches in d.f
+        d = self.cd_data
+        a = pin.constraintDynamics(m, d, q, v, tau, self.welds, self.weld_data, self.prox)
+        lam = d.lambda_c                                  # toe wrench, LOCAL frame of the toe joint
+        self.fext[self.toe_joint] = pin.Force(lam[:3], lam[3:])
+        return a, pin.rnea(m, d, q, v, a, self.fext)      # joint wrenches in d.f
+
+    def solve_kkt(self, q, v, tau):
+        """DS as test/pinocchio_reference.py: the KKT system assembled and solved in numpy."""
+        pin, m, d = self.pin, self.model, self.data
         nv = self.nv
         M = pin.crba(m, d, q)
         M = np.triu(M) + np.triu(M, 1).T
@@ -389,7 +444,7 @@ class PinocchioPhase:
         pin.updateFramePlacements(m, d)
         J = pin.getFrameJacobian(m, d, self.toe_frame, pin.LOCAL_WORLD_ALIGNED)
         gamma = pin.getFrameClassicalAcceleration(m, d, self.toe_frame, pin.LOCAL_WORLD_ALIGNED).vector
-        K = self.kkt
+        K = self.kkt_matrix
         K[:nv, :nv] = M
         K[:nv, nv:] = -J.T
         K[nv:, :nv] = J
@@ -398,14 +453,26 @@ class PinocchioPhase:
         a, lam = sol[:nv], sol[nv:]
         R = d.oMi[self.toe_joint].rotation
         self.fext[self.toe_joint] = pin.Force(R.T @ lam[:3], R.T @ lam[3:])
-        tau_check = pin.rnea(m, d, q, v, a, self.fext)   # joint wrenches with the toe wrench in d.f
-        return a, tau_check
+        return a, pin.rnea(m, d, q, v, a, self.fext)
 
 
-def run_pinocchio(cfg: dict, states: list, max_states: int | None = None) -> dict:
-    """Time the plant's direct dynamics and Pinocchio's on the same states (interleaved)."""
+def _time_pass(states, fn, repeats: int) -> list[float]:
+    """Per-state wall time of fn(state), the best of `repeats` passes over all states (each pass
+    in order, so each function runs warm, as it would in its own loop)."""
+    clock = time.perf_counter
+    best = [math.inf] * len(states)
+    for _ in range(repeats):
+        for i, st in enumerate(states):
+            t0 = clock()
+            fn(st)
+            best[i] = min(best[i], clock() - t0)
+    return best
+
+
+def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
+    """The plant's direct dynamics and Pinocchio's on the same states, median per phase type."""
     try:
-        import pinocchio  # noqa: F401
+        import pinocchio
     except ImportError as exc:
         return {"status": "skipped", "message": f"pinocchio is not installed ({exc})"}
     from .dynamics.kinematics import ChainKinematics
@@ -425,38 +492,54 @@ def run_pinocchio(cfg: dict, states: list, max_states: int | None = None) -> dic
             return {"status": "skipped",
                     "message": f"{name}: Pinocchio chain order {pp.thetas} differs from the core's {chain.thetas}"}
         pins[ph] = (pp, chain, np.asarray(chain.active))
-    if max_states is not None and len(states) > max_states:
-        step = len(states) / max_states
-        states = [states[int(i * step)] for i in range(max_states)]
-    clock = time.perf_counter
-    ours = {"SS": [], "DS": []}
-    theirs = {"SS": [], "DS": []}
-    err_qdd = {"SS": 0.0, "DS": 0.0}
-    err_tau = {"SS": 0.0, "DS": 0.0}
-    for phase, q, qd, root, T in states:
-        pp, chain, idx = pins[phase]
-        kind = "SS" if phase in SS_PHASES else "DS"
-        qi, vi, ti = q[idx], qd[idx], T[idx]
-        t0 = clock()
-        kin = ChainKinematics(model, chain, q, qd, root)
-        res, _ = direct_dynamics(model, kin, T, gravity, rtol)
-        t1 = clock()
-        a, tau_check = pp.solve(qi, vi, ti)
-        t2 = clock()
-        ours[kind].append(t1 - t0)
-        theirs[kind].append(t2 - t1)
-        scale = max(float(np.max(np.abs(a))), 1.0)
-        err_qdd[kind] = max(err_qdd[kind], float(np.max(np.abs(res.qdd[idx] - a))) / scale)
-        err_tau[kind] = max(err_tau[kind], float(np.max(np.abs(tau_check - ti))) / max(float(np.max(np.abs(ti))), 1.0))
-    out = {"status": "ok", "states": len(states), "pinocchio": pinocchio.__version__}
-    for kind in ("SS", "DS"):
-        o, t = _stats(ours[kind]), _stats(theirs[kind])
-        out[kind] = {"ours_s": o, "pinocchio_s": t,
-                     "ratio_median": (o["median"] / t["median"]) if o["n"] and t["median"] else None,
-                     "max_rel_diff_qdd": err_qdd[kind], "max_rel_residual_tau": err_tau[kind]}
-    out["note"] = ("ours = ChainKinematics + solve.direct_dynamics (q̈, every joint force and reaction "
-                   "moment, ground wrenches); Pinocchio SS = aba + rnea (joint wrenches); DS = crba + rnea + "
-                   "toe Jacobian KKT + rnea with the toe wrench (joint wrenches); Python calls both")
+
+    def ours(st):
+        phase, q, qd, root, T = st
+        chain = pins[phase][1]
+        return direct_dynamics(model, ChainKinematics(model, chain, q, qd, root), T, gravity, rtol)[0]
+
+    def theirs(st, kkt=False):
+        phase, q, qd, _root, T = st
+        pp, _chain, idx = pins[phase]
+        return (pp.solve_kkt if kkt else pp.solve)(q[idx], qd[idx], T[idx])
+
+    out = {"status": "ok", "states": len(states), "pinocchio": pinocchio.__version__, "repeats": repeats}
+    for kind, phases in (("SS", SS_PHASES), ("DS", DS_PHASES)):
+        sel = [st for st in states if st[0] in phases]
+        if not sel:
+            out[kind] = {"ours_s": _stats([]), "pinocchio_s": _stats([]), "ratio_median": None}
+            continue
+        t_ours = _time_pass(sel, ours, repeats)
+        t_pin = _time_pass(sel, theirs, repeats)
+        entry = {"ours_s": _stats(t_ours), "pinocchio_s": _stats(t_pin),
+                 "pinocchio_method": "aba + rnea" if kind == "SS" else "constraintDynamics (6-D toe weld) + rnea"}
+        entry["ratio_median"] = entry["ours_s"]["median"] / entry["pinocchio_s"]["median"]
+        if kind == "DS":
+            t_kkt = _time_pass(sel, lambda st: theirs(st, kkt=True), repeats)
+            entry["pinocchio_kkt_s"] = _stats(t_kkt)
+            entry["ratio_median_kkt"] = entry["ours_s"]["median"] / entry["pinocchio_kkt_s"]["median"]
+        # agreement on the same states (not timed)
+        err_qdd = err_tau = err_kkt = 0.0
+        for st in sel:
+            phase, q, qd, root, T = st
+            idx = pins[phase][2]
+            res = ours(st)
+            a, tau = theirs(st)
+            scale = max(float(np.max(np.abs(a))), 1.0)
+            err_qdd = max(err_qdd, float(np.max(np.abs(res.qdd[idx] - a))) / scale)
+            err_tau = max(err_tau, float(np.max(np.abs(tau - T[idx]))) / max(float(np.max(np.abs(T[idx]))), 1.0))
+            if kind == "DS":
+                a_kkt, _ = theirs(st, kkt=True)
+                err_kkt = max(err_kkt, float(np.max(np.abs(res.qdd[idx] - a_kkt))) / scale)
+        entry["max_rel_diff_qdd"] = err_qdd
+        entry["max_rel_residual_tau"] = err_tau
+        if kind == "DS":
+            entry["max_rel_diff_qdd_kkt"] = err_kkt
+        out[kind] = entry
+    out["note"] = ("ours = ChainKinematics + solve.direct_dynamics (q̈, every joint force and reaction moment, "
+                   "ground wrenches), uncached; Pinocchio SS = aba + rnea, DS = constraintDynamics + rnea with the "
+                   "toe wrench (also the numpy KKT of test/pinocchio_reference.py); both called from Python, "
+                   f"each in its own pass over the same states, best of {repeats} per state")
     return out
 
 
@@ -593,6 +676,12 @@ class ProcessTree:
             except OSError:
                 info["alive"] = False
 
+    def rename(self, names: dict[int, str]) -> None:
+        """Names by PID (e.g. the ROS node names bringup reports)."""
+        for pid, name in names.items():
+            if pid in self.procs:
+                self.procs[pid]["name"] = name
+
     def peak_rss_bytes(self) -> dict[str, float]:
         out: dict[str, float] = {}
         for info in self.procs.values():
@@ -616,7 +705,19 @@ class ProcessTree:
 
 
 def _wait_all(procs: list[subprocess.Popen], tree: ProcessTree, deadline: float) -> bool:
-    """Poll until every process has exited (True) or the deadline passes (False)."""
+    """Poll until every process has exited (True) or the deadline passes (False). On Ctrl-C every
+    followed process is ended (by PID) before the interrupt goes on."""
+    try:
+        return _poll_exit(procs, tree, deadline)
+    except KeyboardInterrupt:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        tree.kill_alive()
+        raise
+
+
+def _poll_exit(procs: list[subprocess.Popen], tree: ProcessTree, deadline: float) -> bool:
     while True:
         tree.poll()
         running = [p for p in procs if p.poll() is None]
@@ -655,6 +756,9 @@ def _tail(path: Path, n: int = 2000) -> str:
 # =============================================================================================
 # 3-5. the ROS graph (bringup), the empty pipeline, real time, footprint
 # =============================================================================================
+BRINGUP_OPTIONS: set[str] = set()      # the optional bringup flags this bringup has (from --help)
+
+
 def bringup_available() -> tuple[bool, str]:
     import importlib.util
     if importlib.util.find_spec("rclpy") is None:
@@ -672,6 +776,7 @@ def bringup_available() -> tuple[bool, str]:
     missing = [o for o in needed if o not in out.stdout]
     if missing:
         return False, f"bringup lacks the options {missing}"
+    BRINGUP_OPTIONS.update(o for o in ("--no-viz",) if o in out.stdout)
     return True, ""
 
 
@@ -687,7 +792,9 @@ class RosBench:
 
     # --- the graph -------------------------------------------------------------------------------
     def run_graph(self, label: str, *, composed: bool, seconds: float, real_time: bool = False,
-                  probe: bool = False) -> dict:
+                  probe: bool = False, viz: bool = False) -> dict:
+        """One bringup run. `viz` False: without the visualizer node (the six nodes of the empty
+        pipeline), if this bringup has one."""
         name = self._name(label)
         domain = pick_domain_id()
         env = ros_environment(domain, self.opts.executor)
@@ -700,10 +807,13 @@ class RosBench:
             cmd.append("--composed")
         if real_time:
             cmd.append("--real-time")
+        if not viz and "--no-viz" in BRINGUP_OPTIONS:
+            cmd.append("--no-viz")
         if self.opts.walker_config:
             cmd += ["--walker-config", self.opts.walker_config]
         result = {"label": label, "run": name, "mode": "composed" if composed else "processes",
                   "real_time": real_time, "domain_id": domain, "sim_s_requested": seconds,
+                  "visualizer": viz or "--no-viz" not in BRINGUP_OPTIONS,
                   "executor": self.opts.executor, "status": "failed"}
         procs: list[subprocess.Popen] = []
         probe_path = self.work / f"{name}.probe.json"
@@ -759,9 +869,16 @@ class RosBench:
         if not summary:
             result.setdefault("message", f"no summary; bringup exit code {proc.returncode}; output: {output[-1500:]}")
             return result
+        pids = summary.get("pids") or {}
+        if pids:                         # name the node processes as ROS does
+            tree.rename({int(pid): name for name, pid in pids.items()})
+            result["peak_rss_bytes"] = tree.peak_rss_bytes()
         for key in ("ok", "failure", "stop_reason", "ticks", "t_end", "cycles", "ticks_per_s", "loop_wall_s",
-                    "real_time_factor", "deadline_misses", "bag_bytes", "recorded", "missing", "compression"):
+                    "real_time_factor", "deadline_misses", "bag_bytes", "recorded", "missing", "compression",
+                    "lockstep_errors", "exit_codes"):
             result[key] = summary.get(key)
+        if summary.get("ready_s"):
+            result["ready_after_s"] = max(summary["ready_s"].values())
         if summary.get("bag_bytes") and summary.get("t_end"):
             result["bag_bytes_per_sim_s"] = summary["bag_bytes"] / summary["t_end"]
         if probe and probe_path.exists():
@@ -836,13 +953,14 @@ def _probe_figures(probe: dict, launch: float) -> dict:
     if first_tick:
         out["probe_note"] = (f"the probe missed ticks 0..{first_tick - 1}; start-up extrapolated at "
                              f"{TICK_PERIOD * 1e3:g} ms per tick")
-    # tick-start lateness against the ideal 100 Hz schedule (offset: the earliest tick)
+    # tick jitter: |interval between consecutive tick starts - 10 ms|
+    consecutive = np.diff(ticks) == 1
+    out["jitter_s"] = _stats(np.abs(np.diff(at)[consecutive] - TICK_PERIOD))
+    # lag behind the ideal 100 Hz grid (offset: the earliest tick); it only grows when beats are lost
     late = at - ticks * TICK_PERIOD
     late -= late.min()
-    consecutive = np.diff(ticks) == 1
-    period_dev = np.abs(np.diff(at)[consecutive] - TICK_PERIOD)
-    out["jitter_s"] = _stats(late)
-    out["period_deviation_s"] = _stats(period_dev)
+    out["lag_s"] = _stats(late)
+    out["final_lag_s"] = float(late[-1])
     out["probe_ticks"] = int(ticks.size)
     return out
 
@@ -1014,7 +1132,7 @@ class EmptyNode:
     # --- wiring ---------------------------------------------------------------------------------
     def _setup_stage(self) -> None:
         node, qos = self.node, self.pipe.data_qos
-        self.inputs = []
+        self.inputs = [name for name, _, _, subscribers, _, _ in EMPTY_TOPICS if self.role in subscribers]
         for name, kind, publisher, subscribers, payload, step in EMPTY_TOPICS:
             if publisher == self.role:
                 pub = node.create_publisher(self._type(kind), name, qos)
@@ -1024,7 +1142,6 @@ class EmptyNode:
                     self.links.append((f"{name} -> {wanted} subscribers",
                                        lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
             if self.role in subscribers:
-                self.inputs.append(name)
                 sub = node.create_subscription(self._type(kind), name, self._on_input(name, kind), qos)
                 self.links.append((f"{name} <- publisher", lambda sub=sub: sub.get_publisher_count() >= 1))
         self.outputs = {step: [n for n, _, p, _, _, s in EMPTY_TOPICS if p == self.role and s == step]
@@ -1317,7 +1434,8 @@ class Table:
             if r.get("note"):
                 lines.append(f"   note: {r['figure']}")
             else:
-                lines.append(f"   {r['figure']:<{w_fig}}  {r['shown']:>{w_val}}  {r['target']:<{w_tgt}}  {r['verdict']}")
+                lines.append(f"   {r['figure']:<{w_fig}}  {r['shown']:>{w_val}}  {r['target']:<{w_tgt}}  "
+                             f"{r['verdict']}")
         return "\n".join(lines)
 
 
@@ -1327,6 +1445,8 @@ def build_table(res: dict) -> Table:
     t.note("machine", f"{m['cpu_model']}, {m['usable_cpus']}/{m['logical_cpus']} CPUs, Python {m['python']}, "
                       f"numpy {m['numpy']}, pinocchio {m.get('pinocchio', '—')}, rclpy {m.get('rclpy', '—')}, "
                       f"load {', '.join(f'{x:.2f}' for x in m.get('load_average_at_start') or [])}"
+                      + (f", CPU idle at start {100 * m['cpu_idle_at_start']:.0f} %"
+                         if m.get("cpu_idle_at_start") is not None else "")
                       + (f", git {m['git_commit']}" if m.get("git_commit") else ""))
     core = res.get("core")
     if core:
@@ -1362,8 +1482,15 @@ def build_table(res: dict) -> Table:
                 r = p["ratio_median"]
                 t.add(sec, f"{kind} ratio ours/Pinocchio", r, f"{r:.1f} x" if _finite(r) else "—", "≤ 10 x",
                       TARGET_PINOCCHIO_RATIO)
+            kkt = pino["DS"].get("pinocchio_kkt_s")
+            if kkt:
+                t.add(sec, "DS Pinocchio KKT in numpy (test reference), median", kkt["median"], _ms(kkt["median"]),
+                      unit="s")
+                r = pino["DS"]["ratio_median_kkt"]
+                t.add(sec, "DS ratio ours/Pinocchio KKT", r, f"{r:.1f} x", unit="")
+            t.note(sec, f"Pinocchio: SS {pino['SS'].get('pinocchio_method')}, DS {pino['DS'].get('pinocchio_method')}")
             t.note(sec, f"agreement: max rel. q̈ difference SS {pino['SS']['max_rel_diff_qdd']:.1e}, "
-                        f"DS {pino['DS']['max_rel_diff_qdd']:.1e}")
+                        f"DS {pino['DS']['max_rel_diff_qdd']:.1e} (KKT {pino['DS'].get('max_rel_diff_qdd_kkt', 0):.1e})")
     ros = res.get("ros")
     if ros:
         sec = "3. ROS graph, lockstep (ticks/s)"
@@ -1371,7 +1498,8 @@ def build_table(res: dict) -> Table:
             t.note(sec, f"skipped: {ros.get('message')}")
         else:
             t.note(sec, f"executor {ros.get('executor')}, {ros.get('sim_s'):g} s simulated per run, "
-                        f"best of {ros.get('repeats')} run(s)")
+                        f"best of {ros.get('repeats')} run(s), "
+                        + ("with the visualizer" if ros.get("visualizer") else "without the visualizer (--no-viz)"))
             for mode in ("processes", "composed"):
                 g, e = ros["graph"].get(mode, {}), ros["empty"].get(mode, {})
                 t.add(sec, f"graph, {mode}" + (" (recorder on)" if mode == "processes" else ""),
@@ -1380,24 +1508,19 @@ def build_table(res: dict) -> Table:
                 r = ros["ratio"].get(mode)
                 t.add(sec, f"{mode}: tick time ours/empty", r, f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x",
                       TARGET_LOCKSTEP_RATIO)
+            v = ros.get("graph_with_visualizer_ticks_per_s")
+            if v is not None:
+                t.add(sec, "graph as bringup's default (+ visualizer), processes", v, _tps(v), unit="1/s")
+            for mode in ("processes", "composed"):
+                g, e = ros["graph"].get(mode, {}), ros["empty"].get(mode, {})
+                if len(g.get("all_ticks_per_s", [])) > 1 or len(e.get("all_ticks_per_s", [])) > 1:
+                    t.note(sec, f"{mode}, every run: graph {_tps_list(g.get('all_ticks_per_s'))}, "
+                                f"empty {_tps_list(e.get('all_ticks_per_s'))}")
             for msg in ros.get("problems", []):
                 t.note(sec, msg)
-    rt = res.get("realtime")
-    if rt:
-        sec = "4. real-time mode (100 Hz)"
-        if rt.get("status") == "skipped":
-            t.note(sec, f"skipped: {rt.get('message')}")
-        else:
-            t.note(sec, f"{rt.get('sim_s_requested'):g} s at 100 Hz, {rt.get('mode')}, executor {rt.get('executor')}"
-                        + ("" if rt.get("status") == "ok" else f"; run {rt.get('status')}: {rt.get('message')}"))
-            misses = rt.get("deadline_misses")
-            t.add(sec, f"missed deadlines (of {rt.get('ticks')} ticks)", misses,
-                  "—" if misses is None else str(misses), "= 0", TARGET_RT_MISSES)
-            j = rt.get("jitter_s") or {}
-            t.add(sec, "tick-start jitter p50", j.get("median"), _ms(j.get("median")), unit="s")
-            t.add(sec, "tick-start jitter p99", j.get("p99"), _ms(j.get("p99")), "< 1 ms", TARGET_RT_P99_JITTER_S,
-                  better="lt", unit="s")
-            t.add(sec, "tick-start jitter max", j.get("max"), _ms(j.get("max")), unit="s")
+    for key, title in (("realtime", "4. real-time mode (100 Hz)"),
+                       ("realtime_composed", "4b. real-time mode (100 Hz), --composed")):
+        _realtime_rows(t, res.get(key), title)
     fp = res.get("footprint")
     if fp:
         sec = "5. footprint"
@@ -1413,12 +1536,44 @@ def build_table(res: dict) -> Table:
               TARGET_BAG_B_PER_SIM_S, unit="B/s")
         s = fp.get("startup_to_first_tick_s")
         t.add(sec, "bringup start-up to first tick", s, "—" if s is None else f"{s:.2f} s", unit="s")
+        s = fp.get("processes_ready_after_s")
+        if s is not None:
+            t.add(sec, "bringup (processes): all nodes ready after", s, f"{s:.2f} s", unit="s")
         s = fp.get("composed_startup_ready_s")
         if s is not None:
             t.add(sec, "bringup --composed: all nodes ready after", s, f"{s:.2f} s", unit="s")
         for msg in fp.get("notes", []):
             t.note(sec, msg)
     return t
+
+
+def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
+    if not rt:
+        return
+    if rt.get("status") == "skipped":
+        t.note(sec, f"skipped: {rt.get('message')}")
+    else:
+        t.note(sec, f"{rt.get('sim_s_requested'):g} s at 100 Hz, {rt.get('mode')}, executor {rt.get('executor')}, "
+                    + ("with" if rt.get("visualizer") else "without") + " the visualizer"
+                    + ("" if rt.get("status") == "ok" else f"; run {rt.get('status')}: {rt.get('message')}"))
+        misses = rt.get("deadline_misses")
+        t.add(sec, f"missed deadlines (of {rt.get('ticks')} ticks)", misses,
+              "—" if misses is None else str(misses), "= 0", TARGET_RT_MISSES)
+        j = rt.get("jitter_s") or {}
+        t.add(sec, "tick jitter p50", j.get("median"), _ms(j.get("median")), unit="s")
+        t.add(sec, "tick jitter p99", j.get("p99"), _ms(j.get("p99")), "< 1 ms", TARGET_RT_P99_JITTER_S,
+              better="lt", unit="s")
+        t.add(sec, "tick jitter max", j.get("max"), _ms(j.get("max")), unit="s")
+        lag = rt.get("final_lag_s")
+        t.add(sec, "lag behind the 100 Hz grid at the end", lag, _ms(lag), unit="s")
+        rate = rt.get("ticks_per_s")
+        t.add(sec, "achieved tick rate", rate, _tps(rate), unit="1/s")
+        t.note(sec, "tick jitter = |interval between consecutive tick starts - 10 ms|, from the arrival of "
+                    "/clock at a subscriber in its own process (so it includes delivery)")
+
+
+def _tps_list(values) -> str:
+    return "[" + ", ".join(f"{v:.0f}" for v in values or []) + "] /s"
 
 
 def _tps(x) -> str:
@@ -1439,11 +1594,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--ros-seconds", type=float, default=None,
                         help="simulated s per lockstep run (default 10, quick 1)")
     parser.add_argument("--rt-seconds", type=float, default=None, help="real-time run length, s (default 60, quick 3)")
-    parser.add_argument("--repeats", type=int, default=None, help="lockstep runs per set-up, best kept (default 2, quick 1)")
+    parser.add_argument("--rt-composed", action=argparse.BooleanOptionalAction, default=None,
+                        help="also run the real-time mode with --composed (default: yes, quick: no)")
+    parser.add_argument("--repeats", type=int, default=None,
+                        help="lockstep runs per set-up, the best kept (default 2, quick 1)")
     parser.add_argument("--executor", choices=("events", "single"), default=None,
                         help="rclpy executor of the graph and the empty pipeline (default: $HUMANOID_GAIT_EXECUTOR "
                              "or events, as the nodes choose)")
     parser.add_argument("--startup-timeout", type=float, default=None, help="wall s for a graph to come up")
+    parser.add_argument("--viz", action="store_true",
+                        help="keep the visualizer node in the lockstep and real-time runs (default: --no-viz, the "
+                             "six nodes the empty pipeline mirrors; one extra run measures the default graph)")
     parser.add_argument("--walker-config", default=None, help="core config file (default config/walker.yaml)")
     parser.add_argument("--profile", type=int, nargs="?", const=2, default=None, metavar="CYCLES",
                         help="also cProfile the core for CYCLES gait cycles (default 2) and print the hot spots")
@@ -1491,7 +1652,8 @@ def run(opts) -> int:
     res: dict = {"schema": SCHEMA, "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
                  "quick": opts.quick, "sections": sections, "machine": machine_info(),
                  "settings": {k: getattr(opts, k) for k in ("cycles", "ros_seconds", "rt_seconds", "repeats",
-                                                              "executor", "startup_timeout")}}
+                                                              "executor", "startup_timeout", "viz",
+                                                              "rt_composed")}}
     wall0 = time.perf_counter()
     states: list = []
     if "core" in sections or "pinocchio" in sections:
@@ -1530,7 +1692,7 @@ def run(opts) -> int:
     print(f"\n[bench] {res['bench_wall_s']:.0f} s; results: {output}")
     if work is not None:
         failed = any(r.get("status") == "failed" for r in res.get("ros", {}).get("runs", []))
-        failed |= res.get("realtime", {}).get("status") == "failed"
+        failed |= any(res.get(k, {}).get("status") == "failed" for k in ("realtime", "realtime_composed"))
         if opts.keep or opts.work_dir or failed:
             print(f"[bench] bags and logs kept in {work}")
         else:
@@ -1550,13 +1712,22 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                 _say(f"ros: empty pipeline, {mode}, {ticks} ticks (run {rep + 1}/{opts.repeats})")
                 runs.append(rb.run_empty(f"empty-{mode}", composed=composed, ticks=ticks))
                 _say(f"ros: graph, {mode}, {opts.ros_seconds:g} s (run {rep + 1}/{opts.repeats})")
-                runs.append(rb.run_graph(f"graph-{mode}", composed=composed, seconds=opts.ros_seconds))
+                runs.append(rb.run_graph(f"graph-{mode}", composed=composed, seconds=opts.ros_seconds,
+                                         viz=opts.viz))
                 for r in runs[-2:]:
                     if r["status"] != "ok":
                         problems.append(f"{r['run']}: {r.get('message', 'failed')}"[:600])
                         _say(f"  {r['run']} failed: {r.get('message', '')[:300]}")
                     else:
                         _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
+        if "--no-viz" in BRINGUP_OPTIONS and not opts.viz:
+            _say(f"ros: graph as bringup runs it by default (with the visualizer), processes, {opts.ros_seconds:g} s")
+            runs.append(rb.run_graph("graph-viz-processes", composed=False, seconds=opts.ros_seconds, viz=True))
+            r = runs[-1]
+            if r["status"] != "ok":
+                problems.append(f"{r['run']}: {r.get('message', 'failed')}"[:600])
+            else:
+                _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
         best = {"graph": {}, "empty": {}}
         for kind in ("graph", "empty"):
             for mode in ("processes", "composed"):
@@ -1574,7 +1745,10 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
         if contract is False:
             note = next(r.get("topology_note") for r in runs if r.get("topology_matches_contract") is False)
             problems.append(f"the empty pipeline no longer matches the graph's contract: {note}")
+        viz_run = next((r for r in runs if r["label"] == "graph-viz-processes" and r["status"] == "ok"), None)
         res["ros"] = {"status": "ok" if all(ratio.values()) else "failed", "executor": opts.executor,
+                      "visualizer": opts.viz or "--no-viz" not in BRINGUP_OPTIONS,
+                      "graph_with_visualizer_ticks_per_s": viz_run["ticks_per_s"] if viz_run else None,
                       "sim_s": opts.ros_seconds, "repeats": opts.repeats, "graph": best["graph"],
                       "empty": best["empty"], "ratio": ratio, "topology_matches_contract": contract,
                       "ratio_note": "tick time ours / empty = empty ticks/s / graph ticks/s", "problems": problems,
@@ -1582,28 +1756,38 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
     rt = None
     if "realtime" in sections:
         _say(f"realtime: graph paced at 100 Hz for {opts.rt_seconds:g} s, with a /clock probe")
-        rt = rb.run_graph("graph-realtime", composed=False, seconds=opts.rt_seconds, real_time=True, probe=True)
+        rt = rb.run_graph("graph-realtime", composed=False, seconds=opts.rt_seconds, real_time=True, probe=True,
+                          viz=opts.viz)
         if rt["status"] != "ok":
             _say(f"  realtime run failed: {rt.get('message', '')[:300]}")
         res["realtime"] = rt
+        if opts.rt_composed:
+            _say(f"realtime: the same, --composed, {opts.rt_seconds:g} s")
+            rtc = rb.run_graph("graph-realtime-composed", composed=True, seconds=opts.rt_seconds, real_time=True,
+                               probe=True, viz=opts.viz)
+            if rtc["status"] != "ok":
+                _say(f"  realtime composed run failed: {rtc.get('message', '')[:300]}")
+            res["realtime_composed"] = rtc
     # footprint, from every run
     fp: dict = {"peak_rss_bytes": {}, "composed_peak_rss_bytes": {}, "notes": []}
-    all_runs = runs + ([rt] if rt else [])
+    all_runs = runs + [r for r in (rt, res.get("realtime_composed")) if r]
     for r in all_runs:
         rss = r.get("peak_rss_bytes") or {}
-        if r["label"].startswith("graph") and r["mode"] == "processes":
+        if r["label"].startswith("graph") and r["mode"] == "processes" and r["status"] == "ok":
             for name, b in rss.items():
                 if name != "clock_probe":
                     fp["peak_rss_bytes"][name] = max(fp["peak_rss_bytes"].get(name, 0.0), b)
-        elif r["label"] == "graph-composed":
+        elif r["label"].startswith("graph") and r["mode"] == "composed" and r["status"] == "ok":
             for name, b in rss.items():
+                if name == "clock_probe":
+                    continue
                 fp["composed_peak_rss_bytes"][name] = max(fp["composed_peak_rss_bytes"].get(name, 0.0), b)
         elif r["label"] == "empty-processes" and rss:
             fp["empty_node_peak_rss_bytes"] = max([fp.get("empty_node_peak_rss_bytes", 0.0)] + list(rss.values()))
     if "bringup" in fp["peak_rss_bytes"]:
         fp["notes"].append("bringup = the supervisor process (no node) in processes mode")
     bag_rates = [r["bag_bytes_per_sim_s"] for r in all_runs
-                 if r["label"] == "graph-processes" and r["status"] == "ok" and r.get("bag_bytes_per_sim_s")]
+                 if r["label"].startswith("graph") and r["status"] == "ok" and r.get("bag_bytes_per_sim_s")]
     fp["bag_bytes_per_sim_s"] = max(bag_rates) if bag_rates else None
     if rt and rt.get("startup_to_first_tick_s") is not None:
         fp["startup_to_first_tick_s"] = rt["startup_to_first_tick_s"]
@@ -1624,7 +1808,8 @@ def render_profile(prof: dict, top: int = 20) -> str:
              f"   {'own':>8} {'cum':>8} {'share':>6} {'calls/tick':>10}  function"]
     for r in prof["top_own"][:top]:
         lines.append(f"   {r['own_us_per_tick']:8.1f} {r['cumulative_us_per_tick']:8.1f} "
-                     f"{100 * (r.get('own_share') or 0):5.1f}% {r['calls_per_tick']:10.1f}  {r['function']} ({r['where']})")
+                     f"{100 * (r.get('own_share') or 0):5.1f}% {r['calls_per_tick']:10.1f}  "
+                     f"{r['function']} ({r['where']})")
     lines.append("   -- cumulative, core functions --")
     for r in prof["top_cumulative_core"][:top]:
         lines.append(f"   {r['own_us_per_tick']:8.1f} {r['cumulative_us_per_tick']:8.1f} {'':>6} "

@@ -10,13 +10,16 @@ starts tick 0 only when it has heard from all. The end is deterministic too: the
 then every node reports what it published, the recorder drains to those counts, finalises the bag
 and reports what it recorded. SIGINT/SIGTERM asks the plant to stop at the next tick boundary and
 goes through the same end; a second signal, or a deadline, ends the children by PID.
+
+The visualizer (/viz/walker, /viz/tracking) runs by default and is recorded (`--no-viz` leaves it
+out); `controller:=<spec>` picks the control law (opc, resolved_acceleration, package.module:Class or
+an entry point of humanoid_gait.controllers); `--live` serves the run to Foxglove over WebSocket.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -31,6 +34,12 @@ STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop re
 EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
 PACKAGE_DIR = Path(__file__).resolve().parent
 NODE_PARAMETER_FILE = "nodes.yaml"
+# --- issue 4/7: visualizer, controller selection, live view -------------------------------------
+VISUALIZER_NODE = "visualizer"
+LIVE_DEFAULT_PORT = 8765
+LIVE_DEFAULT_HOST = "127.0.0.1"
+REPORT_GRACE = 10.0        # s to wait for the other nodes' reports after the plant's (no recorder)
+# --- end issue 4/7 -------------------------------------------------------------------------------
 
 
 # --- configuration ------------------------------------------------------------------------------
@@ -88,7 +97,8 @@ def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
             i += 2
             continue
         if ":=" not in item:
-            raise SystemExit(f"bringup: cannot read parameter {item!r} (expected key:=value)")
+            from humanoid_gait.config import ConfigError        # faults: exit 2, one message
+            raise ConfigError(f"command-line parameter {item!r}: expected key:=value")
         key, value = item.split(":=", 1)
         overrides[key] = parse_value(value)
         i += 1
@@ -113,8 +123,9 @@ def free_domain_id() -> int:
     env = os.environ.get("ROS_DOMAIN_ID")
     if env:
         return int(env)
-    candidates = random.sample(range(1, 102), 101)
-    return next((d for d in candidates if not domain_in_use(d)), candidates[0])
+    # faults: and that no other bringup on this host holds (a lock kept for the life of this process)
+    from humanoid_gait.supervision import claim_free_domain
+    return claim_free_domain(domain_in_use)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,6 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--startup-timeout", type=float, default=120.0, help="wall s to wait for all nodes")
     p.add_argument("--summary-json", default=None, help="where to write the summary (default next to the bag)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    # --- issue 4/7 ---
+    p.add_argument("--no-viz", action="store_true", help="run without the visualizer node (/viz/*)")
+    p.add_argument("--controller", default=None,
+                   help="control law: opc (default), resolved_acceleration, package.module:Class, or an "
+                        "entry-point name of group humanoid_gait.controllers (same as controller:=SPEC)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run over the Foxglove WebSocket protocol (implies --real-time)")
+    p.add_argument("--live-port", type=int, default=LIVE_DEFAULT_PORT,
+                   help=f"port of the live server (default {LIVE_DEFAULT_PORT}; 0 = any free port)")
+    p.add_argument("--live-host", default=LIVE_DEFAULT_HOST,
+                   help=f"interface of the live server (default {LIVE_DEFAULT_HOST}, loopback only)")
+    p.add_argument("--no-real-time", action="store_true", help="with --live: run flat out, not at 100 Hz")
+    # --- end issue 4/7 ---
     p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
     return p
 
@@ -173,11 +197,21 @@ class RunPlan:
         if args.seconds is not None and args.cycles is None:
             run_limits["cycles"] = 0
         common.update({k: v for k, v in run_limits.items() if v is not None})
-        if args.real_time:
+        # --- issue 4/7: visualizer, controller, live ---
+        self.visualize = not getattr(args, "no_viz", False)
+        self.live = bool(getattr(args, "live", False))
+        self.real_time = bool(args.real_time or (self.live and not getattr(args, "no_real_time", False)))
+        if self.real_time:
             common["real_time"] = True
+        common["expect_visualizer"] = self.visualize
+        common["record_viz"] = self.visualize and self.record
+        if getattr(args, "controller", None):
+            common["controller"] = args.controller
+        # --- end issue 4/7 ---
         common["expect_recorder"] = self.record
         common["bag_path"] = str(self.bag_path)
-        self.node_names = list(NODE_MODULES) + (["recorder"] if self.record else [])
+        self.node_names = list(NODE_MODULES) + ([VISUALIZER_NODE] if self.visualize else []) \
+            + (["recorder"] if self.record else [])
         self.parameters: dict[str, dict[str, Any]] = {}
         for node in self.node_names:
             params: dict[str, Any] = {}
@@ -236,6 +270,12 @@ class Supervisor:
         self.last_progress = 0.0
         self.failure = ""
         self.wall_start = time.perf_counter()
+        # --- faults: node death, hangs, failures (humanoid_gait.supervision) ---
+        from humanoid_gait.supervision import FaultMonitor
+        self.faults = FaultMonitor(self)
+        self.live = None               # issue 7: FoxgloveLive server and its LiveNode (--live)
+        self.live_node = None
+        self.plant_report_at = None    # wall time of the plant's report (grace for the others' reports)
 
     # signals: the handler only records; the heartbeat timer acts on it from the executor
     def on_signal(self, signum, _frame) -> None:
@@ -264,23 +304,59 @@ class Supervisor:
         self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)
+        from humanoid_gait.nodes.base import FAULT          # faults
+        self.node.create_subscription(c.CONTROL_TYPE, FAULT, self.faults.on_fault, c.LATCHED_QOS)
         self.node.create_timer(0.05, self._heartbeat, clock=wall_clock())
         self.executor = make_executor()
         self.executor.add_node(self.node)
         self.done = rclpy.task.Future()
+        if self.plan.live:
+            self._start_live()
         if self.plan.composed:
             self._compose()
 
+    # --- issue 7: live view -------------------------------------------------------------------------
+    def _start_live(self) -> None:
+        """The Foxglove WebSocket server and the node forwarding every data topic to it, in this
+        process on the supervisor's executor (it only subscribes: the loop never waits for it)."""
+        from humanoid_gait.live.foxglove_server import FoxgloveLive
+        from humanoid_gait.live.live_node import LiveNode
+        args = self.plan.args
+        try:
+            self.live = FoxgloveLive(port=args.live_port, host=args.live_host)
+        except Exception as error:            # e.g. the port is taken: say so, end the run cleanly
+            self.failure = f"live server on {args.live_host}:{args.live_port}: {error}"
+            self._finish()
+            return
+        self.live_url = self.live.url          # the server's port reads 0 once it has stopped
+        tick_period = float(self.plan.parameters["plant"].get("tick_period", 0.01))
+        self.live_node = LiveNode(self.live, tick_period=tick_period)
+        self.executor.add_node(self.live_node)
+        print(f"[bringup] live: Foxglove WebSocket server on {self.live_url} "
+              f"(Foxglove: Open connection > Foxglove WebSocket > {self.live_url}; "
+              f"layout config/foxglove_layout.json)", flush=True)
+
+    def _stop_live(self) -> None:
+        if self.live_node is not None:
+            self.executor.remove_node(self.live_node)
+            self.live_node.destroy_node()
+            self.live_node = None
+        if self.live is not None:
+            self.live.close()
+    # --- end issue 7 --------------------------------------------------------------------------------
+
     def _compose(self) -> None:
         from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
-        from humanoid_gait.nodes.opc_controller import OpcControllerNode
+        from humanoid_gait.nodes.controller import ControllerNode
         from humanoid_gait.nodes.phase_selector import PhaseSelectorNode
         from humanoid_gait.nodes.plant import PlantNode
         from humanoid_gait.nodes.recorder import RecorderNode
         from humanoid_gait.nodes.reference_generator import ReferenceGeneratorNode
+        from humanoid_gait.nodes.visualizer import VisualizerNode
         classes = {"plant": PlantNode, "phase_selector": PhaseSelectorNode,
-                   "reference_generator": ReferenceGeneratorNode, "opc_controller": OpcControllerNode,
-                   "computed_torque": ComputedTorqueNode, "recorder": RecorderNode}
+                   "reference_generator": ReferenceGeneratorNode, "opc_controller": ControllerNode,
+                   "computed_torque": ComputedTorqueNode, "recorder": RecorderNode,
+                   VISUALIZER_NODE: VisualizerNode}
         for name in reversed(self.plan.node_names):       # recorder first, plant last
             node = classes[name](parameters=ros_parameter_values(self.plan.parameters[name]))
             self.nodes.append(node)
@@ -324,8 +400,14 @@ class Supervisor:
     def _on_report(self, msg) -> None:
         body = json.loads(msg.data)
         self.reports[body["node"]] = body
+        self.faults.on_report(body)                 # faults: a node's failure (the plant's numerical one)
         final = "recorder" if self.plan.record else "plant"
-        if final in self.reports and (not self.plan.record or set(self.plan.node_names) <= set(self.reports)):
+        if body["node"] == "plant" and self.plant_report_at is None:
+            self.plant_report_at = time.perf_counter()
+        # without a recorder: wait (REPORT_GRACE at most, see _heartbeat) for every node's counts
+        # faults: a dead or hung ("lost") node will not report
+        if ((final in self.reports or final in self.faults.lost)
+                and set(self.plan.node_names) - self.faults.lost <= set(self.reports)):
             self._finish()
 
     def _finish(self) -> None:
@@ -341,10 +423,10 @@ class Supervisor:
         if self.signals >= 2 or (self.stop_deadline is not None and now > self.stop_deadline):
             self.failure = self.failure or "stopped before the graph ended cleanly"
             self._finish()
-        for name, proc in self.children.items():
-            if proc.poll() is not None and name not in self.reports:
-                self.failure = f"{name} exited early with code {proc.returncode} (see {self.plan.log_dir / (name + '.log')})"
-                self._finish()
+        self.faults.check(now)      # faults: a child died, a node hangs, abort and end deadlines
+        if (not self.plan.record and self.plant_report_at is not None
+                and now - self.plant_report_at > REPORT_GRACE):
+            self._finish()          # no recorder: the plant's report ends the run; the rest had their grace
         missing = set(self.plan.node_names) - self.ready
         if missing and now - self.wall_start > self.plan.args.startup_timeout:
             self.failure = f"nodes not ready after {self.plan.args.startup_timeout} s: {sorted(missing)}"
@@ -371,6 +453,7 @@ class Supervisor:
             node.close()
             self.executor.remove_node(node)
             node.destroy_node()
+        self._stop_live()
         import rclpy
         self.executor.shutdown()
         self.node.destroy_node()
@@ -400,9 +483,11 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
     from humanoid_gait.model.names import PHASES
     plant = sup.reports.get("plant", {})
     published: dict[str, int] = {}
-    for name in ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque"):
+    for name in ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque",
+                 VISUALIZER_NODE):
         published.update(sup.reports.get(name, {}).get("published", {}))
     recorder = sup.reports.get("recorder", {})
+    controller = sup.reports.get("opc_controller", {})
     summary = {
         "run_name": plan.run_name, "mode": "composed" if plan.composed else "processes",
         "domain_id": plan.domain_id, "ok": not sup.failure and bool(plant), "failure": sup.failure,
@@ -421,6 +506,16 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         "bag": recorder.get("bag") or (str(plan.bag_path) if plan.bag_path.exists() else None),
         "bag_bytes": recorder.get("bag_bytes"), "recorded": recorder.get("recorded"),
         "missing": recorder.get("missing"), "compression": recorder.get("compression"),
+        # --- issue 4/7 ---
+        "controller": controller.get("controller"), "controller_spec": controller.get("controller_spec"),
+        "visualizer": plan.visualize, "visualizer_report": sup.reports.get(VISUALIZER_NODE),
+        "live_url": getattr(sup, "live_url", None),
+        "live_forwarded": dict(sup.live.counts) if sup.live is not None else None,
+        # --- faults: rejected inputs per node and topic, faults seen, dead/hung nodes ---
+        "rejected": {n: r["rejected"] for n, r in sup.reports.items() if r.get("rejected")},
+        "rejections": {n: r["rejections"] for n, r in sup.reports.items() if r.get("rejections")},
+        **sup.faults.summary(),
+        "bag_part": str(plan.bag_path) + ".part" if Path(str(plan.bag_path) + ".part").exists() else None,
     }
     if summary["bag"] and Path(summary["bag"]).exists():
         try:
@@ -438,6 +533,8 @@ def print_summary(s: dict) -> None:
         f"  stopped: {s['stop_reason']}; {s['ticks']} ticks, t = {s['t_end']:.2f} s, {s['cycles']} gait cycles",
         f"  phases: {' '.join(s['phases'])}",
     ]
+    if s.get("controller"):
+        lines.append(f"  controller: {s['controller']} (spec {s.get('controller_spec')!r})")
     if "distance_m" in a:
         lines.append(f"  distance {a['distance_m']:.3f} m, speed {a['speed_m_s']:.3f} m/s (O1, x)")
     if "peak_torque_Nm" in a:
@@ -448,6 +545,15 @@ def print_summary(s: dict) -> None:
     lines.append(f"  wall {s['wall_s']:.2f} s (loop {s['loop_wall_s']:.2f} s), {s['ticks_per_s']:.0f} ticks/s, "
                  f"real-time factor {s['real_time_factor']:.2f}"
                  + (f", deadline misses {s['deadline_misses']}" if s["real_time"] else ""))
+    if s.get("rejected"):           # faults
+        lines.append("  rejected input messages: " + "; ".join(
+            f"{node} {sum(by_topic.values())} ({', '.join(f'{t} {n}' for t, n in by_topic.items())})"
+            for node, by_topic in s["rejected"].items()))
+    if s.get("lost"):
+        lines.append(f"  ended (dead or hung): {', '.join(s['lost'])}")
+    if s.get("bag_part"):
+        lines.append(f"  bag not finalised: {s['bag_part']} (the recorder did not finish; "
+                     f"humanoid_gait.bag.reader reads what it holds)")
     if s.get("bag"):
         total = sum((s.get("recorded") or {}).values())
         lines.append(f"  bag {s['bag']} ({s.get('bag_bytes') or 0} bytes, {total} messages, "
@@ -455,18 +561,54 @@ def print_summary(s: dict) -> None:
     print("\n".join(lines), flush=True)
 
 
+# --- faults: configuration checks before anything starts; exit codes ---------------------------------
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
+
+
+def prepare_run(args: argparse.Namespace, overrides: dict[str, Any], files: list[str]) -> RunPlan:
+    """The run plan, checked completely before any process starts (humanoid_gait.supervision): parameter
+    files, node parameters and core keys with their overrides, the starting posture, the controller;
+    then the run's ROS domain and bag are locked against parallel runs. Raises ConfigError/GaitError."""
+    from humanoid_gait import supervision as sv
+    sv.check_walker_config(args.walker_config)
+    defaults = [config_dir() / NODE_PARAMETER_FILE]
+    sv.check_parameter_files([f for f in defaults if f.is_file()] + list(files),
+                             list(NODE_MODULES) + ["recorder", VISUALIZER_NODE])
+    plan = RunPlan(args, overrides, files)
+    sv.validate_plan(plan)
+    note = sv.run_note(plan.run_name)
+    sv.claim_domain(plan.domain_id, note)
+    if plan.record:
+        sv.claim_bag(plan.bag_path, note)
+    return plan
+# --- end faults ---------------------------------------------------------------------------------------
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args, overrides, files = parse_args(argv)
-    plan = RunPlan(args, overrides, files)
+    from humanoid_gait.config import ConfigError
+    from humanoid_gait.errors import GaitError
+    try:                                  # faults: a mistake stops the run here: exit 2, no child, no bag
+        args, overrides, files = parse_args(argv)
+        plan = prepare_run(args, overrides, files)
+    except (ConfigError, GaitError, ValueError) as error:
+        kind = "configuration error: " if isinstance(error, ConfigError) else ""
+        print(f"bringup: {kind}{error}", file=sys.stderr, flush=True)
+        return EXIT_CONFIG
+    except KeyboardInterrupt:             # Ctrl-C before anything started: nothing to end
+        print("bringup: interrupted before the run started", file=sys.stderr, flush=True)
+        return 130
     wall = time.perf_counter()
     sup = Supervisor(plan)
-    from humanoid_gait.config import ConfigError
     try:
         sup.start()
         sup.run()
-    except ConfigError as error:          # composed mode: a bad parameter, said in one line
+    except (ConfigError, GaitError, ValueError) as error:   # composed mode: a node's constructor
         sup.failure = f"configuration: {error}"
+    except Exception as error:            # faults: never leave without ending the children and the bag
+        import traceback
+        traceback.print_exc()
+        sup.failure = f"internal error in bringup: {error!r}"
     finally:
         sup.stop()
     summary = summarise(plan, sup, time.perf_counter() - wall)
@@ -475,7 +617,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.quiet:
         print_summary(summary)
         print(f"[bringup] summary: {plan.summary_path}")
-    return 0 if summary["ok"] else 1
+    return EXIT_OK if summary["ok"] else EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -1,24 +1,46 @@
-"""`humanoid-gait` command line: `humanoid-gait bringup ...` (more subcommands to come)."""
+"""`humanoid-gait` command line.
+
+    humanoid-gait bringup [options] [key:=value ...]     run the ROS 2 graph, record a bag
+    humanoid-gait replay BAG [--rate R] [--loop] [--topics T ...] [--live]
+    humanoid-gait analyze BAG [--out DIR] [--gif]       figures and metrics from the bag alone
+    humanoid-gait compare BAG_A BAG_B [--out DIR]       side-by-side metrics and overlaid plots
+    humanoid-gait bench [...]                           speed of the core and the graph
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+
+COMMANDS = {
+    "bringup": ("humanoid_gait.bringup", "run the ROS 2 graph and record a bag (see bringup --help)"),
+    "replay": ("humanoid_gait.replay", "republish a bag on ROS 2 topics with its timing (and --live: Foxglove)"),
+    "analyze": ("humanoid_gait.bag.report:analyze_main", "thesis figures, metrics JSON/CSV (and --gif) of a bag"),
+    "compare": ("humanoid_gait.bag.report:compare_main", "compare the metrics and signals of two bags"),
+    "bench": ("humanoid_gait.bench", "benchmarks of the core and the ROS graph"),
+}
+
+
+def _entry(target: str):
+    import importlib
+    module, _, attr = target.partition(":")
+    return getattr(importlib.import_module(module), attr or "main")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="humanoid-gait", description="3-D humanoid gait simulation and control")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.add_parser("bringup", add_help=False, help="run the ROS 2 graph and record a bag (see bringup --help)")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, add_help=False, help=help_text)
     if not argv or argv[0] in ("-h", "--help"):
         parser.print_help()
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
-    if command == "bringup":
-        from humanoid_gait.bringup import main as bringup_main
-        return bringup_main(rest)
-    parser.error(f"unknown command {command!r}")
-    return 2
+    if command not in COMMANDS:
+        parser.error(f"unknown command {command!r} (one of {', '.join(COMMANDS)})")
+        return 2
+    code = _entry(COMMANDS[command][0])(rest)
+    return int(code or 0)
 
 
 if __name__ == "__main__":

@@ -26,3 +26,24 @@ def model(cfg):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20051)
+
+
+# --- bags of short composed runs, shared by the bag-analysis, replay and controller tests --------------
+@pytest.fixture(scope="session")
+def opc_bag(tmp_path_factory):
+    """Two gait cycles, composed, OPC (the default law), visualizer on: (summary, bag path)."""
+    from ros_support import run_bringup
+    out = tmp_path_factory.mktemp("opc-bag")
+    summary, output = run_bringup(out, "opc", "--composed", "--cycles", "2")
+    assert summary["ok"], output
+    return summary, Path(summary["bag"])
+
+
+@pytest.fixture(scope="session")
+def ra_bag(tmp_path_factory):
+    """Two gait cycles, composed, controller:=resolved_acceleration: (summary, bag path)."""
+    from ros_support import run_bringup
+    out = tmp_path_factory.mktemp("ra-bag")
+    summary, output = run_bringup(out, "ra", "--composed", "--cycles", "2", "controller:=resolved_acceleration")
+    assert summary["ok"], output
+    return summary, Path(summary["bag"])

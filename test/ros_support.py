@@ -79,3 +79,78 @@ def pid_alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
     except OSError:
         return False
+
+
+# --- faults: reading bringup's output against deadlines, its children, clean-up -------------------------
+class OutputReader:
+    """Collects a process's output lines on a thread, so a test can wait for a line with a deadline
+    (a plain readline() would block past it)."""
+
+    def __init__(self, proc: subprocess.Popen):
+        import queue
+        import threading
+        self.proc, self.lines, self._queue = proc, [], queue.Queue()
+        self._thread = threading.Thread(target=self._pump, daemon=True)
+        self._thread.start()
+
+    def _pump(self) -> None:
+        for line in self.proc.stdout:
+            self._queue.put(line)
+        self._queue.put(None)
+
+    def _drain(self, timeout: float) -> bool:
+        import queue
+        try:
+            line = self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return True
+        if line is None:
+            self._queue.put(None)
+            return False
+        self.lines.append(line)
+        return True
+
+    def wait_for(self, pattern: str, deadline_s: float) -> str:
+        import re
+        deadline = time.monotonic() + deadline_s
+        seen = 0
+        while time.monotonic() < deadline:
+            for line in self.lines[seen:]:
+                if re.search(pattern, line):
+                    return line
+            seen = len(self.lines)
+            if not self._drain(0.1):
+                break
+        for line in self.lines[seen:]:
+            if re.search(pattern, line):
+                return line
+        raise AssertionError(f"no line matching {pattern!r} within {deadline_s} s:\n{self.text()}")
+
+    def finish(self, deadline_s: float) -> str:
+        """Wait for the process to end (its output too); the whole output."""
+        self.proc.wait(timeout=deadline_s)
+        self._thread.join(timeout=10)
+        while self._drain(0):
+            if self._queue.empty():
+                break
+        return self.text()
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def pids(self) -> dict[str, int]:
+        import re
+        return {m.group(1): int(m.group(2)) for m in
+                (re.search(r"started (\w+) \(pid (\d+)\)", line) for line in self.lines) if m}
+
+
+def kill_leftovers(pids) -> list[int]:
+    """SIGCONT + SIGKILL any of `pids` still alive (a test's clean-up); the ones that were alive."""
+    alive = [pid for pid in pids if pid_alive(pid)]
+    for pid in alive:
+        for sig in (signal.SIGCONT, signal.SIGKILL):
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+    return alive

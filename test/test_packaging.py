@@ -13,7 +13,7 @@ import pytest
 from ros_support import REPO, private_domain_id, ros_env
 
 EXECUTABLES = ("bringup", "plant", "phase_selector", "reference_generator", "opc_controller",
-               "computed_torque", "recorder", "humanoid-gait")
+               "controller", "computed_torque", "recorder", "visualizer", "humanoid-gait")
 
 
 def test_package_xml():

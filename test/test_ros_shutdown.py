@@ -32,7 +32,7 @@ def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
         pids = {m.group(1): int(m.group(2)) for m in
                 (re.search(r"started (\w+) \(pid (\d+)\)", line) for line in lines) if m}
         assert set(pids) == {"plant", "phase_selector", "reference_generator", "opc_controller",
-                             "computed_torque", "recorder"}
+                             "computed_torque", "visualizer", "recorder"}
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=60)
     finally:
@@ -48,3 +48,54 @@ def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
     recorded = {topic: len(items) for topic, items in msgs.items()}
     assert recorded == {t: n for t, n in summary["published"].items() if n}
     assert len(msgs["/joint_states"]) == summary["ticks"]
+
+
+# --- faults: a signal at other moments --------------------------------------------------------------------
+def _stopped_run_is_complete(tmp_path, name: str, signame: str) -> dict:
+    """Exit 0, stop reason = the signal, the bag finalised and holding exactly what the nodes report
+    they published."""
+    summary = json.loads((tmp_path / f"{name}.summary.json").read_text())
+    assert summary["ok"] and summary["stop_reason"] == signame, summary
+    bag = tmp_path / f"{name}.mcap"
+    assert bag.exists() and not (tmp_path / f"{name}.mcap.part").exists()
+    from humanoid_gait.bag.reader import read_bag
+    contents = read_bag(bag)
+    assert contents.check.ok, contents.check.describe()
+    recorded = {topic: len(items) for topic, items in contents.messages.items()}
+    assert recorded == {t: n for t, n in summary["published"].items() if n}
+    assert summary["recorded"] == summary["published"]
+    return summary
+
+
+def test_sigterm_during_start_up_before_tick_0(tmp_path):
+    """SIGTERM as soon as the last node process is started (it is still importing): every node still
+    comes up, sees the latched stop, reports 0 messages; the recorder writes an empty, valid bag."""
+    from ros_support import OutputReader, kill_leftovers
+    proc = start_bringup(tmp_path, "early", "--no-viz")
+    out = OutputReader(proc)
+    try:
+        out.wait_for(r"started plant \(pid \d+\)", 120)
+        proc.send_signal(signal.SIGTERM)
+        output = out.finish(90)
+    finally:
+        end_process(proc)
+        kill_leftovers(out.pids().values())
+    assert proc.returncode == 0, output
+    summary = _stopped_run_is_complete(tmp_path, "early", "SIGTERM")
+    assert summary["ticks"] == 0 and sum(summary["published"].values()) == 0
+    assert not [name for name, pid in out.pids().items() if pid_alive(pid)], "node processes outlived bringup"
+
+
+def test_ctrl_c_mid_run_composed(tmp_path):
+    from ros_support import OutputReader
+    proc = start_bringup(tmp_path, "ctrlc", "--composed", "--cycles", "0", "--seconds", "600")
+    out = OutputReader(proc)
+    try:
+        out.wait_for(r"\] tick +\d+", 120)
+        proc.send_signal(signal.SIGINT)
+        output = out.finish(60)
+    finally:
+        end_process(proc)
+    assert proc.returncode == 0, output
+    summary = _stopped_run_is_complete(tmp_path, "ctrlc", "SIGINT")
+    assert summary["ticks"] > 0

@@ -28,7 +28,9 @@ class RawMcapWriter:
     """Writes already-serialized CDR messages; one channel per topic, one schema per type."""
 
     def __init__(self, path: str | os.PathLike, compression: CompressionType | None = None,
-                 chunk_size: int = 1 << 20):
+                 chunk_size: int = 1 << 18):
+        # 256 KiB chunks (uncompressed; about 0.5 s of a run): a recorder that is killed loses at most
+        # the chunk it was filling, and a truncated file is read up to its last complete chunk
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp_path = self.path.with_suffix(self.path.suffix + ".part")
@@ -61,6 +63,11 @@ class RawMcapWriter:
             sequence=self._sequence[topic])
         self._sequence[topic] += 1
         self.counts[topic] += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """An MCAP metadata record (name -> string map), e.g. the run's resolved configuration."""
+        if not self.closed:
+            self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
 
     def close(self) -> Path:
         """Write the summary and index (`finish()`), then move the file into place."""

@@ -58,6 +58,7 @@ class LiveNode(Node):
         self.latest_ns = 0
         self.forwarded = 0
         self.errors = 0
+        self.skipped = 0
         for name, msg_type in (default_topics() if topics is None else topics):
             type_name = ros_type_name(msg_type)
             schema = schema_text(type_name)
@@ -68,7 +69,12 @@ class LiveNode(Node):
         stamp_of = stamp_reader(type_name, self.tick_period_ns)
         forward = self.live.forward
 
+        has_subscribers = self.live.has_subscribers
+
         def on_message(data: bytes) -> None:
+            if not has_subscribers(topic):        # nobody watching: cost the run nothing
+                self.skipped += 1
+                return
             try:
                 stamp = stamp_of(data)
                 if stamp is None:

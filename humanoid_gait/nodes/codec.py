@@ -1,6 +1,8 @@
 """Message <-> core value conversions shared by the stage nodes (pure data, no physics)."""
 from __future__ import annotations
 
+import array
+
 import numpy as np
 from sensor_msgs.msg import JointState
 
@@ -34,11 +36,6 @@ def joint_vector_codec() -> c.ArrayCodec:
     return c.ArrayCodec([joint_names()])
 
 
-def decode_phase(msg) -> tuple[int, float, int]:
-    tick, t, payload, _ = c.decode_array(msg)
-    return tick, t, int(payload.reshape(-1)[0])
-
-
 class JointStateCodec:
     """JointState with the 12 joints theta2..theta13; one reused message object."""
 
@@ -55,12 +52,16 @@ class JointStateCodec:
         return self._msg
 
     def decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
-        """(tick, q, qd), q and qd in the core's joint order."""
-        if tuple(msg.name) != tuple(self._msg.name):
-            raise ValueError(f"unexpected joint names {list(msg.name)}")
+        """(tick, q, qd), q and qd in the core's joint order; BadMessage unless the names are the 12
+        joints, position and velocity 12 finite values each and the stamp on the tick grid."""
+        check_joint_state(msg, tuple(self._msg.name))
         q = np.array(msg.position, dtype=np.float64)
         qd = np.array(msg.velocity, dtype=np.float64)
-        return self.tick_clock.tick_of(msg.header.stamp), q, qd
+        try:
+            tick = self.tick_clock.tick_of(msg.header.stamp)
+        except ValueError as error:
+            raise BadMessage(str(error)) from None
+        return tick, q, qd
 
 
 class ReferenceCodec:
@@ -80,13 +81,155 @@ class ReferenceCodec:
 
     @staticmethod
     def decode(msg):
-        """(tick, t, the core's Reference)."""
-        tick, t, payload, labels = c.decode_array(msg)
-        _, _, phase, dt = c.header_of(msg)
-        return tick, t, make_reference(int(phase), labels[1], payload[0].copy(), payload[1].copy(), dt)
+        """(tick, t, the core's Reference); BadMessage unless it is 2 x n with the labels of a
+        single- or double-support reference, a known phase, dt > 0 and every value finite."""
+        sizes = tuple(int(d.size) for d in msg.layout.dim)
+        if len(sizes) != 2 or sizes[0] != 2:
+            raise BadMessage(f"layout {sizes}, expected (2, n): p_des, v_des x labels")
+        labels = tuple(msg.layout.dim[1].label.split(","))
+        if labels not in reference_labels():
+            raise BadMessage(f"reference labels {msg.layout.dim[1].label[:80]!r} are neither the "
+                             f"single- nor the double-support set")
+        tick, t, payload, header = checked_array(msg, sizes, header_len=c.HEADER_LEN + 2,
+                                                 labels=(("p_des", "v_des"), labels))
+        phase, dt = _phase_value(header[2]), header[3]
+        if not dt > 0:
+            raise BadMessage(f"prediction range dt = {float(dt)!r}, expected > 0")
+        return tick, t, make_reference(phase, labels, payload[0].copy(), payload[1].copy(), dt)
+
+
+def reference_labels() -> tuple[tuple[str, ...], ...]:
+    from humanoid_gait.gait.reference import DS_LABELS, SS_LABELS
+    return (tuple(SS_LABELS), tuple(DS_LABELS))
 
 
 def make_reference(phase, labels, p_des, v_des, dt):
     """Rebuild the core's Reference value object."""
     from humanoid_gait.gait.reference import Reference
     return Reference(phase=phase, labels=tuple(labels), p_des=p_des, v_des=v_des, dt=dt)
+
+
+# --- input checks ------------------------------------------------------------------------------------
+# Every stage decodes its inputs with these: a message of the wrong size or layout, with a NaN/Inf, an
+# unknown phase or a stamp off the tick grid raises BadMessage (the node rejects and counts it, and
+# never acts on it). Checking costs a few microseconds per message.
+MAX_TICK = 2 ** 53              # ticks are integers carried as float64
+
+
+class BadMessage(ValueError):
+    """An input message a stage must not act on; the text says why."""
+
+
+def _values(msg) -> np.ndarray:
+    return np.frombuffer(msg.data, dtype=np.float64) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data, dtype=np.float64)
+
+
+def _check_tick(value) -> int:
+    if not np.isfinite(value) or value != int(value) or not 0 <= value < MAX_TICK:
+        raise BadMessage(f"tick {float(value)!r} in the header is not a whole number >= 0")
+    return int(value)
+
+
+def _nonfinite(values: np.ndarray, labels=None) -> str:
+    bad = np.flatnonzero(~np.isfinite(values.ravel()))
+    names = [str(labels[i]) if labels is not None and i < len(labels) else str(i) for i in bad[:4]]
+    more = f" (+{len(bad) - 4} more)" if len(bad) > 4 else ""
+    return f"{len(bad)} non-finite value(s) at {', '.join(names)}{more}"
+
+
+def checked_array(msg, shape: tuple[int, ...], *, header_len: int = c.HEADER_LEN,
+                  labels: tuple[tuple[str, ...], ...] | None = None, finite: bool = True,
+                  tick_period: float | None = None):
+    """(tick, t, payload of `shape`, header) of a Float64MultiArray of the contract, or BadMessage:
+    the data_offset, the dims (sizes and, if given, labels) and the length must be as expected, the
+    header (tick, t, ...) and, with `finite`, the payload finite; with `tick_period`, t = tick * period."""
+    layout = msg.layout
+    if layout.data_offset != header_len:
+        raise BadMessage(f"data_offset {layout.data_offset}, expected {header_len} (tick, t header)")
+    sizes = tuple(int(d.size) for d in layout.dim)
+    if sizes != tuple(shape):
+        raise BadMessage(f"layout {sizes}, expected {tuple(shape)}")
+    data = _values(msg)
+    want = header_len + int(np.prod(shape))
+    if data.size != want:
+        raise BadMessage(f"{data.size} values, expected {want} ({header_len} header + {tuple(shape)})")
+    if labels is not None:
+        for i, (dim, names) in enumerate(zip(layout.dim, labels)):
+            if dim.label != ",".join(names):
+                raise BadMessage(f"dim {i} labelled {dim.label[:60]!r}, expected {','.join(names)[:60]!r}")
+    header = data[:header_len]
+    if not np.all(np.isfinite(header)):
+        raise BadMessage(f"header {tuple(map(float, header))}: {_nonfinite(header)}")
+    tick = _check_tick(header[0])
+    t = float(header[1])
+    if tick_period is not None and abs(t - tick * tick_period) > 1e-6 * max(1.0, abs(t)):
+        raise BadMessage(f"t = {t!r} s does not belong to tick {tick} ({tick * tick_period:g} s)")
+    payload = data[header_len:].reshape(shape).copy()
+    if finite and not np.all(np.isfinite(payload)):
+        flat_labels = labels[-1] if labels is not None and len(labels) == 1 else None
+        raise BadMessage(_nonfinite(payload, flat_labels))
+    return tick, t, payload, tuple(float(v) for v in header)
+
+
+def _phase_value(value) -> int:
+    if not np.isfinite(value) or value != int(value) or int(value) not in (0, 1, 2, 3):
+        raise BadMessage(f"unknown phase {float(value)!r} (expected 0 LDS, 1 LSS, 2 RDS, 3 RSS)")
+    return int(value)
+
+
+def decode_phase(msg) -> tuple[int, float, int]:
+    """(tick, t, phase id) of a phase message; BadMessage unless it is one known phase id."""
+    tick, t, payload, _ = checked_array(msg, (1,), labels=(("phase",),), finite=False)
+    return tick, t, _phase_value(payload[0])
+
+
+def decode_key_points(msg) -> tuple[int, float, np.ndarray]:
+    """(tick, t, 6 x 3 key-point positions) of /plant/pre_switch/key_points."""
+    tick, t, payload, _ = checked_array(msg, (len(key_point_names()), 3),
+                                        labels=(key_point_names(), ("x", "y", "z")))
+    return tick, t, payload
+
+
+def decode_key_point_states(msg) -> tuple[int, float, np.ndarray]:
+    """(tick, t, 2 x 6 x 3 positions and velocities) of /plant/key_points."""
+    tick, t, payload, _ = checked_array(msg, (2, len(key_point_names()), 3),
+                                        labels=(("position", "velocity"), key_point_names(), ("x", "y", "z")))
+    return tick, t, payload
+
+
+def decode_joint_vector(msg) -> tuple[int, float, np.ndarray]:
+    """(tick, t, 12-vector theta2..theta13) of /control/command_accel or /control/torques."""
+    tick, t, payload, _ = checked_array(msg, (len(joint_names()),), labels=(joint_names(),))
+    return tick, t, payload
+
+
+def check_joint_state(msg, names: tuple[str, ...], fields=("position", "velocity")) -> None:
+    """BadMessage unless the JointState names the 12 joints and `fields` hold 12 finite values."""
+    if tuple(msg.name) != tuple(names):
+        raise BadMessage(f"joint names {list(msg.name)[:4]}..., expected {names[0]}..{names[-1]}")
+    for field in fields:
+        values = np.asarray(getattr(msg, field), dtype=np.float64)
+        if values.shape != (len(names),):
+            raise BadMessage(f"{field}: {values.size} values, expected {len(names)}")
+        if not np.all(np.isfinite(values)):
+            raise BadMessage(f"{field}: {_nonfinite(values, names)}")
+
+
+def check_finite_output(topic: str, msg) -> None:
+    """A stage never publishes a non-finite value (the plant's CoP uses NaN for 'no contact', its joint points for 'not in the phase')."""
+    if topic in NAN_ALLOWED:
+        return
+    if hasattr(msg, "layout"):
+        values = _values(msg)
+    elif hasattr(msg, "position"):
+        values = np.concatenate([np.asarray(msg.position, float), np.asarray(msg.velocity, float),
+                                 np.asarray(msg.effort, float)])
+    else:
+        return
+    if not np.all(np.isfinite(values)):
+        from humanoid_gait.errors import NumericalFailure
+        raise NumericalFailure(f"computed a non-finite {topic}: {_nonfinite(values)}")
+
+
+NAN_ALLOWED = frozenset({"/plant/ground_cop", "/plant/joint_points", "/viz/tracking"})

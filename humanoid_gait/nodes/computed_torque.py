@@ -36,7 +36,7 @@ class ComputedTorqueNode(StageNode):
         self._offer(tick, "joints", (q, qd))
 
     def _on_accel(self, msg) -> None:
-        tick, t, u, _ = c.decode_array(msg)
+        tick, t, u = codec.decode_joint_vector(msg)          # checked: BadMessage is rejected
         self._offer(tick, "accel", (t, u.reshape(-1)))
 
     def _offer(self, tick, name, value) -> None:

@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from visualization_msgs.msg import MarkerArray
 
 HEADER_LEN = 2                 # (tick, t) in the padding of every Float64MultiArray
 NS_PER_S = 1_000_000_000
@@ -34,7 +35,10 @@ REFERENCE = "reference_generator"
 CONTROLLER = "opc_controller"
 TORQUE = "computed_torque"
 RECORDER = "recorder"
+VISUALIZER = "visualizer"     # not a stage: subscribes, draws, never holds up the loop
 STAGE_NODES = (PLANT, SELECTOR, REFERENCE, CONTROLLER, TORQUE)
+# The controller node (humanoid_gait.nodes.controller) keeps the ROS name "opc_controller" whatever
+# control law it runs (registry spec in its `controller` parameter or simulation.controller).
 
 
 @dataclass(frozen=True)
@@ -69,9 +73,33 @@ TOPICS: tuple[Topic, ...] = (
     Topic("/plant/ground_wrench/left", WrenchStamped, PLANT, (), "left ground reaction about its CoP (in contact only)"),
     Topic("/plant/ground_wrench/right", WrenchStamped, PLANT, (), "right ground reaction about its CoP (in contact only)"),
     Topic("/plant/ground_cop", F64, PLANT, (), "CoP of each foot, world frame, m; NaN when not in contact"),
+) + tuple(
+    Topic(f"/plant/joint_wrench/{joint}", WrenchStamped, PLANT, (),
+          f"{joint}: wrench of the proximal body on the distal one, world axes, full moment about the joint "
+          f"point; frame_id '{joint}' (at /plant/joint_points, world-aligned); "
+          + ("double support with this toe welded only" if joint.endswith("_toe") else "every tick"))
+    for joint in ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+                  "left_toe", "right_toe")
+) + (
+    Topic("/plant/joint_points", F64, PLANT, (), "joint points (world, m) of the joint wrenches; "
+          "dims joints x xyz, NaN for a joint not in the phase"),
 )
-TOPIC = {t.name: t for t in TOPICS}
-DATA_TOPICS = tuple(t.name for t in TOPICS)
+# The joints of /plant/joint_wrench/<joint> and /plant/joint_points (humanoid_gait.dynamics.plant's
+# REACTION_JOINTS), and the frame_id convention of the joint wrenches: the joint's name, a frame at the
+# joint point (row of /plant/joint_points) with the world's axes.
+WRENCH_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle",
+                 "left_toe", "right_toe")
+# The visualizer's outputs (humanoid_gait.nodes.visualizer): recorded when it runs (recorder record_viz).
+VIZ_TOPICS: tuple[Topic, ...] = (
+    Topic("/viz/walker", MarkerArray, VISUALIZER, (), "skeleton, feet, ground forces, references, swing-heel path of tick k"),
+    Topic("/viz/tracking", F64, VISUALIZER, (), "O1, G1, heel: reference and actual at t_k, m; [reference, actual] x [O1, G1, heel] x xyz"),
+)
+# What the visualizer reads (it only subscribes; the plant waits for its ready with expect_visualizer).
+VIZ_INPUTS = ("/gait/phase", "/joint_states", "/plant/key_points", "/gait/reference", "/plant/ground_cop",
+              "/plant/ground_wrench/left", "/plant/ground_wrench/right")
+TOPIC = {t.name: t for t in TOPICS + VIZ_TOPICS}
+DATA_TOPICS = tuple(t.name for t in TOPICS)            # the graph's own data topics (no /viz/*)
+VIZ_TOPIC_NAMES = tuple(t.name for t in VIZ_TOPICS)
 
 # Handshake topics (std_msgs/String, JSON), latched; not recorded.
 READY = "/humanoid_gait/ready"       # {"node": name}, once all of the node's links are matched
@@ -95,7 +123,7 @@ def inputs_of(node: str) -> tuple[Topic, ...]:
 
 
 def outputs_of(node: str) -> tuple[Topic, ...]:
-    return tuple(t for t in TOPICS if t.publisher == node)
+    return tuple(t for t in TOPICS + VIZ_TOPICS if t.publisher == node)
 
 
 # --- stamps -------------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ class PhaseSelectorNode(StageNode):
         self._offer(tick, "phase", (t, phase))
 
     def _on_key_points(self, msg) -> None:
-        tick, t, points, _ = c.decode_array(msg)
+        tick, t, points = codec.decode_key_points(msg)      # checked: BadMessage is rejected
         self._offer(tick, "key_points", points)
 
     def _offer(self, tick, name, value) -> None:

@@ -9,7 +9,13 @@ Out:                       /joint_states (q, qd), /plant/key_points
 In:  /control/torques   -> step
 Out (results of tick k): /plant/applied_effort, /plant/joint_accel, /plant/reactions,
                          /plant/loop_error, /plant/ground_wrench/{left,right} (feet in contact),
-                         /plant/ground_cop
+                         /plant/ground_cop, /plant/joint_wrench/<joint> (the joints of the phase:
+                         hips, knees, ankles every tick, a toe in double support when it is welded),
+                         /plant/joint_points (NaN rows for joints not in the phase)
+
+Joint wrenches (StepOutput.joints): the wrench the proximal body exerts on the distal one, world axes,
+the full moment (actuated and reaction components) about the joint point; frame_id is the joint's
+name, a frame at the joint point (its row of /plant/joint_points) with the world's axes.
 """
 from __future__ import annotations
 
@@ -64,16 +70,28 @@ class PlantNode(GraphNode):
         self.wrench_msgs = {foot: WrenchStamped() for foot in FEET}
         for foot in FEET:
             self.wrench_msgs[foot].header.frame_id = f"{foot}_foot_cop"
+        self.joint_wrench_msgs = {joint: WrenchStamped() for joint in c.WRENCH_JOINTS}
+        for joint, msg in self.joint_wrench_msgs.items():
+            msg.header.frame_id = joint
+        self.joint_points_out = c.ArrayCodec([c.WRENCH_JOINTS, ("x", "y", "z")])
 
+        self.expect_visualizer = bool(self.param("expect_visualizer"))
         for topic in c.outputs_of(c.PLANT):
-            self.add_output(topic)
+            pub = self.add_output(topic)
+            if self.expect_visualizer and topic.name in c.VIZ_INPUTS:
+                # the visualizer is no stage, but it should draw every tick: its subscription must be
+                # matched at this end too before tick 0 (beside the stages' and the recorder's)
+                wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
+                self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
+                                          lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
         self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
         self.add_input(c.TOPIC["/control/torques"], self._on_torques)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
 
-        self.waiting_for = set(c.STAGE_NODES) | ({c.RECORDER} if self.param("expect_recorder") else set())
+        self.waiting_for = set(c.STAGE_NODES) | ({c.RECORDER} if self.param("expect_recorder") else set()) \
+            | ({c.VISUALIZER} if self.expect_visualizer else set())
         self.state = IDLE
         self.started = False
         self.stop_reason = ""
@@ -102,16 +120,47 @@ class PlantNode(GraphNode):
         self.started = True
         self.get_logger().info("all nodes ready: starting tick 0")
         self.wall_start = time.perf_counter()
+        self.watch_ticks = True        # faults: from now on, tick_timeout without an input is a stall
         if self.real_time:
             self._beat = self.create_timer(self.tick_clock.period_ns / c.NS_PER_S, self._on_beat,
                                            clock=wall_clock())
         self._start_tick()
 
     def _on_stop(self, msg) -> None:
+        if json.loads(msg.data).get("abort"):
+            return                      # faults: handled by on_abort (stop now, not at the boundary)
         if not self.stop_reason:
             self.stop_reason = json.loads(msg.data).get("reason", "stop requested")
         if self.state == IDLE:
             self._finish()
+
+    # --- faults -------------------------------------------------------------------------------------
+    def on_abort(self, body: dict) -> None:
+        """bringup ends the run after a fault elsewhere: stop now, even in the middle of a tick."""
+        if not self.stop_reason:
+            self.stop_reason = f"aborted: {body.get('reason', 'fault')}"
+        self._finish()
+
+    def _fail_run(self, error: Exception) -> None:
+        """A numerical failure of the core (NumericalFailure/PlantError: tick, phase, reason): the run
+        ends here, cleanly; everything published so far is complete and goes into the bag."""
+        self.failure = f"numerical failure: {error}"
+        self.stop_reason = self.failure
+        self.get_logger().error(self.failure)
+        self._finish()
+
+    def fail(self, error: BaseException) -> None:
+        """Any other error in a plant callback (a bug, a non-finite result): end the run there too."""
+        super().fail(error)
+        self.stop_reason = self.stop_reason or self.failure
+        self._finish()
+
+    def waiting_tick(self) -> int:
+        return int(self.plant.tick)
+
+    def missing_inputs(self) -> list[str]:
+        return {WAIT_PHASE: ["/gait/phase"], WAIT_TORQUES: ["/control/torques"]}.get(self.state, [])
+    # --- end faults ---------------------------------------------------------------------------------
 
     # --- the tick -----------------------------------------------------------------------------
     def _on_beat(self) -> None:
@@ -140,6 +189,7 @@ class PlantNode(GraphNode):
             self._finish()
             return
         tick, t = self.plant.tick, self.plant.t
+        self.progress()                # faults: the watchdog counts from the start of the tick
         self.tick_clock.fill(self.clock_msg.clock, tick)
         self.publish_data("/clock", self.clock_msg)
         self.publish_data("/plant/pre_switch/phase", self.phase_out.encode(tick, t, [self.plant.phase]))
@@ -154,10 +204,14 @@ class PlantNode(GraphNode):
         return False
 
     def _on_phase(self, msg) -> None:
-        tick, _, phase = codec.decode_phase(msg)
+        tick, _, phase = codec.decode_phase(msg)          # checked: BadMessage is rejected
         if not self._expect(WAIT_PHASE, tick, "phase"):
             return
-        self.plant.set_phase(phase)
+        try:
+            self.plant.set_phase(phase)
+        except self.plant_error as error:                  # e.g. IK re-initialisation failed
+            self._fail_run(error)
+            return
         if not self.phase_runs or phase != self.phase_runs[-1][0]:
             self.phase_runs.append([int(phase), tick])
         if completed_cycle(self.start_phase, self.previous_phase, phase):
@@ -177,15 +231,16 @@ class PlantNode(GraphNode):
         self.state = WAIT_TORQUES
 
     def _on_torques(self, msg) -> None:
-        tick, t, torques, _ = c.decode_array(msg)
+        # checked (12 finite values of tick k): a rejected message leaves the plant waiting for a valid
+        # one of its tick, so the core never integrates a non-finite torque
+        tick, t, torques = codec.decode_joint_vector(msg)
         if not self._expect(WAIT_TORQUES, tick, "torques"):
             return
         torques = torques.reshape(-1)
         try:
             out = self.plant.step(torques)
         except self.plant_error as error:
-            self.stop_reason = f"plant failed: {error}"
-            self._finish()
+            self._fail_run(error)
             return
         self._publish_results(tick, t, torques, out)
         self.state = IDLE
@@ -212,6 +267,19 @@ class PlantNode(GraphNode):
             w.torque.x, w.torque.y, w.torque.z = map(float, moment)
             self.publish_data(f"/plant/ground_wrench/{foot}", msg)
         self.publish_data("/plant/ground_cop", self.cop_out.encode(tick, t, cop))
+        points = np.full((len(c.WRENCH_JOINTS), 3), np.nan)
+        for i, joint in enumerate(c.WRENCH_JOINTS):
+            wrench = out.joints.get(joint)
+            if wrench is None:
+                continue
+            points[i] = wrench.point
+            msg = self.joint_wrench_msgs[joint]
+            self.tick_clock.fill(msg.header.stamp, tick)
+            w = msg.wrench
+            w.force.x, w.force.y, w.force.z = map(float, wrench.force)
+            w.torque.x, w.torque.y, w.torque.z = map(float, wrench.moment)
+            self.publish_data(f"/plant/joint_wrench/{joint}", msg)
+        self.publish_data("/plant/joint_points", self.joint_points_out.encode(tick, t, points))
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),
@@ -225,6 +293,7 @@ class PlantNode(GraphNode):
         if self.state == DONE:
             return
         self.state = DONE
+        self.stop_watchdog()
         self.wall_end = time.perf_counter()
         if self._beat is not None:
             self.destroy_timer(self._beat)

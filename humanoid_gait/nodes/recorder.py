@@ -1,9 +1,17 @@
 """recorder node: every data topic of the run, as serialized CDR, into one MCAP file.
 
 Subscriptions are raw (the bytes are stored as they came, no re-encoding). Log and publish time of
-each message are its sim-time stamp. When the run ends (every stage node has reported what it
-published), the recorder waits until it holds as many messages per topic as were published (or until
-drain_timeout), finalises the file and reports what it recorded. SIGINT/SIGTERM also finalise it.
+each message are its sim-time stamp (humanoid_gait.live.stamps: the tick in an array's padding, the
+first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time). With record_viz it
+also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
+the visualizer when recorded, has reported what it published), the recorder waits until it holds as
+many messages per topic as were published (or until drain_timeout), finalises the file and reports
+what it recorded. SIGINT/SIGTERM also finalise it.
+
+Metadata. The bag carries MCAP metadata records: "humanoid_gait" (written at start: `config` = YAML of
+the resolved core config, `controller` = the registry spec, `tick_period`, `walker_config`,
+`overrides` as JSON) and "humanoid_gait.run" (written when the run ends: the plant's and the
+controller's reports as JSON), read back by humanoid_gait.bag.rows.
 """
 from __future__ import annotations
 
@@ -13,14 +21,16 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from humanoid_gait.bag import cdr
 from humanoid_gait.bag.schema import ros_type_name
 from humanoid_gait.bag.writer import RawMcapWriter
+from humanoid_gait.live.stamps import stamp_reader
 
 from . import contract as c
 from .base import GraphNode, run_node, wall_clock
 
 DRAIN_POLL_PERIOD = 0.02   # s
+METADATA_NAME = "humanoid_gait"          # resolved configuration of the run
+RUN_METADATA_NAME = "humanoid_gait.run"  # the run's end: plant and controller reports
 
 
 def qos_yaml(qos) -> str:
@@ -33,10 +43,16 @@ def qos_yaml(qos) -> str:
 
 
 class RecorderNode(GraphNode):
-    def __init__(self, parameters=None, topics=c.DATA_TOPICS):
+    def __init__(self, parameters=None, topics=None):
         super().__init__(c.RECORDER, parameters)
+        self.record_viz = bool(self.param("record_viz"))
+        if topics is None:
+            topics = c.DATA_TOPICS + (c.VIZ_TOPIC_NAMES if self.record_viz else ())
+        # whose reports the drain waits for: the publishers of the recorded topics
+        self.reporters = {c.TOPIC[name].publisher for name in topics} | set(c.STAGE_NODES)
         bag_path = self.param("bag_path") or f"bags/run-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
         self.bag = RawMcapWriter(Path(bag_path))
+        self._write_config_metadata()
         self.drain_timeout = float(self.param("drain_timeout"))
         for name in topics:
             topic = c.TOPIC[name]
@@ -49,23 +65,57 @@ class RecorderNode(GraphNode):
         self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.start_link_check()
 
+    def _write_config_metadata(self) -> None:
+        """The resolved core config (and the controller spec) as the bag's "humanoid_gait" metadata, so
+        an analysis of the bag needs nothing else. A config error is left to the stages to report."""
+        import yaml
+        try:
+            cfg = self.core_config()
+        except Exception as error:
+            self.get_logger().warning(f"no config metadata in the bag: {error}")
+            return
+        spec = str(self.param("controller") or cfg.get("simulation", {}).get("controller", "") or "opc")
+        self.bag.add_metadata(METADATA_NAME, {
+            "format": "1",
+            "config": yaml.safe_dump(cfg, sort_keys=False),
+            "controller": spec,
+            "tick_period": repr(float(self.param("tick_period"))),
+            "walker_config": str(self.param("walker_config")),
+            "overrides": json.dumps(self.core_overrides(), default=str),
+        })
+
     def _writer_for(self, topic: c.Topic):
-        """Callback storing one raw message at its sim time: the tick in an array's padding, else the
-        leading builtin_interfaces/Time (header.stamp, Clock.clock)."""
-        write, name, period_ns = self.bag.write, topic.name, self.tick_clock.period_ns
-        if topic.msg_type is c.F64:
-            def on_message(data: bytes) -> None:
-                write(name, data, int(cdr.multiarray_padding(data, 1)[0]) * period_ns)
-        else:
-            def on_message(data: bytes) -> None:
-                write(name, data, cdr.leading_time_ns(data))
+        """Callback storing one raw message at its sim time (humanoid_gait.live.stamps.stamp_reader:
+        the tick in an array's padding, the first marker's stamp of a MarkerArray, else the leading
+        builtin_interfaces/Time of header.stamp or Clock.clock). A message without a stamp (an empty
+        MarkerArray) or with one MCAP cannot hold (negative: a foreign message of tick -1) is logged at
+        the topic's previous stamp."""
+        write, name = self.bag.write, topic.name
+        stamp_of = stamp_reader(ros_type_name(topic.msg_type), self.tick_clock.period_ns)
+        last = [0]
+
+        def on_message(data: bytes) -> None:
+            stamp = stamp_of(data)
+            if stamp is None or not 0 <= stamp < 1 << 63:     # no stamp, or one MCAP cannot hold
+                stamp = last[0]
+            last[0] = stamp
+            write(name, data, stamp)
         return on_message
 
     def _on_report(self, msg) -> None:
         body = json.loads(msg.data)
-        if body.get("node") in c.STAGE_NODES:
+        if body.get("node") in self.reporters:
             self.reports[body["node"]] = body
-        if self.expected is None and set(self.reports) == set(c.STAGE_NODES):
+        self._maybe_drain()
+
+    def on_abort(self, body: dict) -> None:
+        """faults: bringup ended the run; a dead or hung node ("lost") will not report, so drain to
+        what the others report."""
+        self.reporters -= set(body.get("lost", []))
+        self._maybe_drain()
+
+    def _maybe_drain(self) -> None:
+        if self.expected is None and self.reporters <= set(self.reports):
             self.expected = Counter()
             for body in self.reports.values():
                 self.expected.update({t: n for t, n in body["published"].items() if t in self.bag.counts})
@@ -83,13 +133,19 @@ class RecorderNode(GraphNode):
         if missing and time.monotonic() < self._drain_deadline:
             return
         self.destroy_timer(self._drain_timer)
+        self._write_run_metadata()
         path = self.bag.close()
         self.report(bag=str(path), bag_bytes=path.stat().st_size, recorded=dict(self.bag.counts),
                     missing=missing, compression=self.bag.compression.name)
         self.get_logger().info(f"bag finalised: {path} ({sum(self.bag.counts.values())} messages)")
 
+    def _write_run_metadata(self) -> None:
+        run = {name: self.reports[name] for name in (c.PLANT, c.CONTROLLER) if name in self.reports}
+        self.bag.add_metadata(RUN_METADATA_NAME, {name: json.dumps(body) for name, body in run.items()})
+
     def close(self) -> None:
         if not self.bag.closed:
+            self._write_run_metadata()
             path = self.bag.close()
             self.get_logger().info(f"bag finalised on shutdown: {path}")
 

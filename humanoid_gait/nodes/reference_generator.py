@@ -31,7 +31,7 @@ class ReferenceGeneratorNode(StageNode):
         self._offer(tick, "phase", phase)
 
     def _on_key_points(self, msg) -> None:
-        tick, t, point_states, _ = c.decode_array(msg)
+        tick, t, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected
         self._offer(tick, "key_points", (t, point_states))
 
     def _offer(self, tick, name, value) -> None:

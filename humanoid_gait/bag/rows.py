@@ -1,0 +1,302 @@
+"""A recorded run (.mcap) as the per-tick arrays humanoid_gait.analysis works on (like
+`humanoid_gait.sim.Record.rows`), plus the run's configuration, read from the bag alone.
+
+    run = read_run("bags/run.mcap")          # BagRun: rows, cfg, model, controller, run report
+    compute_metrics(run.rows, run.model.params.total_mass, run.model.params.gravity,
+                    last_run_complete=run.last_run_complete)
+
+Rows (N ticks, matched by tick number; a tick is kept when its joint state, phase and key points are
+in the bag): `tick`, `t` (the plant's t, s, from the arrays' header), `phase` (/gait/phase), `q`, `qd`
+(/joint_states), `qdd` (/plant/joint_accel), `u` (/control/command_accel), `torques` (the applied
+effort, /plant/applied_effort), `reactions` (/plant/reactions; labels in `BagRun.reaction_labels`),
+`ground` (N, 2, 10) = [fx fy fz mx my mz copx copy copz contact] for left, right (force and moment
+about the CoP from /plant/ground_wrench/<side>, CoP from /plant/ground_cop; zeros when the foot is
+not in contact, as the in-process runner records it), `points`, `point_velocities` (N, 6, 3)
+(/plant/key_points), `ref_p`, `ref_v` (N, 9) in the layout O1 xyz, heel xyz, G1 xyz with NaN where
+the phase prescribes nothing (the reference's per-phase labels: 9 in SS, 7 in DS), `ref_dt` (N,)
+(its header), `loop_error` (N,) (/plant/loop_error). Rows whose topic is missing from the bag are
+left out (the analysis skips their metrics).
+
+Configuration: the recorder writes the resolved core config as MCAP metadata "humanoid_gait"
+(`config` YAML, `controller` spec) and the plant's and controller's end-of-run reports as
+"humanoid_gait.run". A bag without them is analysed with the default config (a warning says so).
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+METADATA_NAME = "humanoid_gait"
+RUN_METADATA_NAME = "humanoid_gait.run"
+REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
+FEET = ("left", "right")
+
+TOPICS = ("/joint_states", "/gait/phase", "/plant/key_points", "/plant/joint_accel", "/control/command_accel",
+          "/plant/applied_effort", "/plant/reactions", "/plant/ground_wrench/left", "/plant/ground_wrench/right",
+          "/plant/ground_cop", "/gait/reference", "/plant/loop_error")
+
+
+class BagConfigWarning(UserWarning):
+    """The bag carries no (usable) configuration metadata: defaults are used."""
+
+
+@dataclass
+class BagRun:
+    path: Path
+    rows: dict
+    cfg: dict
+    controller: str = ""
+    reaction_labels: tuple = ()
+    metadata: dict = field(default_factory=dict)     # the "humanoid_gait" record (strings)
+    run: dict = field(default_factory=dict)          # the "humanoid_gait.run" record, JSON-decoded
+    counts: dict = field(default_factory=dict)       # messages per topic in the bag
+    notes: list = field(default_factory=list)        # what was missing or guessed
+    config_from_bag: bool = False
+    damage: str = ""                                 # of a damaged bag: how much was read, what is wrong
+    read: int = 0                                    # messages read (of the rows' topics)
+    _model: object = None
+
+    @property
+    def model(self):
+        if self._model is None:
+            from humanoid_gait.sim import build_model
+            self._model = build_model(self.cfg)
+        return self._model
+
+    @property
+    def n_ticks(self) -> int:
+        return len(self.rows.get("t", ()))
+
+    @property
+    def stop_reason(self) -> str:
+        return str(self.run.get("plant", {}).get("stop_reason", ""))
+
+    @property
+    def last_run_complete(self) -> bool:
+        """Whether the last phase run ended inside the recording: a run for N gait cycles ends at the
+        switch into the start phase (as the in-process runner); any other end cuts a phase short."""
+        return self.stop_reason.endswith("gait cycles")
+
+    @property
+    def label(self) -> str:
+        return f"{self.path.stem} ({self.controller or '?'})"
+
+
+# --- metadata -----------------------------------------------------------------------------------------
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """{name: {key: value}} of the bag's MCAP metadata records (of a damaged file: those before the
+    damage; humanoid_gait.bag.reader.read_metadata)."""
+    from .reader import read_metadata as robust
+    return robust(path)[0]
+
+
+def bag_config(path: str | Path) -> tuple[dict, dict, dict, list[str]]:
+    """(config, "humanoid_gait" metadata, run reports, notes). The config is the bag's own, validated
+    by humanoid_gait.config.load_config; without it, the defaults (with a BagConfigWarning)."""
+    import yaml
+    from humanoid_gait.config import flatten, load_config
+    from .reader import read_metadata as robust
+    notes: list[str] = []
+    try:
+        meta, problems = robust(path)
+    except Exception as error:           # a damaged file: no metadata, data may still read
+        meta, problems = {}, [f"unreadable ({error})"]
+    if problems and METADATA_NAME not in meta:
+        notes.append(f"metadata: {'; '.join(problems)}")
+    info = meta.get(METADATA_NAME, {})
+    run = {}
+    for name, text in meta.get(RUN_METADATA_NAME, {}).items():
+        try:
+            run[name] = json.loads(text)
+        except ValueError:
+            notes.append(f"run metadata {name!r} is not JSON")
+    cfg = None
+    if "config" in info:
+        try:
+            stored = yaml.safe_load(info["config"])
+            try:
+                cfg = load_config(overrides=flatten(stored))
+            except Exception as error:    # written by another version: use it as it is
+                notes.append(f"bag config does not validate against this version ({error}); used as stored")
+                cfg = stored
+        except yaml.YAMLError as error:
+            notes.append(f"bag config is not YAML: {error}")
+    if cfg is None:
+        message = (f"{path}: no '{METADATA_NAME}' config metadata in the bag; analysing with the default "
+                   "config/walker.yaml (mass, height, ... may not be the run's)")
+        warnings.warn(message, BagConfigWarning, stacklevel=2)
+        notes.append(message)
+        cfg = load_config()
+    return cfg, info, run, notes
+
+
+# --- messages -----------------------------------------------------------------------------------------
+def _array(msg) -> tuple[int, float, np.ndarray, tuple[tuple[str, ...], ...], np.ndarray]:
+    """(tick, t, payload shaped by the layout, labels per dim, header) of a decoded Float64MultiArray."""
+    data = np.asarray(msg.data, dtype=np.float64)
+    offset = int(msg.layout.data_offset)
+    shape = tuple(int(d.size) for d in msg.layout.dim)
+    payload = data[offset:]
+    labels = tuple(tuple(d.label.split(",")) if d.label else () for d in msg.layout.dim)
+    return int(data[0]), float(data[1]), payload.reshape(shape) if shape else payload, labels, data[:offset]
+
+
+def _stamp_tick(stamp, period_ns: int) -> int:
+    return int(round((stamp.sec * 1_000_000_000 + stamp.nanosec) / period_ns))
+
+
+def padded(labels, values) -> np.ndarray:
+    """A reference vector with `labels` into the 9-layout of REF_LABELS (NaN elsewhere)."""
+    out = np.full(len(REF_LABELS), np.nan)
+    for label, value in zip(labels, values):
+        if label in REF_LABELS:
+            out[REF_LABELS.index(label)] = value
+    return out
+
+
+def message_counts(path: str | Path) -> dict[str, int]:
+    """Messages per topic from the bag's summary (no decoding); {} when it has none (a damaged file)."""
+    from .reader import summary_counts
+    return {t: n for t, n in (summary_counts(path) or {}).items() if n}
+
+
+def read_run(path: str | Path, progress: Callable[[int, int], None] | None = None,
+             tick_period: float | None = None) -> BagRun:
+    """The bag as per-tick arrays and its configuration; progress(done, total) per message read.
+
+    The bag is read with humanoid_gait.bag.reader (BagError if it is no bag or holds nothing readable);
+    of a damaged one (truncated, a corrupt chunk) what is readable is used: the ticks whose messages
+    are all there (`BagRun.damage` says how much was read, a note too)."""
+    from rosbags.typesys import Stores, get_typestore
+    from .reader import partial_read, raw_messages, summary_counts
+
+    path = Path(path)
+    raw, check = raw_messages(path, list(TOPICS))
+    stated = summary_counts(path)
+    damage = "" if check.ok else partial_read(
+        check, None if stated is None else sum(stated.get(t, 0) for t in TOPICS))
+    cfg, info, run, notes = bag_config(path)
+    if damage:
+        notes.insert(0, f"damaged bag: {damage}")
+    if tick_period is None:
+        tick_period = float(info.get("tick_period", cfg.get("simulation", {}).get("dt", 0.01)))
+    period_ns = int(round(tick_period * 1e9))
+    counts = {t: n for t, n in stated.items() if n} if stated is not None else dict(check.counts)
+    total = len(raw)
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    by: dict[str, dict[int, object]] = {t: {} for t in TOPICS}
+    reaction_labels: tuple = ()
+    done = undecodable = 0
+    for record in raw:
+        topic = record.topic
+        try:
+            msg = typestore.deserialize_cdr(record.data, record.type_name)
+        except Exception:
+            undecodable += 1
+            continue
+        if topic in ("/joint_states", "/plant/applied_effort"):
+            tick = _stamp_tick(msg.header.stamp, period_ns)
+            value = (np.asarray(msg.position, float), np.asarray(msg.velocity, float),
+                     np.asarray(msg.effort, float))
+        elif topic.startswith("/plant/ground_wrench/"):
+            tick = _stamp_tick(msg.header.stamp, period_ns)
+            f, m = msg.wrench.force, msg.wrench.torque
+            value = np.array([f.x, f.y, f.z, m.x, m.y, m.z])
+        else:
+            tick, t, payload, labels, header = _array(msg)
+            value = (t, payload, labels, header)
+            if topic == "/plant/reactions" and not reaction_labels and labels:
+                reaction_labels = labels[0]
+        if tick in by[topic]:
+            notes.append(f"{topic}: tick {tick} twice in the bag (the first kept)")
+        else:
+            by[topic][tick] = value
+        done += 1
+        if progress is not None:
+            progress(done, total)
+    if undecodable:
+        notes.append(f"{undecodable} messages did not decode (left out)")
+
+    for required in ("/joint_states", "/gait/phase", "/plant/key_points"):
+        if not by[required]:
+            raise ValueError(f"{path}: no {required} messages; not a humanoid_gait run bag")
+    ticks = sorted(set(by["/joint_states"]) & set(by["/gait/phase"]) & set(by["/plant/key_points"]))
+    if damage:
+        # a damaged bag: keep the ticks whose every per-tick message (and ground wrench in contact) was read
+        dense = [t for t in TOPICS if by[t] and not t.startswith("/plant/ground_wrench/")]
+        whole = [k for k in ticks if all(k in by[t] for t in dense) and all(
+            k in by[f"/plant/ground_wrench/{foot}"]
+            for j, foot in enumerate(FEET) if by["/plant/ground_cop"]
+            and np.isfinite(by["/plant/ground_cop"][k][1][j]).all())]
+        if len(whole) < len(ticks):
+            notes.append(f"{len(ticks) - len(whole)} ticks not wholly read were left out")
+        ticks = whole
+    dropped = len(by["/joint_states"]) - len(ticks)
+    if dropped:
+        notes.append(f"{dropped} ticks with a joint state but no phase or key points were left out")
+    rows: dict[str, np.ndarray] = {}
+    rows["tick"] = np.array(ticks, dtype=int)
+    rows["t"] = np.array([by["/plant/key_points"][k][0] for k in ticks])
+    rows["phase"] = np.array([int(by["/gait/phase"][k][1].reshape(-1)[0]) for k in ticks])
+    rows["q"] = np.array([by["/joint_states"][k][0] for k in ticks])
+    rows["qd"] = np.array([by["/joint_states"][k][1] for k in ticks])
+    rows["points"] = np.array([by["/plant/key_points"][k][1][0] for k in ticks])
+    rows["point_velocities"] = np.array([by["/plant/key_points"][k][1][1] for k in ticks])
+
+    def complete(topic: str) -> bool:
+        have = by[topic]
+        if not have:
+            notes.append(f"{topic}: not in the bag")
+            return False
+        lost = [k for k in ticks if k not in have]
+        if lost:
+            notes.append(f"{topic}: {len(lost)} of {len(ticks)} ticks missing (first {lost[0]}); left out")
+            return False
+        return True
+
+    def vector(topic: str) -> np.ndarray:
+        return np.array([np.asarray(by[topic][k][1], float).reshape(-1) for k in ticks])
+
+    if complete("/plant/joint_accel"):
+        rows["qdd"] = vector("/plant/joint_accel")
+    if complete("/control/command_accel"):
+        rows["u"] = vector("/control/command_accel")
+    if complete("/plant/applied_effort"):
+        rows["torques"] = np.array([by["/plant/applied_effort"][k][2] for k in ticks])
+    if complete("/plant/reactions"):
+        rows["reactions"] = vector("/plant/reactions")
+    if complete("/plant/loop_error"):
+        rows["loop_error"] = vector("/plant/loop_error")[:, 0]
+    if complete("/gait/reference"):
+        ref = [by["/gait/reference"][k] for k in ticks]
+        rows["ref_p"] = np.array([padded(r[2][1], r[1][0]) for r in ref])
+        rows["ref_v"] = np.array([padded(r[2][1], r[1][1]) for r in ref])
+        rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
+    if by["/plant/ground_cop"] and complete("/plant/ground_cop"):
+        ground = np.zeros((len(ticks), 2, 10))
+        for i, k in enumerate(ticks):
+            cop = by["/plant/ground_cop"][k][1]
+            for j, foot in enumerate(FEET):
+                wrench = by[f"/plant/ground_wrench/{foot}"].get(k)
+                if wrench is not None:
+                    ground[i, j, :6] = wrench
+                    ground[i, j, 6:9] = cop[j]
+                    ground[i, j, 9] = 1.0
+        rows["ground"] = ground
+
+    controller = str(info.get("controller", "")) or str(run.get("opc_controller", {}).get("controller", ""))
+    reported = run.get("opc_controller", {}).get("controller")
+    return BagRun(path=path, rows=rows, cfg=cfg, controller=str(reported or controller),
+                  reaction_labels=tuple(reaction_labels), metadata=info, run=run, counts=counts,
+                  notes=notes, config_from_bag="config" in info, damage=damage, read=check.messages)
+
+
+def rows_from_bag(path: str | Path, progress=None) -> dict:
+    """Only the per-tick arrays of read_run."""
+    return read_run(path, progress).rows

@@ -1,0 +1,94 @@
+"""controller node: any control law of the registry (humanoid_gait.control.registry) on topics.
+
+In:  /gait/phase, /joint_states, /plant/key_points, /gait/reference (tick k)
+Out: /control/command_accel (u, rad/s^2, theta2..theta13)
+
+The law is chosen by the node parameter `controller` (a registry spec: "opc", "resolved_acceleration",
+"package.module:Class" or an entry-point name in the group humanoid_gait.controllers); when it is
+empty, by the core config's simulation.controller (default "opc"). Per tick, once all four inputs
+of tick k are in (lockstep), it calls
+
+    u = controller.command(phase, q, qd, ref, points)
+
+with phase the id of tick k (0 LDS, 1 LSS, 2 RDS, 3 RSS), q/qd from /joint_states (rad, rad/s,
+theta2..theta13), ref the core's Reference rebuilt from /gait/reference (p_des, v_des for
+t_k + ref.dt, labels, phase, dt) and points the (6, 3) key-point positions of /plant/key_points
+(O1, G1, A10, A11, O12, O13; m), and publishes u. The ROS node name stays "opc_controller" (the
+handshake key of the contract) whatever the law; its report names the law (`controller`).
+Executables: `controller` and, for compatibility, `opc_controller`.
+"""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from . import codec
+from . import contract as c
+from .base import LockstepError, StageNode, TickInputs, run_node
+
+
+class ControllerNode(StageNode):
+    def __init__(self, parameters=None):
+        super().__init__(c.CONTROLLER, parameters)
+        from humanoid_gait.control.registry import load_controller
+        from humanoid_gait.sim import build_model
+        cfg = self.core_config()
+        self.controller_spec = str(self.param("controller") or cfg["simulation"]["controller"] or "opc")
+        self.controller = load_controller(self.controller_spec, build_model(cfg), cfg)
+        self.get_logger().info(f"control law: {self.controller.name} (spec {self.controller_spec!r})")
+        self.inputs = TickInputs(["phase", "joints", "key_points", "reference"])
+        self.joints_in = codec.JointStateCodec(self.tick_clock)
+        self.accel_out = codec.joint_vector_codec()
+        for topic in c.outputs_of(c.CONTROLLER):
+            self.add_output(topic)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
+        self.add_input(c.TOPIC["/joint_states"], self._on_joints)
+        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points)
+        self.add_input(c.TOPIC["/gait/reference"], self._on_reference)
+        self.start_link_check()
+
+    def _on_phase(self, msg) -> None:
+        tick, _, phase = codec.decode_phase(msg)
+        self._offer(tick, "phase", phase)
+
+    def _on_joints(self, msg) -> None:
+        tick, q, qd = self.joints_in.decode(msg)
+        self._offer(tick, "joints", (q, qd))
+
+    def _on_key_points(self, msg) -> None:
+        tick, _, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected
+        self._offer(tick, "key_points", point_states[0])
+
+    def _on_reference(self, msg) -> None:
+        tick, t, ref = codec.ReferenceCodec.decode(msg)
+        self._offer(tick, "reference", (t, ref))
+
+    def _offer(self, tick, name, value) -> None:
+        try:
+            ready = self.inputs.put(tick, name, value)
+        except LockstepError as error:
+            self.lockstep_error(error)
+            return
+        if ready is None:
+            return
+        q, qd = ready["joints"]
+        t, ref = ready["reference"]
+        u = np.asarray(self.controller.command(ready["phase"], q, qd, ref, ready["key_points"]), dtype=float)
+        self.publish_data("/control/command_accel", self.accel_out.encode(tick, t, u))
+
+    def ticks_done(self) -> int:
+        return self.inputs.next_tick
+
+    def report(self, **extra) -> dict:
+        extra.setdefault("controller", getattr(self.controller, "name", self.controller_spec))
+        extra.setdefault("controller_spec", self.controller_spec)
+        return super().report(**extra)
+
+
+def main(argv=None) -> int:
+    return run_node(ControllerNode, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

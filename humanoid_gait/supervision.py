@@ -1,0 +1,318 @@
+"""Fault handling of bringup: configuration checks before anything starts, run locks (so parallel runs
+never share a ROS domain or a bag), and the fault monitor that ends a run when a node dies, hangs or
+fails.
+
+What happens (see README, "Faults and shutdown"):
+- a configuration mistake (parameter file, command-line override, node or core key, an unreachable
+  starting posture, an unknown controller) stops bringup before any process starts, with one message
+  naming the key, the value and what was expected; exit code 2, no child, no bag;
+- a node that dies (its process exits before it reported) is noticed by bringup at once;
+- a node that hangs is noticed by the nodes waiting for its output: after `tick_timeout` wall seconds
+  without an input of their tick they publish a "stalled" fault naming the missing topics and their
+  publishers; bringup follows these claims to the node that claims nothing itself (the hung one);
+- a stage that cannot compute its tick (numerical failure) publishes a "failed" fault; the plant's own
+  numerical failure (NumericalFailure/PlantError) ends the run through the normal end handshake;
+- on a fault bringup publishes /humanoid_gait/stop with "abort": every node reports at once, the
+  recorder drains what the live nodes report and finalises the bag, bringup ends every process (a
+  hung or dead one is SIGKILLed), writes the summary and exits 1 naming the node.
+"""
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import os
+import random
+import signal
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+STALL_GRACE = 1.0          # wall s after the first stall claim to collect the others before deciding
+ABORT_DEADLINE = 15.0      # wall s for the reports and the bag after an abort, then children are ended
+END_GRACE = 10.0           # wall s beyond twice the drain_timeout for the end reports
+LOCK_DIR = Path(tempfile.gettempdir())
+_HELD_LOCKS: dict[str, int] = {}
+
+
+# --- configuration checks (before any process starts) -----------------------------------------------
+def config_error(text: str):
+    from humanoid_gait.config import ConfigError
+    return ConfigError(text)
+
+
+def check_parameter_files(files: list, node_names: list[str]) -> None:
+    """Every parameter file exists, is YAML, and holds `<node or /**>: ros__parameters: {...}` sections
+    for nodes of the graph only."""
+    known = set(node_names)
+    for f in files:
+        path = Path(f)
+        if not path.is_file():
+            raise config_error(f"parameter file {f}: does not exist")
+        try:
+            doc = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as error:
+            raise config_error(f"parameter file {f}: not valid YAML ({str(error).splitlines()[0]})") from None
+        except (OSError, UnicodeDecodeError) as error:
+            raise config_error(f"parameter file {f}: cannot be read ({error})") from None
+        if doc is None:
+            continue
+        if not isinstance(doc, dict):
+            raise config_error(f"parameter file {f}: expected sections '<node>: ros__parameters: {{...}}', "
+                               f"got a {type(doc).__name__}")
+        for section, body in doc.items():
+            name = str(section).lstrip("/")
+            if section not in ("/**", "**") and name not in known:
+                raise config_error(f"parameter file {f}: section {section!r} is no node of the graph "
+                                   f"(expected /** or one of {', '.join(sorted(known))})")
+            if not isinstance(body, dict) or set(body) != {"ros__parameters"} \
+                    or not isinstance(body["ros__parameters"], (dict, type(None))):
+                raise config_error(f"parameter file {f}: section {section!r}: expected "
+                                   f"'ros__parameters: {{key: value, ...}}', got {body!r:.80}")
+
+
+def check_walker_config(path) -> None:
+    if path is not None and not Path(path).is_file():
+        raise config_error(f"--walker-config {path}: the file does not exist")
+
+
+def validate_plan(plan) -> None:
+    """Every node's resolved parameters: node parameters (type, range, unknown keys), the core config
+    with its overrides (load_config), the stages built from it (starting posture, controller spec) and
+    tick_period = simulation.dt. Normalises the node parameters in place. Raises ConfigError (or the
+    core's StartPostureError) with one message."""
+    from humanoid_gait.config import load_config
+    from humanoid_gait.nodes.base import split_parameters
+    from humanoid_gait.sim import build_stages
+    checked: dict[str, dict] = {}
+    for node in plan.node_names:
+        params = plan.parameters[node]
+        node_params, core = split_parameters(params)
+        params.update(node_params)
+        walker = node_params.get("walker_config") or None
+        if walker and not Path(walker).is_file():
+            raise config_error(f"walker_config = {walker!r}: expected an existing parameter file")
+        key = json.dumps([walker, sorted(core.items()), node_params.get("controller", "")], default=str)
+        if key not in checked:
+            cfg = load_config(walker, overrides=core)
+            build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
+            checked[key] = cfg
+        dt = float(checked[key]["simulation"]["dt"])
+        period = float(node_params.get("tick_period", 0.01))
+        if abs(period - dt) > 1e-12:
+            raise config_error(f"tick_period = {period!r}: expected the core's simulation.dt = {dt:g} s")
+
+
+# --- run locks: one ROS domain and one bag per run on this machine ------------------------------------
+def _lock(name: str, note: str) -> str | None:
+    """Take the advisory lock `name` for the life of this process: None when taken (or already ours),
+    else what its holder wrote into it."""
+    if name in _HELD_LOCKS:
+        return None
+    path = LOCK_DIR / f"humanoid_gait-{name}.lock"
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:
+        return None                     # cannot lock (permissions): do not block the run on it
+    import fcntl
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as error:
+        holder = ""
+        try:
+            holder = os.pread(fd, 512, 0).decode(errors="replace").strip()
+        finally:
+            os.close(fd)
+        if error.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            return holder or "another humanoid_gait run"
+        return None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, note.encode(), 0)
+    _HELD_LOCKS[name] = fd
+    return None
+
+
+def run_note(run_name: str) -> str:
+    return f"humanoid_gait run {run_name} (bringup pid {os.getpid()})"
+
+
+def claim_domain(domain_id: int, note: str) -> None:
+    holder = _lock(f"domain-{domain_id}", note)
+    if holder is not None:
+        raise config_error(f"ROS domain {domain_id} is in use by {holder}; two graphs in one domain "
+                           f"would mix their messages: pass another --domain-id (or leave it to bringup)")
+
+
+def claim_free_domain(in_use, note: str = "") -> int:
+    """A random domain in 1..101 that no participant on this host uses and no other bringup holds."""
+    note = note or f"humanoid_gait bringup pid {os.getpid()}"
+    candidates = random.sample(range(1, 102), 101)
+    for domain in candidates:
+        if not in_use(domain) and _lock(f"domain-{domain}", note) is None:
+            return domain
+    return candidates[0]
+
+
+def claim_bag(bag_path: Path, note: str) -> None:
+    digest = hashlib.sha1(str(Path(bag_path).resolve()).encode()).hexdigest()[:16]
+    holder = _lock(f"bag-{digest}", note)
+    if holder is not None:
+        raise config_error(f"bag {bag_path} is being written by {holder}: pass another --run-name")
+
+
+# --- the fault monitor ------------------------------------------------------------------------------
+def describe_exit(code: int) -> str:
+    if code is None:
+        return "running"
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def process_state(pid: int) -> str:
+    """'stopped' (SIGSTOP, traced), 'zombie', 'running', ... from /proc, '' if unknown."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return ""
+    return {"T": "stopped", "t": "stopped (traced)", "Z": "zombie", "D": "in uninterruptible I/O",
+            "R": "running", "S": "sleeping"}.get(state, state)
+
+
+class FaultMonitor:
+    """Part of bringup's Supervisor: follows /humanoid_gait/fault, child processes and deadlines."""
+
+    def __init__(self, sup):
+        self.sup = sup
+        self.lost: set[str] = set()          # dead or hung nodes: they will not report
+        self.faults: list[dict] = []         # every fault message (bounded), for the summary
+        self.failures: dict[str, str] = {}   # node -> why it could not go on
+        self.stalls: dict[str, dict] = {}
+        self.first_stall = None
+        self.aborted = ""
+        self.abort_deadline = None
+        self.plant_report_at = None
+
+    # inputs
+    def on_fault(self, msg) -> None:
+        body = json.loads(msg.data)
+        node, kind = body.get("node", "?"), body.get("kind")
+        if len(self.faults) < 100:
+            self.faults.append(body)
+        if kind == "stalled":
+            self.stalls[node] = body
+            self.first_stall = self.first_stall or time.monotonic()
+            self.sup._say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
+                          f"(from {', '.join(body.get('publishers', []))}) for {body.get('waited_s')} s")
+        elif kind == "resumed":
+            self.stalls.pop(node, None)
+            if not self.stalls:
+                self.first_stall = None
+        elif kind == "failed":
+            self.fail(node, body.get("message", "failed"))
+            self.abort(f"{node} failed")
+
+    def on_report(self, body: dict) -> None:
+        node = body.get("node")
+        if body.get("failure"):
+            self.fail(node, body["failure"])
+        if node == "plant" and self.plant_report_at is None:
+            self.plant_report_at = time.monotonic()
+
+    def fail(self, node: str, text: str) -> None:
+        if node in self.failures:
+            return
+        self.failures[node] = text
+        if not self.sup.failure:
+            self.sup.failure = f"{node}: {text}"
+        self.sup._say(f"FAULT {node}: {text}")
+
+    # decisions, from the supervisor's heartbeat
+    def check(self, now_wall: float) -> None:
+        now = time.monotonic()
+        sup = self.sup
+        for name, proc in sup.children.items():
+            if name not in self.lost and proc.poll() is not None and name not in sup.reports:
+                self.lost.add(name)
+                log = sup.plan.log_dir / f"{name}.log"
+                self.fail(name, f"process (pid {proc.pid}) {describe_exit(proc.returncode)} during the run "
+                                f"(log {log})")
+                self.abort(f"{name} died")
+        if self.stalls and not self.aborted and now - self.first_stall >= STALL_GRACE:
+            self._decide_stall()
+        if self.aborted and self.finished():
+            sup._finish()
+        if self.abort_deadline is not None and now > self.abort_deadline:
+            sup._say(f"no complete end {ABORT_DEADLINE:g} s after the abort: ending the processes")
+            sup._finish()
+        if sup.plan.record and self.plant_report_at is not None and not self.aborted:
+            # the visualizer may drain first (its own drain_timeout), then the recorder
+            limit = 2 * float(sup.plan.parameters.get("recorder", {}).get("drain_timeout", 10.0)) + END_GRACE
+            if now - self.plant_report_at > limit:
+                missing = sorted(set(sup.plan.node_names) - set(sup.reports) - self.lost)
+                states = ", ".join(f"{n} {self._state(n)}".strip() for n in missing)
+                self.fail(missing[0] if missing else "bringup",
+                          f"no end report {limit:g} s after the plant's (from: {states})")
+                sup._finish()
+
+    def finished(self) -> bool:
+        """Every node that can still report has, and the recorder (if it lives) has finalised."""
+        needed = set(self.sup.plan.node_names) - self.lost
+        return needed <= set(self.sup.reports)
+
+    def _state(self, node: str) -> str:
+        proc = self.sup.children.get(node)
+        if proc is None:
+            return ""
+        state = process_state(proc.pid)
+        return f"(pid {proc.pid}{', ' + state if state else ''})"
+
+    def _decide_stall(self) -> None:
+        """Follow the claims 'I wait for topic X of publisher P' to the node that claims nothing: it holds
+        up the loop (hung, or stuck in a callback) and is ended (SIGKILL). If every blamed node claims
+        too, a message was lost (a cycle of waits): the run is aborted with every node alive."""
+        from humanoid_gait.nodes.contract import TOPIC
+        timeout = float(self.sup.plan.parameters.get("plant", {}).get("tick_timeout", 5.0))
+        claims = {n: set(b.get("publishers", [])) for n, b in self.stalls.items()}
+        culprits = sorted({p for blamed in claims.values() for p in blamed if p not in claims})
+        if not culprits:
+            waits = "; ".join(f"{n} waits for {', '.join(b.get('waiting_for', []))} of tick {b.get('tick')}"
+                              for n, b in sorted(self.stalls.items()))
+            self.fail("bringup", f"the loop is deadlocked, every waiting node waits for another "
+                                 f"(a message was lost?): {waits}")
+            self.abort("deadlock")
+            return
+        for culprit in culprits:
+            noticed = sorted(n for n, blamed in claims.items() if culprit in blamed)
+            topics = sorted({t for n in noticed for t in self.stalls[n].get("waiting_for", ())
+                             if t not in TOPIC or TOPIC[t].publisher == culprit})
+            tick = min(int(self.stalls[n].get("tick", 0)) for n in noticed)
+            detail = self._state(culprit)
+            self.fail(culprit, f"stopped responding{' ' + detail if detail else ''}: no {', '.join(topics)} "
+                               f"for tick {tick} within tick_timeout = {timeout:g} s (noticed by {', '.join(noticed)})")
+            proc = self.sup.children.get(culprit)
+            if proc is not None and proc.poll() is None:
+                self.sup._say(f"killing hung {culprit} (pid {proc.pid})")
+                proc.kill()                  # SIGKILL: a hung (or SIGSTOPped) process cannot exit by itself
+            self.lost.add(culprit)
+        self.abort(f"{', '.join(culprits)} hung")
+
+    def abort(self, reason: str) -> None:
+        """Ask every node to end now (the plant mid-tick too) and the recorder to finalise the bag with
+        what the live nodes report."""
+        first = not self.aborted
+        self.aborted = self.aborted or reason
+        body = {"reason": self.aborted, "abort": True, "lost": sorted(self.lost)}
+        self.sup.stop_pub.publish(self.sup.c.CONTROL_TYPE(data=json.dumps(body)))
+        if first:
+            self.abort_deadline = time.monotonic() + ABORT_DEADLINE
+            self.sup._say(f"aborting the run: {reason}")
+
+    def summary(self) -> dict[str, Any]:
+        return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures}

@@ -1,0 +1,90 @@
+"""Smoke test of `humanoid-gait bench --quick`: the JSON it writes has the expected keys and finite
+numbers. Nothing about speed is asserted (the figures and their targets are for people to read)."""
+import importlib.util
+import json
+import math
+
+import pytest
+
+from humanoid_gait import bench
+
+CORE_KEYS = (
+    "core.ticks", "core.cycles", "core.sim_s", "core.wall_s", "core.real_time_factor",
+    "core.tick_s.all.median", "core.tick_s.all.p95",
+    "core.tick_s.SS.median", "core.tick_s.SS.p95", "core.tick_s.DS.median", "core.tick_s.DS.p95",
+    "core.stage_mean_s.plant_step", "core.stage_mean_s.opc", "core.stage_mean_s.computed_torque",
+)
+PINOCCHIO_KEYS = tuple(
+    f"pinocchio.{kind}.{key}" for kind in ("SS", "DS")
+    for key in ("ours_s.median", "pinocchio_s.median", "ratio_median", "max_rel_diff_qdd"))
+ROS_KEYS = tuple(f"ros.{kind}.{mode}.ticks_per_s" for kind in ("graph", "empty")
+                 for mode in ("processes", "composed")) + ("ros.ratio.processes", "ros.ratio.composed")
+REALTIME_KEYS = ("realtime.ticks", "realtime.deadline_misses", "realtime.jitter_s.median", "realtime.jitter_s.p99",
+                 "realtime.jitter_s.max", "realtime.startup_to_first_tick_s")
+FOOTPRINT_KEYS = ("footprint.bag_bytes_per_sim_s", "footprint.startup_to_first_tick_s",
+                  "footprint.empty_node_peak_rss_bytes")
+GRAPH_NODES = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque", "recorder")
+
+
+def _get(data, path):
+    for key in path.split("."):
+        assert isinstance(data, dict) and key in data, f"missing key {path!r} (at {key!r})"
+        data = data[key]
+    return data
+
+
+def _assert_finite(data, paths):
+    for path in paths:
+        value = _get(data, path)
+        assert isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value), \
+            f"{path} = {value!r} is not a finite number"
+
+
+def _assert_table(data):
+    assert data["table"], "no table rows"
+    for row in data["table"]:
+        assert {"section", "figure", "shown", "target", "verdict"} <= set(row)
+        if row.get("target_value") is not None and row.get("value") is not None:
+            assert row["verdict"] in ("PASS", "MISS"), row
+
+
+def _run(tmp_path, sections):
+    out = tmp_path / "bench.json"
+    rc = bench.main(["--quick", "--sections", sections, "--output", str(out), "--work-dir", str(tmp_path / "work")])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert data["schema"] == bench.SCHEMA and data["quick"] is True
+    for key in ("cpu_model", "logical_cpus", "python", "numpy"):
+        assert data["machine"][key], key
+    return data
+
+
+def test_quick_core_and_pinocchio(tmp_path):
+    have_pinocchio = importlib.util.find_spec("pinocchio") is not None
+    data = _run(tmp_path, "core,pinocchio" if have_pinocchio else "core")
+    assert data["core"]["status"] == "ok", data["core"]["message"]
+    _assert_finite(data, CORE_KEYS)
+    assert data["core"]["tick_s"]["SS"]["n"] > 0 and data["core"]["tick_s"]["DS"]["n"] > 0
+    if have_pinocchio:
+        assert data["pinocchio"]["status"] == "ok", data["pinocchio"].get("message")
+        _assert_finite(data, PINOCCHIO_KEYS)
+    _assert_table(data)
+
+
+def test_quick_ros_sections(tmp_path):
+    available, reason = bench.bringup_available()
+    if not available:
+        pytest.skip(f"ROS sections need the bringup: {reason}")
+    data = _run(tmp_path, "ros,realtime")
+    problems = data["ros"].get("problems") or []
+    _assert_finite(data, ROS_KEYS)
+    assert data["realtime"]["status"] == "ok", data["realtime"].get("message")
+    _assert_finite(data, REALTIME_KEYS)
+    _assert_finite(data, FOOTPRINT_KEYS)
+    rss = data["footprint"]["peak_rss_bytes"]
+    for node in ("plant", "recorder"):
+        assert node in rss, (node, rss, problems)
+    nodes = {name: b for name, b in rss.items() if name != "bringup"}
+    assert len(nodes) >= len(GRAPH_NODES), rss
+    assert all(math.isfinite(b) and b > 0 for b in rss.values()), rss
+    _assert_table(data)
