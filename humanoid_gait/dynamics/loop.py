@@ -44,16 +44,13 @@ def project(model, chain, q, qd, root_origin, toe_anchor, tol=1e-12, rtol=1e-9, 
     Returns (q, qd, position error [m], orientation error [rad])."""
     q = np.array(q, dtype=float)
     idx = chain.active
-    for _ in range(max_iter):
+    for it in range(max_iter + 1):
         kin = ChainKinematics(model, chain, q, None, root_origin)
         e = closure_residual(kin, toe_anchor)
-        if np.linalg.norm(e[3:]) < tol and np.linalg.norm(e[:3]) < tol:
-            break
-        q[idx] -= pinv(closure_jacobian(kin), rtol) @ e
-    kin = ChainKinematics(model, chain, q, None, root_origin)
-    e = closure_residual(kin, toe_anchor)
-    qd = np.array(qd, dtype=float)
-    if qd is not None:
         Phi = closure_jacobian(kin)
-        qd[idx] -= pinv(Phi, rtol) @ (Phi @ qd[idx])
+        if (np.linalg.norm(e[3:]) < tol and np.linalg.norm(e[:3]) < tol) or it == max_iter:
+            break                                      # e, Phi belong to the q returned
+        q[idx] -= pinv(Phi, rtol) @ e
+    qd = np.array(qd, dtype=float)
+    qd[idx] -= pinv(Phi, rtol) @ (Phi @ qd[idx])     # Phi at the final q
     return q, qd, float(np.linalg.norm(e[3:])), float(np.linalg.norm(e[:3]))
