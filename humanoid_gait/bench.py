@@ -989,6 +989,9 @@ EMPTY_TOPICS = (
     ("/plant/ground_wrench/left", "wrench", "plant", (), 0, "torques"),
     ("/plant/ground_wrench/right", "wrench", "plant", (), 0, "torques"),
     ("/plant/ground_cop", "array", "plant", (), 6, "torques"),
+) + tuple((f"/plant/joint_wrench/{side}_{joint}", "wrench", "plant", (), 0, "torques")
+          for joint in ("hip", "knee", "ankle", "toe") for side in ("left", "right")) + (
+    ("/plant/joint_points", "array", "plant", (), 24, "torques"),
 )
 EMPTY_READY = "/bench_empty/ready"
 EMPTY_DONE = "/bench_empty/done"
@@ -1004,10 +1007,18 @@ def wrench_feet(tick: int) -> tuple[str, ...]:
     return ("left",) if (tick // 5) % 2 == 0 else ("right",)
 
 
+def toe_sides(tick: int) -> tuple[str, ...]:
+    """The pivoting toe whose joint wrench the empty plant publishes (double-support ticks)."""
+    if tick % 5 < 2:
+        return ("right",) if (tick // 5) % 2 == 0 else ("left",)
+    return ()
+
+
 def expected_counts(ticks: int) -> dict[str, int]:
     counts = {name: ticks for name, *_ in EMPTY_TOPICS}
     for foot in ("left", "right"):
         counts[f"/plant/ground_wrench/{foot}"] = sum(foot in wrench_feet(k) for k in range(ticks))
+        counts[f"/plant/joint_wrench/{foot}_toe"] = sum(foot in toe_sides(k) for k in range(ticks))
     return counts
 
 
@@ -1239,6 +1250,8 @@ class EmptyNode:
                 tick = self._tick_of(kind, msg)
                 for topic in self.outputs["torques"]:
                     if topic.startswith("/plant/ground_wrench/") and topic.rsplit("/", 1)[1] not in wrench_feet(tick):
+                        continue
+                    if topic.endswith("_toe") and topic.rsplit("/", 1)[1][:-4] not in toe_sides(tick):
                         continue
                     self._publish(topic, tick)
                 self.tick = tick + 1

@@ -2,7 +2,7 @@
 
     humanoid-gait bringup [options] [key:=value ...]     run the ROS 2 graph, record a bag
     humanoid-gait replay BAG [--rate R] [--loop] [--topics T ...] [--live]
-    humanoid-gait analyze BAG [--out DIR] [--gif]       figures and metrics from the bag alone
+    humanoid-gait analyze BAG [--out DIR] [--no-gif]    figures, metrics, animation from the bag alone
     humanoid-gait compare BAG_A BAG_B [--out DIR]       side-by-side metrics and overlaid plots
     humanoid-gait bench [...]                           speed of the core and the graph
 """
@@ -14,7 +14,7 @@ import sys
 COMMANDS = {
     "bringup": ("humanoid_gait.bringup", "run the ROS 2 graph and record a bag (see bringup --help)"),
     "replay": ("humanoid_gait.replay", "republish a bag on ROS 2 topics with its timing (and --live: Foxglove)"),
-    "analyze": ("humanoid_gait.bag.report:analyze_main", "thesis figures, metrics JSON/CSV (and --gif) of a bag"),
+    "analyze": ("humanoid_gait.bag.report:analyze_main", "thesis figures, metrics JSON/CSV and gait.gif of a bag"),
     "compare": ("humanoid_gait.bag.report:compare_main", "compare the metrics and signals of two bags"),
     "bench": ("humanoid_gait.bench", "benchmarks of the core and the ROS graph"),
 }

@@ -4,7 +4,7 @@ subscribe to it.
 
     humanoid-gait replay BAG [--rate R] [--loop] [--topics T ...] [--live [--live-port P]] ...
 
-One publisher per recorded channel, of the channel's own type (its schema name, e.g.
+One publisher per recorded channel with messages, of the channel's own type (its schema name, e.g.
 sensor_msgs/msg/JointState), reliable, volatile, keep-last 1000 (the graph's data QoS). Messages go
 out as the raw CDR bytes of the bag (no re-encoding), in log-time order, paced by log time: message
 i is sent at wall0 + (log_i - log_0) / rate (rate 0: as fast as possible). The bag's /clock is
@@ -114,7 +114,9 @@ class Replayer:
             wanted.add("/clock")
         elif args.no_clock:
             wanted.discard("/clock")
-        self.types = {t: types[t] for t in sorted(wanted)}
+        # one publisher per channel with messages (a channel the run never wrote to, e.g. a toe's joint
+        # wrench in a run without that double support, is left out)
+        self.types = {t: types[t] for t in sorted(wanted) if self.bag_counts.get(t)}
         self.messages = [r for r in self.messages if r.topic in self.types]
 
     def schema_of(self, topic: str) -> str:

@@ -96,6 +96,18 @@ def first_chunk(path) -> tuple[int, int]:
     return pos, struct.unpack_from("<Q", data, pos + 1)[0]
 
 
+def chunk_at(path, near: int) -> tuple[int, int]:
+    """(offset, length) of the chunk record of an MCAP file nearest to byte `near`."""
+    import struct
+    data, pos, chunks = path.read_bytes(), 8, []
+    while pos + 9 <= len(data) and data[pos] != 0x02:
+        length = struct.unpack_from("<Q", data, pos + 1)[0]
+        if data[pos] == 0x06:
+            chunks.append((pos, length))
+        pos += 9 + length
+    return min(chunks, key=lambda c: abs(c[0] + c[1] // 2 - near))
+
+
 def test_a_bag_cut_inside_its_first_chunk_is_read_from_the_chunk_start(real_bag, tmp_path):
     _, bag, _ = real_bag
     start, length = first_chunk(bag)
@@ -109,7 +121,9 @@ def test_a_corrupt_chunk_is_skipped_and_reported(real_bag, tmp_path):
     _, _, chunked = real_bag
     full = read_bag(chunked)
     data = bytearray(chunked.read_bytes())
-    for offset in range(len(data) // 2, len(data) // 2 + 64, 8):
+    start, length = chunk_at(chunked, len(data) // 2)         # flip bytes inside a chunk in the middle
+    middle = start + 9 + length // 2
+    for offset in range(middle, middle + 64, 8):
         data[offset] ^= 0xA5
     flipped = tmp_path / "flipped.mcap"
     flipped.write_bytes(bytes(data))

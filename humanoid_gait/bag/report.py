@@ -1,10 +1,10 @@
 """`humanoid-gait analyze` and `humanoid-gait compare`: figures, metrics and comparisons of recorded
 runs, from the bags alone (no rclpy; humanoid_gait.bag.rows reads the arrays and the config).
 
-    humanoid-gait analyze BAG [--out DIR] [--gif]
+    humanoid-gait analyze BAG [--out DIR] [--no-gif]
         DIR (default: BAG without .mcap + "-analysis"): metrics.json, metrics.csv (metric,value),
         ticks.csv (every per-tick signal), fig5_01 ... fig5_18 and fig_cop_foot.png
-        (humanoid_gait.analysis.figures), gait.gif with --gif (humanoid_gait.analysis.animation)
+        (humanoid_gait.analysis.figures), gait.gif unless --no-gif (humanoid_gait.analysis.animation)
     humanoid-gait compare BAG_A BAG_B [--out DIR]
         a side-by-side table of the main metrics (printed; compare.md, compare.json) and overlaid
         plots: compare_tracking.png (O1, G1 actual and reference), compare_torques.png,
@@ -289,7 +289,9 @@ def analyze_main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="humanoid-gait analyze", description="Figures and metrics of a recorded run (from the bag alone)")
     p.add_argument("bag", help="the run's .mcap")
     p.add_argument("--out", default=None, help="output directory (default: <bag>-analysis next to the bag)")
-    p.add_argument("--gif", action="store_true", help="also write gait.gif")
+    p.add_argument("--gif", dest="gif", action="store_true", default=True,
+                   help="write the gait.gif animation (the default)")
+    p.add_argument("--no-gif", dest="gif", action="store_false", help="skip the animation")
     p.add_argument("--fps", type=int, default=20)
     p.add_argument("--ticks-per-frame", type=int, default=5)
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -101,7 +101,6 @@ class PlantNode(GraphNode):
         self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
         self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
         self.deadline_misses = 0
-        self._late = False
         self._beat = None
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
@@ -122,8 +121,11 @@ class PlantNode(GraphNode):
         self.wall_start = time.perf_counter()
         self.watch_ticks = True        # faults: from now on, tick_timeout without an input is a stall
         if self.real_time:
-            self._beat = self.create_timer(self.tick_clock.period_ns / c.NS_PER_S, self._on_beat,
-                                           clock=wall_clock())
+            # absolute schedule: tick k is due at wall_start + k * period, so an overrun is
+            # caught up by the following ticks instead of shifting every later tick
+            self._period_s = self.tick_clock.period_ns / c.NS_PER_S
+            self._first_tick = int(self.plant.tick)
+            self._beat = self.create_timer(self._period_s, self._on_beat, clock=wall_clock())
         self._start_tick()
 
     def _on_stop(self, msg) -> None:
@@ -163,12 +165,13 @@ class PlantNode(GraphNode):
     # --- end faults ---------------------------------------------------------------------------------
 
     # --- the tick -----------------------------------------------------------------------------
+    def _due(self, tick: int) -> float:
+        """Wall time (perf_counter) at which `tick` should start in real-time mode."""
+        return self.wall_start + (tick - self._first_tick) * self._period_s
+
     def _on_beat(self) -> None:
-        if self.state == IDLE:
+        if self.state == IDLE and time.perf_counter() >= self._due(int(self.plant.tick)) - 5e-4:
             self._start_tick()
-        elif self.state != DONE and not self._late:
-            self._late = True          # the previous tick overran its 10 ms slot
-            self.deadline_misses += 1
 
     def _end_reason(self) -> str:
         if self.stop_reason:
@@ -182,7 +185,6 @@ class PlantNode(GraphNode):
         return ""
 
     def _start_tick(self) -> None:
-        self._late = False
         reason = self._end_reason()
         if reason:
             self.stop_reason = reason
@@ -246,7 +248,13 @@ class PlantNode(GraphNode):
         self.state = IDLE
         if self.plant.tick % self.status_every == 0:
             self._publish_status()
-        if not self.real_time or self._late or self.stop_reason:
+        if not self.real_time or self.stop_reason:
+            self._start_tick()
+            return
+        lateness = time.perf_counter() - self._due(int(self.plant.tick))
+        if lateness >= 0.0:            # the next tick is already due: start it now
+            if lateness > 1e-3:
+                self.deadline_misses += 1
             self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
