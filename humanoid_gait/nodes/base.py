@@ -447,8 +447,24 @@ class StageNode(GraphNode):
         # a stage computes tick k once its inputs are complete, and the buffer then already waits for k + 1
         return max(self.waiting_tick() - 1, 0)
 
+    # --- lockstep inputs: a subclass sets self.inputs = TickInputs([...]) and defines on_tick ----
+    inputs: "TickInputs | None" = None
+
+    def offer(self, tick: int, name: str, value) -> None:
+        """Hold one input of `tick`; once every input of the tick is in, act on it exactly once."""
+        try:
+            ready = self.inputs.put(tick, name, value)
+        except LockstepError as error:
+            self.lockstep_error(error)
+            return
+        if ready is not None:
+            self.on_tick(tick, ready)
+
+    def on_tick(self, tick: int, ready: dict) -> None:
+        raise NotImplementedError
+
     def ticks_done(self) -> int:
-        return 0
+        return self.inputs.next_tick if self.inputs is not None else 0
 
 
 def make_executor(kind: str | None = None):

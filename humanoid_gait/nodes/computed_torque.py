@@ -9,7 +9,7 @@ import sys
 
 from . import codec
 from . import contract as c
-from .base import LockstepError, StageNode, TickInputs, run_node
+from .base import StageNode, TickInputs, run_node
 
 
 class ComputedTorqueNode(StageNode):
@@ -29,31 +29,21 @@ class ComputedTorqueNode(StageNode):
 
     def _on_phase(self, msg) -> None:
         tick, _, phase = codec.decode_phase(msg)
-        self._offer(tick, "phase", phase)
+        self.offer(tick, "phase", phase)
 
     def _on_joints(self, msg) -> None:
         tick, q, qd = self.joints_in.decode(msg)
-        self._offer(tick, "joints", (q, qd))
+        self.offer(tick, "joints", (q, qd))
 
     def _on_accel(self, msg) -> None:
         tick, t, u = codec.decode_joint_vector(msg)          # checked: BadMessage is rejected
-        self._offer(tick, "accel", (t, u.reshape(-1)))
+        self.offer(tick, "accel", (t, u.reshape(-1)))
 
-    def _offer(self, tick, name, value) -> None:
-        try:
-            ready = self.inputs.put(tick, name, value)
-        except LockstepError as error:
-            self.lockstep_error(error)
-            return
-        if ready is None:
-            return
+    def on_tick(self, tick, ready) -> None:
         q, qd = ready["joints"]
         t, u = ready["accel"]
         torques = self.torque.compute(ready["phase"], q, qd, u)
         self.publish_data("/control/torques", self.torque_out.encode(tick, t, torques))
-
-    def ticks_done(self) -> int:
-        return self.inputs.next_tick
 
 
 def main(argv=None) -> int:

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import codec
 from . import contract as c
-from .base import LockstepError, StageNode, TickInputs, run_node
+from .base import StageNode, TickInputs, run_node
 
 
 class ControllerNode(StageNode):
@@ -50,35 +50,25 @@ class ControllerNode(StageNode):
 
     def _on_phase(self, msg) -> None:
         tick, _, phase = codec.decode_phase(msg)
-        self._offer(tick, "phase", phase)
+        self.offer(tick, "phase", phase)
 
     def _on_joints(self, msg) -> None:
         tick, q, qd = self.joints_in.decode(msg)
-        self._offer(tick, "joints", (q, qd))
+        self.offer(tick, "joints", (q, qd))
 
     def _on_key_points(self, msg) -> None:
         tick, _, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected
-        self._offer(tick, "key_points", point_states[0])
+        self.offer(tick, "key_points", point_states[0])
 
     def _on_reference(self, msg) -> None:
         tick, t, ref = codec.ReferenceCodec.decode(msg)
-        self._offer(tick, "reference", (t, ref))
+        self.offer(tick, "reference", (t, ref))
 
-    def _offer(self, tick, name, value) -> None:
-        try:
-            ready = self.inputs.put(tick, name, value)
-        except LockstepError as error:
-            self.lockstep_error(error)
-            return
-        if ready is None:
-            return
+    def on_tick(self, tick, ready) -> None:
         q, qd = ready["joints"]
         t, ref = ready["reference"]
         u = np.asarray(self.controller.command(ready["phase"], q, qd, ref, ready["key_points"]), dtype=float)
         self.publish_data("/control/command_accel", self.accel_out.encode(tick, t, u))
-
-    def ticks_done(self) -> int:
-        return self.inputs.next_tick
 
     def report(self, **extra) -> dict:
         extra.setdefault("controller", getattr(self.controller, "name", self.controller_spec))

@@ -9,7 +9,7 @@ import sys
 
 from . import codec
 from . import contract as c
-from .base import LockstepError, StageNode, TickInputs, run_node
+from .base import StageNode, TickInputs, run_node
 
 
 class PhaseSelectorNode(StageNode):
@@ -27,26 +27,16 @@ class PhaseSelectorNode(StageNode):
 
     def _on_plant_phase(self, msg) -> None:
         tick, t, phase = codec.decode_phase(msg)
-        self._offer(tick, "phase", (t, phase))
+        self.offer(tick, "phase", (t, phase))
 
     def _on_key_points(self, msg) -> None:
         tick, t, points = codec.decode_key_points(msg)      # checked: BadMessage is rejected
-        self._offer(tick, "key_points", points)
+        self.offer(tick, "key_points", points)
 
-    def _offer(self, tick, name, value) -> None:
-        try:
-            ready = self.inputs.put(tick, name, value)
-        except LockstepError as error:
-            self.lockstep_error(error)
-            return
-        if ready is None:
-            return
+    def on_tick(self, tick, ready) -> None:
         t, plant_phase = ready["phase"]
         phase = self.selector.select(plant_phase, ready["key_points"])
         self.publish_data("/gait/phase", self.phase_out.encode(tick, t, [int(phase)]))
-
-    def ticks_done(self) -> int:
-        return self.inputs.next_tick
 
 
 def main(argv=None) -> int:

@@ -10,7 +10,7 @@ import sys
 
 from . import codec
 from . import contract as c
-from .base import LockstepError, StageNode, TickInputs, run_node
+from .base import StageNode, TickInputs, run_node
 
 
 class ReferenceGeneratorNode(StageNode):
@@ -28,26 +28,16 @@ class ReferenceGeneratorNode(StageNode):
 
     def _on_phase(self, msg) -> None:
         tick, _, phase = codec.decode_phase(msg)
-        self._offer(tick, "phase", phase)
+        self.offer(tick, "phase", phase)
 
     def _on_key_points(self, msg) -> None:
         tick, t, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected
-        self._offer(tick, "key_points", (t, point_states))
+        self.offer(tick, "key_points", (t, point_states))
 
-    def _offer(self, tick, name, value) -> None:
-        try:
-            ready = self.inputs.put(tick, name, value)
-        except LockstepError as error:
-            self.lockstep_error(error)
-            return
-        if ready is None:
-            return
+    def on_tick(self, tick, ready) -> None:
         t, point_states = ready["key_points"]
         ref = self.reference.update(t, ready["phase"], point_states[0], point_states[1])
         self.publish_data("/gait/reference", self.reference_out.encode(tick, t, ref))
-
-    def ticks_done(self) -> int:
-        return self.inputs.next_tick
 
 
 def main(argv=None) -> int:
