@@ -339,52 +339,10 @@ def _short_path(path: str) -> str:
 # =============================================================================================
 def pinocchio_chain(p, phase: str):
     """Pinocchio model of phase 'LDS' | 'LSS' | 'RDS' | 'RSS' built from WalkerParameters p (not from
-    the project's tree): fixed base at the flat foot's ankle, up the stance leg (axes negated), across
-    the pelvis, down the other leg; in DS ending with the pivot toe joint (toe welded by a KKT
-    constraint). Massless links get a 1e-9 inertia so Pinocchio's factorisations stay regular.
-    Returns (model, thetas in model order, toe frame id or None). Same construction as
-    test/pinocchio_reference.py."""
-    import pinocchio as pin
-
-    left_flat = phase in ("LDS", "LSS")
-    ds = phase in ("LDS", "RDS")
-    st = {"hip_roll": 2, "hip_pitch": 4, "knee": 6, "ankle_pitch": 8, "ankle_roll": 10, "toe": 12}
-    sw = {k: v + 1 for k, v in st.items()}
-    if not left_flat:
-        st, sw = sw, st
-    y_hip = p.a1_half if left_flat else -p.a1_half
-    ex, ey = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-    model = pin.Model()
-    model.gravity = pin.Motion(np.array([0.0, 0.0, -p.gravity]), np.zeros(3))
-    thetas = []
-    tiny = 1e-9
-
-    def add(parent, k, axis, offset, mass=0.0, com=(0, 0, 0), principal=(tiny, tiny, tiny)):
-        jid = model.addJoint(parent, pin.JointModelRevoluteUnaligned(axis),
-                             pin.SE3(np.eye(3), np.asarray(offset, float)), f"theta{k}")
-        if mass == 0.0:
-            inertia = pin.Inertia(tiny, np.zeros(3), np.diag([tiny, tiny, tiny]))
-        else:
-            inertia = pin.Inertia(mass, np.asarray(com, float), np.diag(np.asarray(principal, float)))
-        model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-        thetas.append(k)
-        return jid
-
-    j = add(0, st["ankle_roll"], -ex, (0, 0, 0))
-    j = add(j, st["ankle_pitch"], -ey, (0, 0, 0), p.m_shank, (0, 0, p.a_shank - p.c_shank), p.inertia_shank)
-    j = add(j, st["knee"], -ey, (0, 0, p.a_shank), p.m_thigh, (0, 0, p.a_thigh - p.c_thigh), p.inertia_thigh)
-    j = add(j, st["hip_pitch"], -ey, (0, 0, p.a_thigh))
-    j = add(j, st["hip_roll"], -ex, (0, 0, 0), p.m_hat, (0, -y_hip, p.c_hat), p.inertia_hat)
-    j = add(j, sw["hip_roll"], ex, (0, -2 * y_hip, 0))
-    j = add(j, sw["hip_pitch"], ey, (0, 0, 0), p.m_thigh, (0, 0, -p.c_thigh), p.inertia_thigh)
-    j = add(j, sw["knee"], ey, (0, 0, -p.a_thigh), p.m_shank, (0, 0, -p.c_shank), p.inertia_shank)
-    j = add(j, sw["ankle_pitch"], ey, (0, 0, -p.a_shank))
-    j = add(j, sw["ankle_roll"], ex, (0, 0, 0), p.m_foot, (p.d_foot / 3, 0, -2 * p.a_ankle / 3), p.inertia_foot)
-    toe_frame = None
-    if ds:
-        j = add(j, sw["toe"], ey, (p.d_foot, 0, -p.a_ankle))
-        toe_frame = model.addFrame(pin.Frame("toe", j, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    return model, thetas, toe_frame
+    the project's tree); see humanoid_gait.pinocchio_chain. Returns (model, thetas in model order,
+    toe frame id or None)."""
+    from humanoid_gait.pinocchio_chain import build_chain
+    return build_chain(p, phase)
 
 
 class PinocchioPhase:

@@ -29,6 +29,8 @@ from typing import Any
 
 import yaml
 
+from humanoid_gait.config import flatten
+
 NODE_MODULES = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque")
 STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop request
 EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
@@ -58,17 +60,6 @@ def config_dir() -> Path:
 def parse_value(text: str) -> Any:
     """A command-line parameter value, typed as ROS 2 types it (YAML)."""
     return yaml.safe_load(text) if text != "" else ""
-
-
-def flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
-    flat = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            flat.update(flatten(value, name + "."))
-        else:
-            flat[name] = value
-    return flat
 
 
 def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:

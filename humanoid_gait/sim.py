@@ -31,20 +31,32 @@ def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -
     `controller` is a controller object or a spec for control.registry.load_controller;
     by default `simulation.controller` (the OPC)."""
     model = model or build_model(cfg)
-    if controller is None or isinstance(controller, str):
-        from .control.registry import load_controller
-        controller = load_controller(controller or cfg["simulation"]["controller"], model, cfg)
-    rtol = float(cfg["simulation"]["rank_tolerance"])
+    return SimpleNamespace(model=model, gait=scaled_gait(cfg["gait"], model.params.height),
+                           **{name: build_stage(cfg, name, model, controller) for name in STAGES})
+
+
+STAGES = ("controller", "plant", "selector", "reference", "torque")   # controller first, as before
+
+
+def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controller=None):
+    """One stage of build_stages (a node needs only its own: the plant alone solves the starting
+    posture, the controller alone loads a plug-in)."""
+    if name == "selector":
+        return PhaseSelector.from_config(cfg["phase_selector"])
+    model = model or build_model(cfg)
     gait = scaled_gait(cfg["gait"], model.params.height)
-    return SimpleNamespace(
-        model=model,
-        gait=gait,
-        plant=Plant(model, cfg["simulation"], gait),
-        selector=PhaseSelector.from_config(cfg["phase_selector"]),
-        reference=ReferenceGenerator(gait, cfg["opc"], model.params.c_hat),
-        controller=controller,
-        torque=ComputedTorque(model, cfg["computed_torque"], rtol),
-    )
+    if name == "plant":
+        return Plant(model, cfg["simulation"], gait)
+    if name == "reference":
+        return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
+    if name == "torque":
+        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
+    if name == "controller":
+        if controller is None or isinstance(controller, str):
+            from .control.registry import load_controller
+            controller = load_controller(controller or cfg["simulation"]["controller"], model, cfg)
+        return controller
+    raise ValueError(f"unknown stage {name!r}; expected one of {STAGES}")
 
 
 @dataclass

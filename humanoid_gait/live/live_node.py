@@ -90,30 +90,11 @@ class LiveNode(Node):
         return on_message
 
 
-def spin(executor) -> None:
-    """Until Ctrl-C / SIGTERM: the graph's own spin loop where it has one (humanoid_gait.nodes.base),
-    else spin_once in slices (this rclpy's EventsExecutor misbehaves under a bare spin())."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    try:
-        from humanoid_gait.nodes.base import spin_until
-    except ImportError:
-        spin_until = None
-    try:
-        if spin_until is not None:
-            spin_until(executor)
-            return
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.25)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-
-
 def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from humanoid_gait.nodes.base import make_executor
+    from humanoid_gait.nodes.base import make_executor, spin_until
 
     argv = sys.argv[1:] if argv is None else argv
     ros_args: list[str] = []
@@ -134,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[live] Foxglove WebSocket server on {live.url}", flush=True)
         executor = make_executor()
         executor.add_node(node)
-        spin(executor)
+        spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

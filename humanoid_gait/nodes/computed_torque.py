@@ -15,8 +15,8 @@ from .base import StageNode, TickInputs, run_node
 class ComputedTorqueNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.TORQUE, parameters)
-        from humanoid_gait.sim import build_stages
-        self.torque = build_stages(self.core_config()).torque
+        from humanoid_gait.sim import build_stage
+        self.torque = build_stage(self.core_config(), "torque")
         self.inputs = TickInputs(["phase", "joints", "accel"])
         self.joints_in = codec.JointStateCodec(self.tick_clock)
         self.torque_out = codec.joint_vector_codec()

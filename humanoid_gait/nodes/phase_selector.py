@@ -15,8 +15,8 @@ from .base import StageNode, TickInputs, run_node
 class PhaseSelectorNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.SELECTOR, parameters)
-        from humanoid_gait.sim import build_stages
-        self.selector = build_stages(self.core_config()).selector
+        from humanoid_gait.sim import build_stage
+        self.selector = build_stage(self.core_config(), "selector")
         self.inputs = TickInputs(["phase", "key_points"])
         self.phase_out = codec.phase_codec()
         for topic in c.outputs_of(c.SELECTOR):

@@ -45,9 +45,9 @@ class PlantNode(GraphNode):
         # The plant is the clock source: it runs on its own tick counter, not on /clock.
         super().__init__(c.PLANT, parameters, sim_time_default=False)
         from humanoid_gait.dynamics.plant import PlantError
-        from humanoid_gait.sim import build_stages
+        from humanoid_gait.sim import build_stage
         self.plant_error = PlantError
-        self.plant = build_stages(self.core_config()).plant
+        self.plant = build_stage(self.core_config(), "plant")
         core_dt = getattr(self.plant, "dt", None)
         if core_dt is not None and abs(core_dt - self.tick_clock.period_ns / c.NS_PER_S) > 1e-12:
             raise ValueError(f"tick_period {self.param('tick_period')} s differs from the core's dt {core_dt} s")

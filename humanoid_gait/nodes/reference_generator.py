@@ -16,8 +16,8 @@ from .base import StageNode, TickInputs, run_node
 class ReferenceGeneratorNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.REFERENCE, parameters)
-        from humanoid_gait.sim import build_stages
-        self.reference = build_stages(self.core_config()).reference
+        from humanoid_gait.sim import build_stage
+        self.reference = build_stage(self.core_config(), "reference")
         self.inputs = TickInputs(["phase", "key_points"])
         self.reference_out = codec.ReferenceCodec()
         for topic in c.outputs_of(c.REFERENCE):
