@@ -17,7 +17,7 @@ from .errors import GaitError, NumericalFailure
 from .gait.phase_selector import PhaseSelector
 from .gait.reference import ReferenceGenerator
 from .gait.scaling import scaled_gait
-from .model.names import JOINT_NAMES, KEY_POINTS, PHASES, is_double_support
+from .model.names import JOINT_NAMES, KEY_POINTS, PHASES
 from .model.parameters import WalkerParameters
 from .model.tree import WalkerModel
 
@@ -144,7 +144,6 @@ class Simulation:
         st = self.stages
         rec = Record(reaction_labels=st.plant.reaction_labels)
         start_phase = st.plant.phase
-        dt = st.plant.dt
         if max_duration is None:
             max_duration = duration if duration is not None else 4.0 * max(cycles or 1, 1) + 2.0
         wall0 = time.perf_counter()

@@ -13,7 +13,7 @@ from humanoid_gait.dynamics.plant import Plant
 from humanoid_gait.dynamics.solve import direct_dynamics, inverse_dynamics
 from humanoid_gait.dynamics.newton_euler import assemble
 from humanoid_gait.gait.reinit import double_support_posture
-from humanoid_gait.sim import build_model, build_stages
+from humanoid_gait.sim import build_model
 from pinocchio_reference import build_chain
 
 PHASES = ("LDS", "LSS", "RDS", "RSS")
@@ -150,7 +150,6 @@ def test_computed_torque_reproduces_the_command_accelerations(model, rng, phase)
         qd = np.zeros(12)
         qd_free = rng.uniform(-1, 1, chain.n)
         if chain.closed:                           # velocities tangent to the loop
-            kin0 = ChainKinematics(model, chain, q, None)
             Phi = loop_acceleration_terms(ChainKinematics(model, chain, q, np.zeros(12)))[0]
             qd_free -= np.linalg.pinv(Phi) @ (Phi @ qd_free)
         qd[idx] = qd_free

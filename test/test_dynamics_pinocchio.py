@@ -6,7 +6,6 @@ import pytest
 
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.dynamics.solve import direct_dynamics, inverse_dynamics
-from humanoid_gait.model.names import PHASES
 from pinocchio_reference import build_chain, constrained_dynamics
 
 RTOL = 1e-8

@@ -4,7 +4,6 @@ import json
 import re
 
 import numpy as np
-import pytest
 
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c

@@ -2,7 +2,6 @@
 import numpy as np
 import pytest
 
-from humanoid_gait.config import load_config
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.dynamics.loop import closure_residual
 from humanoid_gait.gait.phase_selector import PhaseSelector
@@ -124,7 +123,6 @@ def test_leg_ik_reports_an_unreachable_posture(model):
 
 
 def test_reinitialisation_closes_the_loop_and_keeps_the_pelvis(model):
-    p = model.params
     o1 = np.array([0.05, 0.01, 0.79])
     v_o1 = np.array([0.3, 0.02, -0.01])
     omega1 = np.array([0.05, -0.1, 0.0])

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics, chain_kinematics
+from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import dynamics_origin, inverse_dynamics
 from ..model.names import phase_id
 from ..model.tree import WalkerModel

@@ -19,18 +19,6 @@ import numpy as np
 from ..model.tree import PhaseChain, WalkerModel
 
 
-def rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    """exp(u~ angle) for a unit axis along x or y (the only axes of the walker)."""
-    c, s = np.cos(angle), np.sin(angle)
-    if axis[0] == 1.0:
-        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-    if axis[1] == 1.0:
-        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    u = axis
-    k = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
-    return np.eye(3) + s * k + (1 - c) * k @ k
-
-
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors or stacks of them (..., 3); np.cross costs ~20x more per call."""
     a = np.asarray(a)
