@@ -1681,16 +1681,23 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
             for composed in (False, True):
                 mode = "composed" if composed else "processes"
                 _say(f"ros: empty pipeline, {mode}, {ticks} ticks (run {rep + 1}/{opts.repeats})")
-                runs.append(rb.run_empty(f"empty-{mode}", composed=composed, ticks=ticks))
+                empty = (lambda c=composed, m=mode: rb.run_empty(f"empty-{m}", composed=c, ticks=ticks))
                 _say(f"ros: graph, {mode}, {opts.ros_seconds:g} s (run {rep + 1}/{opts.repeats})")
-                runs.append(rb.run_graph(f"graph-{mode}", composed=composed, seconds=opts.ros_seconds,
-                                         viz=opts.viz))
-                for r in runs[-2:]:
-                    if r["status"] != "ok":
+                graph = (lambda c=composed, m=mode: rb.run_graph(f"graph-{m}", composed=c,
+                                                                 seconds=opts.ros_seconds, viz=opts.viz))
+                for measure in (empty, graph):
+                    # a failed run is recorded in `problems` and measured once more, so one stalled
+                    # start-up (seen about once in four quick runs of the empty pipeline in separate
+                    # processes on a loaded 2-core machine) does not leave a figure out
+                    for attempt in range(2):
+                        r = measure()
+                        runs.append(r)
+                        if r["status"] == "ok":
+                            _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
+                            break
                         problems.append(f"{r['run']}: {r.get('message', 'failed')}"[:600])
-                        _say(f"  {r['run']} failed: {r.get('message', '')[:300]}")
-                    else:
-                        _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
+                        _say(f"  {r['run']} failed{' (measuring again)' if attempt == 0 else ''}: "
+                             f"{r.get('message', '')[:300]}")
         if "--no-viz" in BRINGUP_OPTIONS and not opts.viz:
             _say(f"ros: graph as bringup runs it by default (with the visualizer), processes, {opts.ros_seconds:g} s")
             runs.append(rb.run_graph("graph-viz-processes", composed=False, seconds=opts.ros_seconds, viz=True))
