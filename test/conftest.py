@@ -13,6 +13,12 @@ from humanoid_gait.config import load_config  # noqa: E402
 from humanoid_gait.sim import build_model  # noqa: E402
 
 
+def pytest_configure(config):
+    # compile the core's kernels once, before any test starts node processes that load them
+    from humanoid_gait.dynamics import kernels
+    kernels.warm()
+
+
 @pytest.fixture(scope="session")
 def cfg():
     return load_config()

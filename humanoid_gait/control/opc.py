@@ -29,6 +29,7 @@ from ..dynamics.kinematics import ChainKinematics, chain_kinematics
 from ..gait.reference import Reference
 from ..model.names import KEY_POINTS, is_double_support, phase_id
 from ..model.tree import WalkerModel
+from . import kernels
 
 FLAT_HEEL = {0: KEY_POINTS.index("A10"), 1: KEY_POINTS.index("A10"),
              2: KEY_POINTS.index("A11"), 3: KEY_POINTS.index("A11")}
@@ -39,21 +40,31 @@ def root_origin_from_points(model: WalkerModel, phase: int, points: np.ndarray) 
     return np.asarray(points, float)[FLAT_HEEL[phase]] + np.array([0.0, 0.0, model.params.a_ankle])
 
 
+def _controlled_spec(model: WalkerModel, chain, ds: bool) -> tuple:
+    """(bodies (3,), body-frame points (3, 3), rows of the stacked 9 position rows kept):
+    SS: O1, swing heel, G1 (all 9 rows); DS: O1, G1, pivot heel z (7 rows)."""
+    spec = chain.__dict__.get("_controlled_spec")
+    if spec is None:
+        p = model.params
+        foot = chain.end if not ds else chain.steps[-2].to_body
+        heel = (0.0, 0.0, -p.a_ankle)
+        if ds:
+            bodies, local, rows = (1, 1, foot), ((0.0, 0.0, 0.0), model.bodies[1].com, heel), \
+                [0, 1, 2, 3, 4, 5, 8]
+        else:
+            bodies, local, rows = (1, foot, 1), ((0.0, 0.0, 0.0), heel, model.bodies[1].com), list(range(9))
+        spec = (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
+                np.array(local, dtype=float), np.array(rows, dtype=np.int64))
+        object.__setattr__(chain, "_controlled_spec", spec)
+    return spec
+
+
 def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
     """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
-    p = model.params
-    o1 = kin.origin(1)
-    g1 = kin.com(1)
-    foot = kin.chain.end if not ds else kin.chain.steps[-2].to_body
-    heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
-    J_heel = kin.point_jacobian(foot, heel)
-    if ds:
-        pos = np.concatenate([o1, g1, heel[2:]])
-        jac = np.vstack([kin.point_jacobian(1, o1), kin.point_jacobian(1, g1), J_heel[2:]])
-    else:
-        pos = np.concatenate([o1, heel, g1])
-        jac = np.vstack([kin.point_jacobian(1, o1), J_heel, kin.point_jacobian(1, g1)])
-    return pos, jac
+    m, local, rows = _controlled_spec(model, kin.chain, ds)
+    X = kin.points(m, local)
+    J, _ = kin.batch_jacobians(m, X)
+    return X.reshape(9)[rows], J.reshape(9, -1)[rows]
 
 
 def loop_acceleration_terms(kin: ChainKinematics):
@@ -100,16 +111,14 @@ class OptimalPredictiveController:
         p_now, J = controlled_points(self.model, kin, ds)
         _, Jp = controlled_points(self.model, kin_p, ds)
         qd_u = qd[chain.active]
-        H = h
-        R = dt * dt * r
-        S = 4.0 * dt ** 4 * s
-        L1 = p_now + 0.5 * (J + Jp) @ qd_u * dt - ref.p_des
-        L2 = Jp @ qd_u - ref.v_des
-        JpH = Jp.T * H
-        JpR = Jp.T * R
-        G = 0.25 * dt ** 4 * JpH @ Jp + dt * dt * JpR @ Jp + np.diag(S)
-        K = 0.5 * dt * dt * JpH @ L1 + dt * JpR @ L2
+        G, K = kernels.predictive_normal_equations(J, Jp, p_now, np.asarray(ref.p_des, dtype=float),
+                                                   np.asarray(ref.v_des, dtype=float), qd_u, h, r, s, dt)
         if ds and self.ds_mode == "thesis":
+            H = h
+            R = dt * dt * r
+            S = 4.0 * dt ** 4 * s
+            L1 = p_now + 0.5 * (J + Jp) @ qd_u * dt - ref.p_des
+            L2 = Jp @ qd_u - ref.v_des
             # 3.144-3.149 over the flat leg's five joints (O1, G1 only), then the 6 x 6 closure
             Phi, rhs = loop_acceleration_terms(kin)
             f = slice(0, 5)
@@ -122,14 +131,9 @@ class OptimalPredictiveController:
             qdd[5:] = np.linalg.solve(Phi[:, 5:], rhs - Phi[:, f] @ qdd[f])
         elif ds:
             Phi, rhs = loop_acceleration_terms(kin)
-            U, sv, Vt = np.linalg.svd(Phi)
-            rank = int((sv > self.rtol * sv[0]).sum())
-            qdd_p = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])
-            N = Vt[rank:].T
-            z = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ qdd_p + K))
-            qdd = qdd_p + N @ z
+            qdd = kernels.minimise_constrained(G, K, Phi, rhs, self.rtol)
         else:
-            qdd = -np.linalg.solve(G, K)
+            qdd = kernels.minimise(G, K)
         u = np.zeros(12)
         u[chain.active] = qdd
         return u

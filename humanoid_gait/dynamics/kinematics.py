@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.tree import PhaseChain, WalkerModel
+from . import kernels
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -43,11 +44,13 @@ class _ChainGeometry:
         steps = chain.steps
         self.forward = np.array([st.forward for st in steps])
         self.sign = np.where(self.forward, 1.0, -1.0)
-        self.axes = np.array([model.joints[st.k].axis for st in steps])
-        self.offsets = np.array([model.joints[st.k].offset for st in steps])
+        self.axes = np.array([model.joints[st.k].axis for st in steps], dtype=float)
+        self.offsets = np.array([model.joints[st.k].offset for st in steps], dtype=float)
         self.is_x = self.axes[:, 0] == 1.0
         if not np.all(self.is_x | (self.axes[:, 1] == 1.0)):
             raise ValueError("the walker's joints turn about x or y only")
+        self.active = chain.active
+        self.arange = np.arange(chain.n)
 
 
 _GEOMETRY: dict = {}
@@ -101,54 +104,18 @@ class ChainKinematics:
                  root_origin=(0.0, 0.0, 0.0)):
         self.model = model
         self.chain = chain
-        n = chain.n
-        q = np.asarray(q, dtype=float)
-        idx = chain.active
-        self.q_active = q[idx]
-        self.qd_active = None if qd is None else np.asarray(qd, dtype=float)[idx]
-        geo = _geometry(model, chain)
-        # relative rotations of all joints at once: exp(+-u~ theta) about x or y
-        ang = np.where(geo.forward, self.q_active, -self.q_active)
-        c, sn = np.cos(ang), np.sin(ang)
-        Rrel = np.zeros((n, 3, 3))
-        x, y = geo.is_x, ~geo.is_x
-        Rrel[x, 0, 0] = 1.0
-        Rrel[x, 1, 1] = c[x]
-        Rrel[x, 1, 2] = -sn[x]
-        Rrel[x, 2, 1] = sn[x]
-        Rrel[x, 2, 2] = c[x]
-        Rrel[y, 1, 1] = 1.0
-        Rrel[y, 0, 0] = c[y]
-        Rrel[y, 0, 2] = sn[y]
-        Rrel[y, 2, 0] = -sn[y]
-        Rrel[y, 2, 2] = c[y]
-        R = np.empty((n + 1, 3, 3))
-        R[0] = np.eye(3)
-        for i in range(n):                      # the only sequential part: C_{i+1} = C_i e^(u~th)
-            R[i + 1] = R[i] @ Rrel[i]
-        # joint offsets in the earth frame: forward steps by the parent's frame, reversed
-        # steps (walking child -> parent) subtract the offset seen in the new body's frame
-        frame = np.where(geo.forward[:, None, None], R[:-1], R[1:])
-        step = np.einsum("nij,nj->ni", frame, geo.offsets) * geo.sign[:, None]
-        P = np.empty((n + 1, 3))
-        P[0] = root_origin
-        np.cumsum(step, axis=0, out=P[1:])
-        P[1:] += P[0]
-        W = np.einsum("nij,nj->ni", R[:-1], geo.axes) * geo.sign[:, None]
-        O = np.where(geo.forward[:, None], P[1:], P[:-1])
-        self.R, self.P, self.W, self.O = R, P, W, O
+        geo = self._geo = _geometry(model, chain)
+        self.q_active = np.asarray(q, dtype=float)[geo.active]
+        self.R, self.P, self.W, self.O = kernels.frames(
+            geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
+            np.asarray(root_origin, dtype=float))
         self.index = chain.body_index
-        if self.qd_active is not None:
-            wq = W * self.qd_active[:, None]
-            omega = np.zeros((n + 1, 3))
-            omega[1:] = np.cumsum(wq, axis=0)
-            self.omega = omega                                   # per chain body
-            # v of joint point i: v_{i-1} + omega_i x (o_i - o_{i-1})
-            self.v_joint = np.zeros((n, 3))
-            self.v_joint[1:] = np.cumsum(cross(omega[1:n], O[1:] - O[:-1]), axis=0)
-            self._wdot_q = cross(omega[:-1], wq)              # (omega_{j-1} x w_j) qd_j
-            self._alpha_bias = np.zeros((n + 1, 3))
-            self._alpha_bias[1:] = np.cumsum(self._wdot_q, axis=0)
+        if qd is None:
+            self.qd_active = None
+        else:
+            self.qd_active = np.asarray(qd, dtype=float)[geo.active]
+            self.omega, self.v_joint, self._wdot_q, self._alpha_bias = kernels.rates(
+                self.W, self.O, self.qd_active)
 
     # -- positions ----------------------------------------------------------------------
     def rotation(self, body: int) -> np.ndarray:
@@ -164,6 +131,10 @@ class ChainKinematics:
     def com(self, body: int) -> np.ndarray:
         return self.point(body, self.model.bodies[body].com)
 
+    def points(self, m: np.ndarray, local: np.ndarray) -> np.ndarray:
+        """World positions (P, 3) of body-frame points local (P, 3) of chain bodies m (P,)."""
+        return kernels.body_points(self.R, self.P, m, local)
+
     # -- Jacobians ----------------------------------------------------------------------
     def angular_jacobian(self, body: int) -> np.ndarray:
         """(3, n): omega_body = J thetad_chain."""
@@ -174,20 +145,20 @@ class ChainKinematics:
 
     def point_jacobian(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """(3, n): velocity of the world point x fixed in `body`."""
-        m = self.index[body]
-        J = np.zeros((3, self.chain.n))
-        J[:, :m] = cross(self.W[:m], x_world - self.O[:m]).T
-        return J
+        return kernels.point_jacobians(self.W, self.O, np.array([self.index[body]]),
+                                       np.asarray(x_world, dtype=float).reshape(1, 3))[0]
 
     # -- velocities and bias accelerations (need qd) --------------------------------------
     def angular_velocity(self, body: int) -> np.ndarray:
         return self.omega[self.index[body]]
 
     def point_velocity(self, body: int, x_world: np.ndarray) -> np.ndarray:
-        m = self.index[body]
-        if m == 0:
-            return np.zeros(3)
-        return self.v_joint[m - 1] + cross(self.omega[m], x_world - self.O[m - 1])
+        return self.point_velocities(np.array([self.index[body]]),
+                                     np.asarray(x_world, dtype=float).reshape(1, 3))[0]
+
+    def point_velocities(self, m: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """Velocities (P, 3) of the world points X (P, 3) fixed in chain bodies m (P,)."""
+        return kernels.point_velocities(self.O, self.omega, self.v_joint, m, X)
 
     def angular_bias(self, body: int) -> np.ndarray:
         """alpha_body at thetadd = 0."""
@@ -197,21 +168,13 @@ class ChainKinematics:
     def batch_jacobians(self, m: np.ndarray, X: np.ndarray):
         """Point Jacobians (P, 3, n) and, with velocities, bias accelerations (P, 3) of the
         world points X (P, 3) fixed in chain bodies m (P,)."""
-        n = self.chain.n
-        mask = (np.arange(n)[None, :] < m[:, None])[..., None]      # (P, n, 1)
-        D = X[:, None, :] - self.O[None, :, :]                       # (P, n, 3)
-        C = cross(self.W[None, :, :], D) * mask
-        J = C.transpose(0, 2, 1)
+        m = np.asarray(m, dtype=np.int64)
+        X = np.asarray(X, dtype=float)
+        J = kernels.point_jacobians(self.W, self.O, m, X)
         if self.qd_active is None:
             return J, None
-        prev = np.maximum(m - 1, 0)
-        vx = self.v_joint[prev] + cross(self.omega[m], X - self.O[prev])
-        vx[m == 0] = 0.0
-        t1 = cross(self._wdot_q[None, :, :], D)
-        t2 = cross(self.W[None, :, :], vx[:, None, :] - self.v_joint[None, :, :])
-        t2 *= self.qd_active[None, :, None]
-        bias = ((t1 + t2) * mask).sum(axis=1)
-        return J, bias
+        return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+                                       self.qd_active, m, X)
 
     def batch_angular(self, m: np.ndarray):
         """Angular Jacobians (P, 3, n) and bias accelerations (P, 3) of chain bodies m."""
@@ -222,11 +185,6 @@ class ChainKinematics:
 
     def point_bias(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """Acceleration of the world point x fixed in `body` at thetadd = 0."""
-        m = self.index[body]
-        if m == 0:
-            return np.zeros(3)
-        vx = self.point_velocity(body, x_world)
-        qd = self.qd_active[:m, None]
-        t1 = cross(self._wdot_q[:m], x_world - self.O[:m])
-        t2 = cross(self.W[:m], vx - self.v_joint[:m]) * qd
-        return (t1 + t2).sum(axis=0)
+        return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+                                    self.qd_active, np.array([self.index[body]]),
+                                    np.asarray(x_world, dtype=float).reshape(1, 3))[0]

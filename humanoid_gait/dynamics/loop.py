@@ -10,22 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import ChainKinematics
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis-angle vector of a rotation matrix (log map), accurate near the identity."""
-    c = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    angle = np.arccos(c)
-    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if angle < 1e-8:
-        return v
-    return v * (angle / np.sin(angle))
+from . import kernels
+from .kinematics import ChainKinematics, _geometry
 
 
 def closure_residual(kin: ChainKinematics, toe_anchor: np.ndarray) -> np.ndarray:
+    """e = [axis-angle vector of C_end; toe position - anchor]."""
     end = kin.chain.end
-    return np.concatenate([rotation_vector(kin.rotation(end)), kin.origin(end) - toe_anchor])
+    return np.concatenate([kernels.rotation_vector(kin.rotation(end)),
+                           kin.origin(end) - np.asarray(toe_anchor, dtype=float)])
 
 
 def closure_jacobian(kin: ChainKinematics) -> np.ndarray:
@@ -40,17 +33,17 @@ def pinv(M: np.ndarray, rtol: float) -> np.ndarray:
 
 
 def project(model, chain, q, qd, root_origin, toe_anchor, tol=1e-12, rtol=1e-9, max_iter=20):
-    """Project q onto the closed loop and qd onto its tangent space.
+    """Project q onto the closed loop and qd onto its tangent space (Gauss-Newton with the
+    pseudo-inverse above; compiled: kernels.project_loop).
     Returns (q, qd, position error [m], orientation error [rad])."""
+    geo = _geometry(model, chain)
+    idx = geo.active
     q = np.array(q, dtype=float)
-    idx = chain.active
-    for it in range(max_iter + 1):
-        kin = ChainKinematics(model, chain, q, None, root_origin)
-        e = closure_residual(kin, toe_anchor)
-        Phi = closure_jacobian(kin)
-        if (np.linalg.norm(e[3:]) < tol and np.linalg.norm(e[:3]) < tol) or it == max_iter:
-            break                                      # e, Phi belong to the q returned
-        q[idx] -= pinv(Phi, rtol) @ e
     qd = np.array(qd, dtype=float)
-    qd[idx] -= pinv(Phi, rtol) @ (Phi @ qd[idx])     # Phi at the final q
-    return q, qd, float(np.linalg.norm(e[3:])), float(np.linalg.norm(e[:3]))
+    qa, qda, pos_err, ori_err = kernels.project_loop(
+        geo.forward, geo.is_x, geo.axes, geo.offsets, q[idx], qd[idx],
+        np.asarray(root_origin, dtype=float), np.asarray(toe_anchor, dtype=float),
+        float(tol), float(rtol), int(max_iter))
+    q[idx] = qa
+    qd[idx] = qda
+    return q, qd, pos_err, ori_err

@@ -27,7 +27,8 @@ import numpy as np
 from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from ..model.tree import PhaseChain, WalkerModel
-from .kinematics import ChainKinematics, cross, skew
+from . import kernels
+from .kinematics import ChainKinematics
 
 
 @dataclass
@@ -95,10 +96,34 @@ class _Layout:
                     fs, ms = self.slices[jt.name]
                     self.incidence.append((6 * ib, ij, s, self.n + fs.start, self.n + ms.start))
         self.joint_point_index = np.array([chain.body_index[jt.point_body] for jt in chain.joints])
-        self.cons = [[(chain.body_index[b], ax) for b, ax in jt.constraint_axes]
-                     for jt in chain.joints]
-        self.acts = [[(k - 2, chain.body_index[model.joints[k].parent], model.joints[k].axis)
-                      for k in jt.thetas] for jt in chain.joints]
+        # flat arrays for kernels.newton_euler / kernels.joint_moments
+        i64 = np.int64
+        self.inc_body = np.array([r0 // 6 for r0, *_ in self.incidence], dtype=i64)
+        self.inc_joint = np.array([ij for _, ij, *_ in self.incidence], dtype=i64)
+        self.inc_sign = np.array([s for _, _, s, *_ in self.incidence], dtype=float)
+        self.inc_fcol = np.array([fc for *_, fc, _ in self.incidence], dtype=i64)
+        cons = [(ij, chain.body_index[b], ax, self.n + self.slices[jt.name][1].start + i)
+                for ij, jt in enumerate(chain.joints) for i, (b, ax) in enumerate(jt.constraint_axes)]
+        self.con_joint = np.array([c[0] for c in cons], dtype=i64)
+        self.con_body = np.array([c[1] for c in cons], dtype=i64)
+        self.con_axis = np.array([c[2] for c in cons], dtype=float)
+        self.con_col = np.array([c[3] for c in cons], dtype=i64)
+        acts = [(ij, k - 2, chain.body_index[model.joints[k].parent], model.joints[k].axis)
+                for ij, jt in enumerate(chain.joints) for k in jt.thetas]
+        self.act_joint = np.array([a[0] for a in acts], dtype=i64)
+        self.act_torque = np.array([a[1] for a in acts], dtype=i64)
+        self.act_body = np.array([a[2] for a in acts], dtype=i64)
+        self.act_axis = np.array([a[3] for a in acts], dtype=float)
+        self.m = self.m.astype(i64)
+        self.com = self.com.astype(float)
+        self.inertia = self.inertia.astype(float)
+        self.closed = bool(chain.closed)
+
+    def moments(self, kin, reactions, torques) -> np.ndarray:
+        """(joints, 3): full moment the proximal body exerts at each joint of the chain."""
+        return kernels.joint_moments(kin.R, self.n, reactions, torques, len(self.slices),
+                                     self.con_joint, self.con_body, self.con_axis, self.con_col,
+                                     self.act_joint, self.act_torque, self.act_body, self.act_axis)
 
 
 _LAYOUTS: dict = {}
@@ -123,52 +148,16 @@ def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newton
 
 
 def _assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
-    chain = kin.chain
-    lay = _layout(model, chain)
-    n = lay.n
-    G = np.zeros((lay.n_rows, n + lay.n_react))
-    K = np.zeros(lay.n_rows)
-    A = np.zeros((lay.n_rows, 12))
-    g_vec = np.array([0.0, 0.0, -gravity])
-    nb = len(lay.m)
-
-    Rb = kin.R[lay.m]                                               # (B, 3, 3)
-    gpos = kin.P[lay.m] + np.einsum("bij,bj->bi", Rb, lay.com)      # mass centres
-    Iw = np.einsum("bij,bj,bkj->bik", Rb, lay.inertia, Rb)          # R J R'
-    Jv, a_bias = kin.batch_jacobians(lay.m, gpos)
-    Jw, al_bias = kin.batch_angular(lay.m)
-    omega = kin.omega[lay.m]
-    Iw_omega = np.einsum("bij,bj->bi", Iw, omega)
-    rows = G[: 6 * nb].reshape(nb, 6, -1)
-    rows[:, :3, :n] = lay.mass[:, None, None] * Jv
-    rows[:, 3:, :n] = np.einsum("bij,bjk->bik", Iw, Jw)
-    Kb = K[: 6 * nb].reshape(nb, 6)
-    Kb[:, :3] = lay.mass[:, None] * (g_vec - a_bias)
-    Kb[:, 3:] = -np.einsum("bij,bj->bi", Iw, al_bias) - cross(omega, Iw_omega)
-
-    jpoint = kin.P[lay.joint_point_index]
-    cons = [[kin.R[i] @ ax for i, ax in c] for c in lay.cons]
-    acts = [[(col, kin.R[i] @ ax) for col, i, ax in a] for a in lay.acts]
-    eye3 = np.eye(3)
-    for r0, ij, s, fcol, mcol in lay.incidence:
-        ib = r0 // 6
-        G[r0:r0 + 3, fcol:fcol + 3] = -s * eye3
-        G[r0 + 3:r0 + 6, fcol:fcol + 3] = -s * skew(jpoint[ij] - gpos[ib])
-        for i, c in enumerate(cons[ij]):
-            G[r0 + 3:r0 + 6, mcol + i] = -s * c
-        for col, a in acts[ij]:
-            A[r0 + 3:r0 + 6, col] += s * a
-
-    if chain.closed:
-        r0 = 6 * nb
-        end = chain.end
-        x = kin.origin(end)
-        G[r0:r0 + 3, :n] = kin.angular_jacobian(end)
-        K[r0:r0 + 3] = -kin.angular_bias(end)
-        G[r0 + 3:r0 + 6, :n] = kin.point_jacobian(end, x)
-        K[r0 + 3:r0 + 6] = -kin.point_bias(end, x)
-
-    return NewtonEulerSystem(chain, kin, G, K, A, 6 * nb, lay.labels, lay.slices)
+    lay = _layout(model, kin.chain)
+    if kin.qd_active is None:
+        raise ValueError("the Newton-Euler system needs joint velocities")
+    G, K, A = kernels.newton_euler(
+        kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin._wdot_q, kin._alpha_bias,
+        kin.qd_active, float(gravity), lay.m, lay.mass, lay.com, lay.inertia, lay.n + lay.n_react,
+        lay.inc_body, lay.inc_joint, lay.inc_sign, lay.inc_fcol, lay.joint_point_index,
+        lay.con_joint, lay.con_body, lay.con_axis, lay.con_col,
+        lay.act_joint, lay.act_torque, lay.act_body, lay.act_axis, lay.closed)
+    return NewtonEulerSystem(kin.chain, kin, G, K, A, 6 * len(lay.m), lay.labels, lay.slices)
 
 
 def equilibrated_svd(M: np.ndarray):

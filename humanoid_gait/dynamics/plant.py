@@ -79,6 +79,7 @@ class Plant:
         self.gait = gait
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
+        self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
         self.t = 0.0
         self.tick = 0
         self.phase = 0
@@ -132,7 +133,9 @@ class Plant:
                                self.qd if with_velocity else None, self.root_origin)
 
     def key_points(self) -> np.ndarray:
-        return key_points(self.model, self.kinematics(False))
+        # with velocities: the same kinematics then answers key_point_velocities, the
+        # controller and the computed torque
+        return key_points(self.model, self.kinematics(True))
 
     def key_point_velocities(self) -> np.ndarray:
         return key_point_velocities(self.model, self.kinematics(True))
@@ -192,7 +195,7 @@ class Plant:
                                           self.rtol)
         except np.linalg.LinAlgError as exc:
             self._fail(f"singular Newton-Euler system ({exc})")
-        if not np.all(np.isfinite(res.qdd)):
+        if not np.isfinite(res.qdd).all():
             self._fail("the Newton-Euler solve returned non-finite accelerations")
         shift = self.root_origin - origin
         for w in res.ground.values():
@@ -204,14 +207,11 @@ class Plant:
         T = np.asarray(torques, dtype=float)
         if T.shape != (12,):
             self._fail(f"torques must have 12 entries, got shape {T.shape}")
-        if not np.all(np.isfinite(T)):
+        if not np.isfinite(T).all():
             bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
             self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
-        T = T.copy()
-        inactive = np.ones(12, bool)
-        inactive[chain.active] = False
-        T[inactive] = 0.0
+        T = T * self._active_mask(chain)          # a copy, zero on joints outside the chain
         first = self._dynamics(self.q, self.qd, T)
         h = self.dt / self.substeps
         q, qd = self.q.copy(), self.qd.copy()
@@ -234,7 +234,7 @@ class Plant:
             if chain.closed:
                 q, qd, pos_err, ori_err = project(self.model, chain, q, qd, self.root_origin,
                                                   self.toe_anchor, self.loop_tol, self.rtol)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
             self._fail("the state became non-finite")
         fastest = float(np.max(np.abs(qd)))
         if fastest > self.max_joint_speed:
@@ -244,10 +244,8 @@ class Plant:
         if chain.closed and pos_err > self.loop_failure:
             self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
                        f"(> simulation.loop_failure = {self.loop_failure:g})")
-        joints = joint_wrenches(first.system, self.model, first.reactions, T)
-        shift = self.root_origin - dynamics_origin(self.model)
-        for w in joints.values():
-            w.point = w.point + shift
+        joints = joint_wrenches(first.system, self.model, first.reactions, T, first.moments,
+                                self.root_origin - dynamics_origin(self.model))
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first), first.ground, pos_err, ori_err,
                          first.rank, first.conditioning, joints)
@@ -257,30 +255,48 @@ class Plant:
         self.loop_error = pos_err
         return out
 
+    @staticmethod
+    def _active_mask(chain) -> np.ndarray:
+        mask = chain.__dict__.get("_active_mask")
+        if mask is None:
+            mask = np.zeros(12)
+            mask[chain.active] = 1.0
+            object.__setattr__(chain, "_active_mask", mask)
+        return mask
+
     def _fixed_reactions(self, res: DynamicsResult) -> np.ndarray:
+        where = self._reaction_slots.get(res.reaction_labels)
+        if where is None:
+            where = self._reaction_slots[res.reaction_labels] = np.array(
+                [self._reaction_index[lab] for lab in res.reaction_labels], dtype=np.int64)
         out = np.zeros(len(self.reaction_labels))
-        for lab, val in zip(res.reaction_labels, res.reactions):
-            out[self._reaction_index[lab]] = val
+        out[where] = res.reactions
         return out
+
+
+KEY_POINT_BODIES = (1, 1, 10, 11, 10, 11)      # O1, G1, A10, A11, O12, O13 (KEY_POINTS order)
+
+
+def _key_point_spec(model: WalkerModel, chain) -> tuple:
+    """(chain body indices (6,), body-frame points (6, 3)) of the key points, per chain."""
+    spec = chain.__dict__.get("_key_point_spec")
+    if spec is None:
+        p = model.params
+        heel = (0.0, 0.0, -p.a_ankle)
+        toe = (p.d_foot, 0.0, -p.a_ankle)
+        local = np.array([(0.0, 0.0, 0.0), model.bodies[1].com, heel, heel, toe, toe], dtype=float)
+        m = np.array([chain.body_index[b] for b in KEY_POINT_BODIES], dtype=np.int64)
+        spec = (m, local)
+        object.__setattr__(chain, "_key_point_spec", spec)
+    return spec
 
 
 def key_points(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
     """(6, 3): O1, G1, A10, A11, O12, O13 in the earth frame."""
-    p = model.params
-    heel = (0.0, 0.0, -p.a_ankle)
-    toe = (p.d_foot, 0.0, -p.a_ankle)
-    pts = np.empty((len(KEY_POINTS), 3))
-    pts[0] = kin.origin(1)
-    pts[1] = kin.com(1)
-    pts[2] = kin.point(10, heel)
-    pts[3] = kin.point(11, heel)
-    pts[4] = kin.point(10, toe)
-    pts[5] = kin.point(11, toe)
-    return pts
+    return kin.points(*_key_point_spec(model, kin.chain))
 
 
 def key_point_velocities(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
     """(6, 3) velocities of the key points (same order as `key_points`)."""
-    pts = key_points(model, kin)
-    bodies = (1, 1, 10, 11, 10, 11)
-    return np.array([kin.point_velocity(b, x) for b, x in zip(bodies, pts)])
+    m, local = _key_point_spec(model, kin.chain)
+    return kin.point_velocities(m, kin.points(m, local))

@@ -19,11 +19,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import qr, solve_triangular
 
 from ..model.tree import WalkerModel
-from .kinematics import ChainKinematics, cross
-from .newton_euler import NewtonEulerSystem, assemble, equilibrated_svd, least_norm_solve
+from . import kernels
+from .kinematics import ChainKinematics
+from .newton_euler import NewtonEulerSystem, _layout, assemble, equilibrated_svd, least_norm_solve
 
 FOOT_SIDE = {10: "left", 11: "right", 12: "left", 13: "right"}
 
@@ -37,6 +37,7 @@ class DynamicsResult:
     ground: dict = field(default_factory=dict)   # side -> GroundWrench
     rank: int = 0                    # numerical rank of the solved system
     conditioning: float = 1.0        # smallest kept / largest singular value (DS), 1 in SS
+    moments: np.ndarray | None = None   # (joints, 3) full joint moments, chain.joints order
 
     def joint_force(self, system: NewtonEulerSystem, name: str) -> np.ndarray:
         return self.reactions[system.joint_slices[name][0]]
@@ -57,18 +58,10 @@ def dynamics_origin(model: WalkerModel) -> np.ndarray:
     return np.array([0.0, 0.0, model.params.a_ankle])
 
 
-def joint_moment(system: NewtonEulerSystem, model: WalkerModel, name: str,
-                 reactions: np.ndarray, torques: np.ndarray) -> np.ndarray:
-    """Full moment (actuated + reaction components) the proximal body exerts at joint `name`."""
-    kin = system.kin
-    jt = model.physical_joints[name]
-    _, ms = system.joint_slices[name]
-    m = np.zeros(3)
-    for k in jt.thetas:
-        m += torques[k - 2] * (kin.rotation(model.joints[k].parent) @ model.joints[k].axis)
-    for mu, (b, ax) in zip(reactions[ms], jt.constraint_axes):
-        m += mu * (kin.rotation(b) @ ax)
-    return m
+def joint_moments(system: NewtonEulerSystem, model: WalkerModel, reactions, torques) -> np.ndarray:
+    """(joints, 3): joint_moment of every joint of the chain, in chain.joints order."""
+    return _layout(model, system.chain).moments(system.kin, np.asarray(reactions, dtype=float),
+                                                np.asarray(torques, dtype=float))
 
 
 @dataclass
@@ -81,59 +74,71 @@ class JointWrench:
     point: np.ndarray
 
 
-def joint_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques) -> dict:
-    """Every joint of the phase: name -> JointWrench."""
+def joint_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,
+                   moments: np.ndarray | None = None, shift=None) -> dict:
+    """Every joint of the phase: name -> JointWrench (joint points moved by `shift`, when given)."""
     kin = system.kin
-    out = {}
-    for jt in system.chain.joints:
-        fs, _ = system.joint_slices[jt.name]
-        out[jt.name] = JointWrench(reactions[fs].copy(),
-                                   joint_moment(system, model, jt.name, reactions, torques),
-                                   kin.origin(jt.point_body).copy())
-    return out
+    if moments is None:
+        moments = joint_moments(system, model, reactions, torques)
+    points = kin.P[_layout(model, system.chain).joint_point_index]
+    if shift is not None:
+        points = points + shift
+    joints = system.chain.joints
+    forces = reactions[:3 * len(joints)].reshape(-1, 3).copy()
+    return {jt.name: JointWrench(forces[i], moments[i], points[i]) for i, jt in enumerate(joints)}
+
+
+def _ground_spec(model: WalkerModel, chain) -> tuple:
+    """(welded side, its ankle's joint index, foot mass, foot com (body frame),
+    ground-toe side, its toe joint index) of a chain, cached on it."""
+    spec = chain.__dict__.get("_ground_spec")
+    if spec is None:
+        names = [jt.name for jt in chain.joints]
+        side = FOOT_SIDE[chain.root]
+        foot = model.bodies[chain.root]
+        toe_side = FOOT_SIDE[chain.end] if chain.closed else None
+        spec = (side, names.index(f"{side}_ankle"), float(foot.mass), np.asarray(foot.com, dtype=float),
+                toe_side, names.index(f"{toe_side}_toe") if chain.closed else -1)
+        object.__setattr__(chain, "_ground_spec", spec)
+    return spec
 
 
 def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,
-                    gravity: float) -> dict:
+                    gravity: float, moments: np.ndarray | None = None) -> dict:
     """Ground reaction on the welded foot (through its ankle, plus the foot's weight) and, in
     double support, on the toe welded to the ground (massless: equal to minus the toe joint
     wrench)."""
     kin = system.kin
     chain = system.chain
-    out = {}
-    g_vec = np.array([0.0, 0.0, -gravity])
-    root = chain.root
-    side = FOOT_SIDE[root]
-    name = f"{side}_ankle"
-    fs, _ = system.joint_slices[name]
-    o = kin.origin(model.physical_joints[name].point_body)
-    foot = model.bodies[root]
-    gpos = kin.com(root)
-    force = -reactions[fs] - foot.mass * g_vec
-    moment = -joint_moment(system, model, name, reactions, torques) - cross(
-        gpos - o, foot.mass * g_vec)
-    out[side] = _at_cop(force, moment, o)
+    if moments is None:
+        moments = joint_moments(system, model, reactions, torques)
+    side, i, mass, com, toe_side, k = _ground_spec(model, chain)
+    o = kin.origin(chain.joints[i].point_body)
+    gpos = kin.P[0] + kin.R[0] @ com             # the welded foot is chain body 0
+    mg = mass * gravity
+    force = -reactions[3 * i:3 * i + 3]
+    force[2] += mg                                 # minus the foot's weight (0, 0, -m g)
+    # minus (G - o) x (0, 0, -m g)
+    moment = -moments[i] + np.array([mg * (gpos[1] - o[1]), -mg * (gpos[0] - o[0]), 0.0])
+    out = {side: _at_cop(force, moment, o)}
     if chain.closed:
-        side = FOOT_SIDE[chain.end]
-        name = f"{side}_toe"
-        fs, _ = system.joint_slices[name]
-        o = kin.origin(chain.end)
-        force = -reactions[fs]
-        moment = -joint_moment(system, model, name, reactions, torques)
-        out[side] = _at_cop(force, moment, o)
+        out[toe_side] = _at_cop(-reactions[3 * k:3 * k + 3], -moments[k], kin.P[-1])
     return out
 
 
 def _at_cop(force, moment_o, o) -> GroundWrench:
-    fz = force[2]
+    fx, fy, fz = float(force[0]), float(force[1]), float(force[2])
+    mx, my, mz = float(moment_o[0]), float(moment_o[1]), float(moment_o[2])
+    ox, oy, oz = float(o[0]), float(o[1]), float(o[2])
     if abs(fz) < 1e-12:
-        cop = np.array([o[0], o[1], 0.0])
+        cx, cy = ox, oy
     else:
-        dx = (moment_o[1] + o[2] * force[0]) / fz
-        dy = (o[2] * force[1] - moment_o[0]) / fz
-        cop = np.array([o[0] - dx, o[1] - dy, 0.0])
-    m_cop = moment_o + cross(o - cop, force)
-    return GroundWrench(force, m_cop, cop)
+        cx = ox - (my + oz * fx) / fz
+        cy = oy - (oz * fy - mx) / fz
+    # moment about the CoP: m_o + (o - cop) x f
+    dx, dy, dz = ox - cx, oy - cy, oz
+    m_cop = np.array([mx + dy * fz - dz * fy, my + dz * fx - dx * fz, mz + dx * fy - dy * fx])
+    return GroundWrench(force, m_cop, np.array([cx, cy, 0.0]))
 
 
 def direct_dynamics(model: WalkerModel, kin: ChainKinematics, torques, gravity: float,
@@ -141,18 +146,20 @@ def direct_dynamics(model: WalkerModel, kin: ChainKinematics, torques, gravity: 
     """Joint accelerations and every reaction for the given torques. Returns (result, system)."""
     torques = np.asarray(torques, dtype=float)
     system = assemble(model, kin, gravity)
-    rhs = system.known + system.torque_map @ torques
+    rhs = kernels.direct_rhs(system.known, system.torque_map, torques)
     n = system.n
     if system.chain.closed:
         x, rank, cond = least_norm_solve(system.gamma, rhs, rtol)
     else:
-        x = np.linalg.solve(system.gamma, rhs)
+        x = kernels.solve(system.gamma, rhs)
         rank, cond = system.gamma.shape[0], 1.0
     qdd = np.zeros(12)
     qdd[system.chain.active] = x[:n]
     reactions = x[n:]
+    moments = joint_moments(system, model, reactions, torques)
     res = DynamicsResult(qdd, torques.copy(), reactions, system.reaction_labels,
-                         ground_wrenches(system, model, reactions, torques, gravity), rank, cond)
+                         ground_wrenches(system, model, reactions, torques, gravity, moments),
+                         rank, cond, moments)
     return res, system
 
 
@@ -176,41 +183,31 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
     rhs = system.known[:rows] - Gq @ u[act]
     torques = np.zeros(12)
     if not chain.closed:
-        y = np.linalg.solve(np.hstack([-A_T, Gp]), rhs)
+        y = kernels.solve_torques_and_reactions(A_T, np.ascontiguousarray(Gp), rhs)
         torques[act] = y[:n]
         reactions = y[n:]
         return torques, reactions, system
-    # left null space of Gamma_P: pivoted QR when it has full column rank, SVD otherwise
-    scale = np.linalg.norm(Gp, axis=0)
-    scale[scale == 0.0] = 1.0
-    Q, R, perm = qr(Gp / scale, pivoting=True, mode="full", check_finite=False)
-    d = np.abs(np.diag(R))
-    full_rank = d[-1] > rtol * d[0]
-    if full_rank:
-        r = Gp.shape[1]
-        U2 = Q[:, r:]
-    else:
-        U, s, Vt, scale = equilibrated_svd(Gp)
-        r = int((s > rtol * s[0]).sum())
-        U2 = U[:, r:]
-    A = U2.T @ A_T                      # thesis's A (5 x 11 when Gamma_P has full rank)
-    C = -U2.T @ rhs                     # thesis's C = M u + B
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)[act]
     if np.any(w <= 0):
         raise ValueError("computed-torque weights must be > 0")
-    Winv = 1.0 / w
-    AWA = (A * Winv) @ A.T
-    lam = np.linalg.lstsq(AWA, C, rcond=None)[0]
-    T = Winv * (A.T @ lam)
+    ok, T, reactions, _ = kernels.min_norm_torques(np.ascontiguousarray(Gp), np.ascontiguousarray(A_T),
+                                                   rhs, w, rtol)
+    if not ok:                          # Gamma_P rank deficient (zero roll): the SVD decides
+        T, reactions = _min_norm_torques_svd(Gp, A_T, rhs, w, rtol)
     torques[act] = T
-    # reactions: (least-norm) solution of Gamma_P P = rhs + A_T T
-    b = rhs + A_T @ T
-    if full_rank:
-        y = solve_triangular(R[:r, :r], Q[:, :r].T @ b, check_finite=False)
-        reactions = np.empty(r)
-        reactions[perm] = y
-        reactions /= scale
-    else:
-        y = (U[:, :r].T @ b) / s[:r]
-        reactions = (Vt[:r].T @ y) / scale
     return torques, reactions, system
+
+
+def _min_norm_torques_svd(Gp, A_T, rhs, w, rtol):
+    """kernels.min_norm_torques with the left null space and the reactions from the SVD of the
+    column-equilibrated Gamma_P (its rank decided by the cut-off rtol)."""
+    U, s, Vt, scale = equilibrated_svd(Gp)
+    r = int((s > rtol * s[0]).sum())
+    U2 = U[:, r:]
+    A = U2.T @ A_T                      # thesis's A (5 x 11 when Gamma_P has full rank)
+    C = -U2.T @ rhs                     # thesis's C = M u + B
+    Winv = 1.0 / w
+    lam = np.linalg.lstsq((A * Winv) @ A.T, C, rcond=None)[0]
+    T = Winv * (A.T @ lam)
+    y = (U[:, :r].T @ (rhs + A_T @ T)) / s[:r]
+    return T, (Vt[:r].T @ y) / scale

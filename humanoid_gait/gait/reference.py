@@ -143,33 +143,30 @@ class ReferenceGenerator:
         dt = self.dt_ds if ds else self.dt_ss
         v = self.speed_ds if ds else self.speed_ss
         tp = tau + dt
-        x0 = start[I_O1, 0]
+        o1x0, o1y0, o1z0 = (float(c) for c in start[I_O1])
         Tb = self.speed_blend_time
-        adv, v_now = blended_advance(tp, start_velocity[I_O1, 0], v, Tb)
+        adv, v_now = blended_advance(tp, float(start_velocity[I_O1, 0]), v, Tb)
         w, dw = (1.0, 0.0) if Tb <= 0.0 or tp >= Tb else smoothstep(tp / Tb)
         dw = dw / Tb if Tb > 0.0 and tp < Tb else 0.0
-        line = np.array([0.0, 0.0, self.o1_height])
-        o1_start = start[I_O1]
-        off_start = start[I_G1] - start[I_O1]
-        off_line = np.array([0.0, 0.0, self.c_hat])
-        o1 = np.array([x0 + adv, 0.0, 0.0])
-        o1[1:] = o1_start[1:] + w * (line[1:] - o1_start[1:])
-        g1 = o1 + off_start + w * (off_line - off_start)
-        vel = np.array([v_now, 0.0, 0.0])
-        vel[1:] = dw * (line[1:] - o1_start[1:])
-        vel_g1 = vel + dw * (off_line - off_start)
+        # O1 on the line (0, 0, o1_height); G1 - O1 from its start value to (0, 0, c1)
+        offx, offy, offz = (float(g - o) for g, o in zip(start[I_G1], start[I_O1]))
+        o1 = (o1x0 + adv, o1y0 + w * (0.0 - o1y0), o1z0 + w * (self.o1_height - o1z0))
+        g1 = (o1[0] + offx + w * (0.0 - offx), o1[1] + offy + w * (0.0 - offy),
+              o1[2] + offz + w * (self.c_hat - offz))
+        vel = (v_now, dw * (0.0 - o1y0), dw * (self.o1_height - o1z0))
+        vel_g1 = (vel[0] + dw * (0.0 - offx), vel[1] + dw * (0.0 - offy), vel[2] + dw * (self.c_hat - offz))
         if ds:
             s_raw = tp / self.heel_rise_time
             s = min(max(s_raw, 0.0), 1.0)
             sig, dsig = smoothstep(s)
-            z0 = start[HEEL[phase], 2]
+            z0 = float(start[HEEL[phase], 2])
             heel_z = z0 + (self.heel_rise - z0) * sig
             heel_vz = (self.heel_rise - z0) * dsig / self.heel_rise_time if s_raw < 1.0 else 0.0
-            return Reference(phase, DS_LABELS, np.concatenate([o1, g1, [heel_z]]),
-                             np.concatenate([vel, vel_g1, [heel_vz]]), dt)
-        h0 = start[HEEL[phase]]
+            return Reference(phase, DS_LABELS, np.array(o1 + g1 + (heel_z,)),
+                             np.array(vel + vel_g1 + (heel_vz,)), dt)
+        h0 = [float(c) for c in start[HEEL[phase]]]
         rate = v / self.swing_advance                    # ds/dt
-        hv0 = start_velocity[HEEL[phase]] / rate          # lift-off velocity in d/ds
+        hv0 = [float(c) / rate for c in start_velocity[HEEL[phase]]]   # lift-off velocity in d/ds
         s_raw = v * tp / self.swing_advance
         s = min(max(s_raw, 0.0), 1.0)
         ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
@@ -182,11 +179,10 @@ class ReferenceGenerator:
         H = self.swing_height / BUMP_MAX
         bump, dbump = R * (1 - s) ** 4, dR * (1 - s) ** 4 - 4 * R * (1 - s) ** 3
         d = self.touchdown_depth
-        heel = np.array([h0[0] + self.step_length * sig + hv0[0] * fade,
-                         h0[1] + hv0[1] * fade,
-                         h0[2] * keep + hv0[2] * fade + H * bump - d * sig])
-        heel_v = ds_dt * np.array([self.step_length * dsig + hv0[0] * dfade,
-                                   hv0[1] * dfade,
-                                   h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig])
-        return Reference(phase, SS_LABELS, np.concatenate([o1, heel, g1]),
-                         np.concatenate([vel, heel_v, vel_g1]), dt)
+        heel = (h0[0] + self.step_length * sig + hv0[0] * fade,
+                h0[1] + hv0[1] * fade,
+                h0[2] * keep + hv0[2] * fade + H * bump - d * sig)
+        heel_v = (ds_dt * (self.step_length * dsig + hv0[0] * dfade),
+                  ds_dt * (hv0[1] * dfade),
+                  ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig))
+        return Reference(phase, SS_LABELS, np.array(o1 + heel + g1), np.array(vel + heel_v + vel_g1), dt)

@@ -95,8 +95,13 @@ class PhaseChain:
 
     @property
     def active(self) -> np.ndarray:
-        """Indices of the chain's joints into the 12-vector theta2..theta13."""
-        return np.array([s.k - 2 for s in self.steps], dtype=int)
+        """Indices of the chain's joints into the 12-vector theta2..theta13 (read-only, cached)."""
+        cached = self.__dict__.get("_active")
+        if cached is None:
+            cached = np.array([s.k - 2 for s in self.steps], dtype=np.int64)
+            cached.setflags(write=False)
+            object.__setattr__(self, "_active", cached)
+        return cached
 
     @property
     def bodies(self) -> tuple:
