@@ -357,9 +357,9 @@ class Supervisor:
         env = self.plan.environment()
         # compile (first run on a machine) or load the core's kernels once here, so the node
         # processes load them from the on-disk cache instead of each compiling them at once
-        from humanoid_gait.dynamics import kernels
+        from humanoid_gait import compiled
         t0 = time.perf_counter()
-        kernels.warm()
+        compiled.warm()
         self._say(f"core kernels ready in {time.perf_counter() - t0:.1f} s")
         group = None
         for name in reversed(self.plan.node_names):

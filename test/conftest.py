@@ -15,8 +15,8 @@ from humanoid_gait.sim import build_model  # noqa: E402
 
 def pytest_configure(config):
     # compile the core's kernels once, before any test starts node processes that load them
-    from humanoid_gait.dynamics import kernels
-    kernels.warm()
+    from humanoid_gait import compiled
+    compiled.warm()
 
 
 @pytest.fixture(scope="session")

@@ -319,15 +319,30 @@ def _pinv(M, rtol):
 
 
 @njit(**_OPTS)
+def _gauss_newton_step(Phi, e, rtol):
+    """Phi^+ e through the eigen-decomposition of the 6 x 6 Gram matrix Phi Phi' (a quarter of
+    the SVD's cost); directions below rtol (or rounding) are left out. The rank decision only
+    affects the step, not the fixed point, so it needs no SVD."""
+    Gm = Phi @ Phi.T
+    lam, V = np.linalg.eigh(Gm)
+    cut = max(rtol * rtol, 1e-14) * lam[-1]
+    y = V.T @ e
+    for k in range(y.shape[0]):
+        y[k] = y[k] / lam[k] if lam[k] > cut else 0.0
+    return Phi.T @ (V @ y)
+
+
+@njit(**_OPTS)
 def project_loop(forward, is_x, axes, offsets, q, qd, root, anchor, tol, rtol, max_iter):
     """Gauss-Newton projection of (q, qd) onto the closed loop (loop.project). Returns
-    (q, qd, position error [m], orientation error [rad]) at the q returned."""
+    (q, qd, position error [m], orientation error [rad]) at the q returned; qd is projected on
+    the tangent space at that q with the SVD pseudo-inverse (relative cut-off rtol)."""
     q = q.copy()
     e, Phi = _closure(forward, is_x, axes, offsets, q, root, anchor)
     for it in range(max_iter):
         if math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2) < tol and math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) < tol:
             break
-        q -= _pinv(Phi, rtol) @ e
+        q -= _gauss_newton_step(Phi, e, rtol)
         e, Phi = _closure(forward, is_x, axes, offsets, q, root, anchor)
     qd = qd - _pinv(Phi, rtol) @ (Phi @ qd)
     return (q, qd, math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2),
@@ -335,7 +350,8 @@ def project_loop(forward, is_x, axes, offsets, q, qd, root, anchor, tol, rtol, m
 
 
 @njit(**_OPTS)
-def _column_scale(M):
+def column_scale(M):
+    """Column 2-norms of M (1 for a zero column): the equilibration of the rank-revealing solves."""
     scale = np.empty(M.shape[1])
     for j in range(M.shape[1]):
         acc = 0.0
@@ -361,7 +377,8 @@ def _upper_inverse(R):
 
 
 @njit(**_OPTS)
-def _norm1(M):
+def norm1(M):
+    """Matrix 1-norm (largest absolute column sum)."""
     best = 0.0
     for j in range(M.shape[1]):
         acc = 0.0
@@ -383,7 +400,7 @@ def min_norm_torques(Gp, A_T, rhs, weights, rtol):
     its R above 1/rtol)."""
     rows, r = Gp.shape
     n = A_T.shape[1]
-    scale = _column_scale(Gp)
+    scale = column_scale(Gp)
     M = np.zeros((rows, rows))          # Gp padded square: the reduced Q is then the full Q
     for i in range(rows):
         for j in range(r):
@@ -394,7 +411,7 @@ def min_norm_torques(Gp, A_T, rhs, weights, rtol):
         if R[j, j] == 0.0:
             return False, np.zeros(n), np.zeros(r), 0.0
     Rinv = _upper_inverse(Rr)
-    cond = 1.0 / (_norm1(Rr) * _norm1(Rinv))
+    cond = 1.0 / (norm1(Rr) * norm1(Rinv))
     if not cond > rtol:
         return False, np.zeros(n), np.zeros(r), cond
     U2 = np.ascontiguousarray(Q[:, r:])
@@ -464,5 +481,7 @@ def warm() -> None:
     Gp = np.array([[1.0], [0.0], [0.0]])
     min_norm_torques(Gp, np.ones((3, 2)), np.ones(3), np.ones(2), 1e-9)
     solve(np.eye(2), np.ones(2))
+    column_scale(np.eye(2))
+    norm1(np.eye(2))
     direct_rhs(np.ones(2), np.eye(2), np.ones(2))
     solve_torques_and_reactions(np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]]), np.ones(2))

@@ -178,12 +178,11 @@ def least_norm_solve(M: np.ndarray, rhs: np.ndarray, rtol: float):
     estimate (dgecon); when that is above `rtol` the LU solution is the exact one and
     `conditioning` is the estimate. Otherwise the SVD decides the rank and `conditioning` is the
     smallest kept / largest singular value."""
-    scale = np.linalg.norm(M, axis=0)
-    scale[scale == 0.0] = 1.0
+    scale = kernels.column_scale(M)
     Ms = M / scale
     lu, piv, info = dgetrf(Ms)
     if info == 0:
-        rcond, _ = dgecon(lu, np.abs(Ms).sum(axis=0).max(), norm="1")
+        rcond, _ = dgecon(lu, kernels.norm1(Ms), norm="1")
         if rcond > rtol:
             y, _ = dgetrs(lu, piv, rhs)
             return y / scale, M.shape[1], float(rcond)

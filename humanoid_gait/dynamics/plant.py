@@ -59,7 +59,19 @@ class StepOutput:
     loop_orientation_error: float = 0.0   # [rad]
     rank: int = 0
     conditioning: float = 1.0
-    joints: dict = field(default_factory=dict)   # joint name -> JointWrench (proximal on distal)
+    joint_wrench_source: tuple | None = None    # (system, reactions, torques, moments, shift)
+
+    @property
+    def joints(self) -> dict:
+        """Joint name -> JointWrench (proximal on distal, earth frame), built on first use."""
+        cached = self.__dict__.get("_joints")
+        if cached is None:
+            cached = {}
+            if self.joint_wrench_source is not None:
+                system, model, reactions, torques, moments, shift = self.joint_wrench_source
+                cached = joint_wrenches(system, model, reactions, torques, moments, shift)
+            self.__dict__["_joints"] = cached
+        return cached
 
 
 class Plant:
@@ -244,11 +256,11 @@ class Plant:
         if chain.closed and pos_err > self.loop_failure:
             self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
                        f"(> simulation.loop_failure = {self.loop_failure:g})")
-        joints = joint_wrenches(first.system, self.model, first.reactions, T, first.moments,
-                                self.root_origin - dynamics_origin(self.model))
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first), first.ground, pos_err, ori_err,
-                         first.rank, first.conditioning, joints)
+                         first.rank, first.conditioning,
+                         (first.system, self.model, first.reactions, T, first.moments,
+                          self.root_origin - dynamics_origin(self.model)))
         self.q, self.qd = q, qd
         self.tick += 1
         self.t = self.tick * self.dt

@@ -179,7 +179,7 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
     rows = system.n_dynamic_rows
     Gq = system.gamma[:rows, :n]
     Gp = system.gamma[:rows, n:]
-    A_T = system.torque_map[:rows][:, act]
+    A_T = np.ascontiguousarray(system.torque_map[:rows][:, act])
     rhs = system.known[:rows] - Gq @ u[act]
     torques = np.zeros(12)
     if not chain.closed:
@@ -190,7 +190,7 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)[act]
     if np.any(w <= 0):
         raise ValueError("computed-torque weights must be > 0")
-    ok, T, reactions, _ = kernels.min_norm_torques(np.ascontiguousarray(Gp), np.ascontiguousarray(A_T),
+    ok, T, reactions, _ = kernels.min_norm_torques(np.ascontiguousarray(Gp), A_T,
                                                    rhs, w, rtol)
     if not ok:                          # Gamma_P rank deficient (zero roll): the SVD decides
         T, reactions = _min_norm_torques_svd(Gp, A_T, rhs, w, rtol)
