@@ -17,6 +17,12 @@ def _modules():
 def warm() -> None:
     for module in _modules():
         module.warm()
+    # the stage kernels take the model's argument tuples: compile them on the real model, in
+    # single and double support, Euler and RK4 with substeps
+    from .config import load_config
+    from .sim import Simulation
+    for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
+        Simulation(load_config(None, overrides)).run(duration=0.7)
 
 
 def signatures() -> dict:

@@ -49,3 +49,83 @@ def test_warm_covers_the_stage_inputs_as_nodes_decode_them():
         plant.step(T)
     assert {0, 1} <= phases
     assert _new_signatures(before, compiled.signatures()) == {}
+
+
+def _state_in(cfg, phase_wanted, ticks_after=3):
+    """Stages advanced to a few ticks into the first occurrence of phase `phase_wanted`."""
+    st = build_stages(cfg)
+    from humanoid_gait.sim import tick_once
+    seen = 0
+    for _ in range(400):
+        phase, *_rest, T = tick_once(st)
+        if phase == phase_wanted:
+            seen += 1
+            if seen > ticks_after:
+                return st, T
+        st.plant.step(T)
+    raise AssertionError(f"phase {phase_wanted} not reached")
+
+
+def _rel(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-9))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("integrator,substeps", [("euler", 1), ("rk4", 2)])
+@pytest.mark.parametrize("phase", [0, 1, 2, 3])
+def test_compiled_plant_step_equals_the_reference_step(phase, integrator, substeps, monkeypatch):
+    from humanoid_gait.dynamics import kernels
+    cfg = load_config(None, {"simulation.integrator": integrator, "simulation.substeps": substeps})
+    st, T = _state_in(cfg, phase)
+    plant = st.plant
+    state = plant.state()
+    calls = []
+    kernel = kernels.plant_step
+    monkeypatch.setattr(kernels, "plant_step", lambda *a: calls.append(1) or kernel(*a))
+    outs = {}
+    for compiled_path in (True, False):
+        plant.set_state(**state)
+        plant.compiled = compiled_path
+        out = plant.step(T)
+        outs[compiled_path] = (out, plant.q.copy(), plant.qd.copy())
+    assert len(calls) == 1                    # the compiled path ran once, the reference once
+    (a, qa, qda), (b, qb, qdb) = outs[True], outs[False]
+    assert a.phase == b.phase == phase
+    assert _rel(a.qdd, b.qdd) < 1e-10 and _rel(a.reactions, b.reactions) < 1e-10
+    assert _rel(qa, qb) < 1e-12 and _rel(qda, qdb) < 1e-10
+    assert a.ground.keys() == b.ground.keys() and len(a.ground) == (2 if phase in (0, 2) else 1)
+    for side in a.ground:
+        for field in ("force", "moment", "cop"):
+            assert _rel(getattr(a.ground[side], field), getattr(b.ground[side], field)) < 1e-9
+    assert a.joints.keys() == b.joints.keys()
+    for name in a.joints:
+        for field in ("force", "moment", "point"):
+            assert _rel(getattr(a.joints[name], field), getattr(b.joints[name], field)) < 1e-9
+    assert abs(a.loop_error - b.loop_error) < 1e-12
+
+
+@pytest.mark.parametrize("phase", [0, 1, 2, 3])
+def test_compiled_computed_torque_equals_inverse_dynamics(phase):
+    from humanoid_gait.dynamics.kinematics import ChainKinematics
+    from humanoid_gait.dynamics.solve import dynamics_origin, inverse_dynamics
+    st, _ = _state_in(load_config(), phase)
+    plant, torque, model = st.plant, st.torque, st.model
+    rng = np.random.default_rng(phase)
+    u = np.zeros(12)
+    chain = model.chain(phase)
+    u[chain.active] = rng.uniform(-3.0, 3.0, chain.n)
+    if chain.closed:               # a command on the loop: Phi u = -gamma
+        from humanoid_gait.control.opc import loop_acceleration_terms
+        kin = ChainKinematics(model, chain, plant.q, plant.qd, plant.root_origin)
+        Phi, rhs = loop_acceleration_terms(kin)
+        ua = u[chain.active]
+        u[chain.active] = ua - np.linalg.pinv(Phi) @ (Phi @ ua - rhs)
+    T = torque.compute(phase, plant.q, plant.qd, u)
+    kin = ChainKinematics(model, chain, plant.q, plant.qd, dynamics_origin(model))
+    T_ref, _, _ = inverse_dynamics(model, kin, u, model.params.gravity, torque.weighting(plant.qd),
+                                   torque.rtol)
+    assert _rel(T, T_ref) < 1e-9
+    assert np.all(T[np.setdiff1d(np.arange(12), chain.active)] == 0.0)

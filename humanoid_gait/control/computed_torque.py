@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import chain_kinematics
+from ..dynamics import kernels
+from ..dynamics.kinematics import _geometry, chain_kinematics
+from ..dynamics.newton_euler import _layout
 from ..dynamics.solve import dynamics_origin, inverse_dynamics
 from ..model.names import phase_id
 from ..model.tree import WalkerModel
@@ -23,6 +25,7 @@ class ComputedTorque:
         self.weights = np.asarray(ct["weights"], dtype=float)
         self.power_weight = float(ct.get("power_weight", 0.0))
         self.rtol = rtol
+        self._kernel_args: dict = {}     # phase -> argument tuples of kernels.computed_torque
         if self.weights.shape != (12,):
             raise ValueError(f"computed_torque.weights must have 12 entries, got {self.weights.shape}")
 
@@ -31,9 +34,26 @@ class ComputedTorque:
 
     def compute(self, phase, q, qd, u) -> np.ndarray:
         chain = self.model.chain(phase_id(phase))
-        # dynamics are translation invariant: evaluate them with the welded heel at the origin
-        # (the plant does the same, so one tick assembles the Newton-Euler system once)
-        kin = chain_kinematics(self.model, chain, q, qd, dynamics_origin(self.model))
-        T, _, _ = inverse_dynamics(self.model, kin, u, self.model.params.gravity,
-                                   self.weighting(qd), self.rtol)
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        w = self.weighting(qd)
+        if chain.closed and not (w > 0).all():
+            raise ValueError("computed-torque weights must be > 0")
+        # dynamics are translation invariant: evaluated with the welded heel at the origin
+        act = chain.active
+        args = self._kernel_args.get(chain.phase)
+        if args is None:
+            args = self._kernel_args[chain.phase] = (
+                _geometry(self.model, chain).args, _layout(self.model, chain).ne,
+                dynamics_origin(self.model), 6 * len(chain.moving_bodies))
+        geo, ne, origin, rows = args
+        ok, T_a, _ = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
+                                             rows, act, np.asarray(u, dtype=float)[act], w[act], self.rtol)
+        if ok:
+            T = np.zeros(12)
+            T[act] = T_a
+            return T
+        # rank-deficient double support (zero roll): the general path decides by SVD
+        kin = chain_kinematics(self.model, chain, q, qd, origin)
+        T, _, _ = inverse_dynamics(self.model, kin, u, self.model.params.gravity, w, self.rtol)
         return T

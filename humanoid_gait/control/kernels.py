@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..dynamics.kernels import body_points, frames, point_biases, point_jacobians, rates
+
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
 
@@ -56,6 +58,62 @@ def minimise_constrained(G, K, Phi, rhs, rtol):
     return x_p + N @ z
 
 
+@njit(**_OPTS)
+def _outputs(R, P, W, O, m, local, rows):
+    """Stacked positions (k,) and Jacobian (k, n) of the controlled points (kept rows only)."""
+    X = body_points(R, P, m, local)
+    J = point_jacobians(W, O, m, X)
+    n = W.shape[0]
+    k = rows.shape[0]
+    p = np.empty(k)
+    Jk = np.empty((k, n))
+    for i in range(k):
+        a, c = rows[i] // 3, rows[i] % 3
+        p[i] = X[a, c]
+        for j in range(n):
+            Jk[i, j] = J[a, c, j]
+    return p, Jk
+
+
+@njit(**_OPTS)
+def loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd):
+    """Phi (6, n) and -gamma of the acceleration-level loop closure Phi qdd = -gamma (the chain
+    end, the ground toe, neither turns nor moves)."""
+    n = W.shape[0]
+    end = np.array([n])
+    x = np.empty((1, 3))
+    x[0] = P[n]
+    Jx = point_jacobians(W, O, end, x)
+    bx = point_biases(W, O, omega, v_joint, wdot, qd, end, x)
+    Phi = np.empty((6, n))
+    rhs = np.empty(6)
+    for a in range(3):
+        for j in range(n):
+            Phi[a, j] = W[j, a]
+            Phi[3 + a, j] = Jx[0, a, j]
+        rhs[a] = -alpha_b[n, a]
+        rhs[3 + a] = -bx[0, a]
+    return Phi, rhs
+
+
+@njit(**_OPTS)
+def command(forward, is_x, axes, offsets, q, qd, root, m, local, rows, p_des, v_des,
+            h, r, s, dt, closed, rtol):
+    """The OPC's command accelerations over the chain's joints (opc.py): outputs and Jacobian at q,
+    Jacobian at q + qd dt, the normal equations, then SS: their solution; DS: the constrained
+    minimum with the loop closure as the equality."""
+    R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
+    p_now, J = _outputs(R, P, W, O, m, local, rows)
+    Rp, Pp, Wp, Op = frames(forward, is_x, axes, offsets, q + qd * dt, root)
+    _, Jp = _outputs(Rp, Pp, Wp, Op, m, local, rows)
+    G, K = predictive_normal_equations(J, Jp, p_now, p_des, v_des, qd, h, r, s, dt)
+    if not closed:
+        return minimise(G, K)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    Phi, rhs = loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
+    return minimise_constrained(G, K, Phi, rhs, rtol)
+
+
 def warm() -> None:
     n = 3
     J = np.ones((2, n))
@@ -63,3 +121,12 @@ def warm() -> None:
                                        np.ones(2), np.ones(2), np.ones(n), 0.01)
     minimise(G + np.eye(n), K)
     minimise_constrained(np.eye(n), K, np.ones((1, n)), np.ones(1), 1e-9)
+    forward = np.array([False, True, True])
+    is_x = np.array([True, False, True])
+    axes = np.array([[1.0, 0, 0], [0, 1.0, 0], [1.0, 0, 0]])
+    m = np.array([1, 2, 3], dtype=np.int64)
+    rows = np.arange(7, dtype=np.int64)
+    for closed in (False, True):
+        command(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1), np.zeros(3),
+                m, np.zeros((3, 3)), rows, np.zeros(7), np.zeros(7), np.ones(7), np.ones(7), np.ones(n),
+                0.01, closed, 1e-9)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics, chain_kinematics
+from ..dynamics.kinematics import ChainKinematics, _geometry, chain_kinematics
 from ..gait.reference import Reference
 from ..model.names import KEY_POINTS, is_double_support, phase_id
 from ..model.tree import WalkerModel
@@ -105,35 +105,38 @@ class OptimalPredictiveController:
         qd = np.asarray(qd, float)
         dt = ref.dt
         h, r, s = self.weights["ds" if ds else "ss"]
+        if not (ds and self.ds_mode == "thesis"):
+            geo = _geometry(self.model, chain)
+            m, local, rows = _controlled_spec(self.model, chain, ds)
+            qdd = kernels.command(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
+                                  qd[chain.active], root, m, local, rows,
+                                  np.asarray(ref.p_des, dtype=float), np.asarray(ref.v_des, dtype=float),
+                                  h, r, s, dt, ds, self.rtol)
+            u = np.zeros(12)
+            u[chain.active] = qdd
+            return u
         kin = chain_kinematics(self.model, chain, q, qd, root)
         q_pred = q + qd * dt
         kin_p = chain_kinematics(self.model, chain, q_pred, None, root)
         p_now, J = controlled_points(self.model, kin, ds)
         _, Jp = controlled_points(self.model, kin_p, ds)
         qd_u = qd[chain.active]
-        G, K = kernels.predictive_normal_equations(J, Jp, p_now, np.asarray(ref.p_des, dtype=float),
-                                                   np.asarray(ref.v_des, dtype=float), qd_u, h, r, s, dt)
-        if ds and self.ds_mode == "thesis":
-            H = h
-            R = dt * dt * r
-            S = 4.0 * dt ** 4 * s
-            L1 = p_now + 0.5 * (J + Jp) @ qd_u * dt - ref.p_des
-            L2 = Jp @ qd_u - ref.v_des
-            # 3.144-3.149 over the flat leg's five joints (O1, G1 only), then the 6 x 6 closure
-            Phi, rhs = loop_acceleration_terms(kin)
-            f = slice(0, 5)
-            G6 = (0.25 * dt ** 4 * (Jp[:6, f].T * H[:6]) @ Jp[:6, f]
-                  + dt * dt * (Jp[:6, f].T * R[:6]) @ Jp[:6, f] + np.diag(S[f]))
-            K6 = (0.5 * dt * dt * (Jp[:6, f].T * H[:6]) @ L1[:6]
-                  + dt * (Jp[:6, f].T * R[:6]) @ L2[:6])
-            qdd = np.zeros(chain.n)
-            qdd[f] = -np.linalg.solve(G6, K6)
-            qdd[5:] = np.linalg.solve(Phi[:, 5:], rhs - Phi[:, f] @ qdd[f])
-        elif ds:
-            Phi, rhs = loop_acceleration_terms(kin)
-            qdd = kernels.minimise_constrained(G, K, Phi, rhs, self.rtol)
-        else:
-            qdd = kernels.minimise(G, K)
+        # thesis mode: 3.144-3.149 over the flat leg's five joints (O1, G1 only), then the 6 x 6
+        # closure for the pivot leg
+        H = h
+        R = dt * dt * r
+        S = 4.0 * dt ** 4 * s
+        L1 = p_now + 0.5 * (J + Jp) @ qd_u * dt - ref.p_des
+        L2 = Jp @ qd_u - ref.v_des
+        Phi, rhs = loop_acceleration_terms(kin)
+        f = slice(0, 5)
+        G6 = (0.25 * dt ** 4 * (Jp[:6, f].T * H[:6]) @ Jp[:6, f]
+              + dt * dt * (Jp[:6, f].T * R[:6]) @ Jp[:6, f] + np.diag(S[f]))
+        K6 = (0.5 * dt * dt * (Jp[:6, f].T * H[:6]) @ L1[:6]
+              + dt * (Jp[:6, f].T * R[:6]) @ L2[:6])
+        qdd = np.zeros(chain.n)
+        qdd[f] = -np.linalg.solve(G6, K6)
+        qdd[5:] = np.linalg.solve(Phi[:, 5:], rhs - Phi[:, f] @ qdd[f])
         u = np.zeros(12)
         u[chain.active] = qdd
         return u

@@ -453,6 +453,292 @@ def solve_torques_and_reactions(A_T, Gp, rhs):
     return np.linalg.solve(M, rhs)
 
 
+@njit(**_OPTS)
+def inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed):
+    """Computed torque from an assembled system (solve.inverse_dynamics): rhs = K - Gamma_q u
+    over the Newton-Euler rows; SS: [-A_T | Gamma_P][T; P] = rhs; DS: min_norm_torques.
+    Returns (ok, T over the chain's joints, P); ok False: DS with Gamma_P rank deficient."""
+    n = act.shape[0]
+    n_react = G.shape[1] - n
+    Gp = np.ascontiguousarray(G[:rows, n:])
+    A_T = np.empty((rows, n))
+    rhs = np.empty(rows)
+    for i in range(rows):
+        acc = K[i]
+        for j in range(n):
+            acc -= G[i, j] * u[j]
+            A_T[i, j] = A[i, act[j]]
+        rhs[i] = acc
+    if not closed:
+        y = solve_torques_and_reactions(A_T, Gp, rhs)
+        return True, y[:n].copy(), y[n:].copy()
+    ok, T, P, _ = min_norm_torques(Gp, A_T, rhs, weights, rtol)
+    return ok, T, P
+
+
+@njit(**_OPTS)
+def _ground_wrench(fx, fy, fz, mx, my, mz, o):
+    """force, moment about the centre of pressure and the CoP on z = 0 of a ground wrench given as
+    force f and moment m about the point o."""
+    ox, oy, oz = o[0], o[1], o[2]
+    if abs(fz) < 1e-12:
+        cx, cy = ox, oy
+    else:
+        cx = ox - (my + oz * fx) / fz
+        cy = oy - (oz * fy - mx) / fz
+    dx, dy, dz = ox - cx, oy - cy, oz
+    out = np.empty(9)
+    out[0], out[1], out[2] = fx, fy, fz
+    out[3] = mx + dy * fz - dz * fy
+    out[4] = my + dz * fx - dx * fz
+    out[5] = mz + dx * fy - dy * fx
+    out[6], out[7], out[8] = cx, cy, 0.0
+    return out
+
+
+@njit(**_OPTS)
+def ground_wrenches(R, P, reactions, moments, ankle, ankle_point, foot_com, foot_mg, toe):
+    """(2, 9) rows [force, moment about the CoP, CoP] of the ground on the welded foot (through its
+    ankle `ankle` at chain body `ankle_point`, plus the foot's weight foot_mg) and, when toe >= 0,
+    on the toe welded to the ground (massless: minus the toe joint's wrench at the chain end)."""
+    out = np.zeros((2, 9))
+    o = P[ankle_point]
+    g = np.empty(3)
+    for a in range(3):              # the foot's mass centre (the welded foot is chain body 0)
+        g[a] = P[0, a] + R[0, a, 0] * foot_com[0] + R[0, a, 1] * foot_com[1] + R[0, a, 2] * foot_com[2]
+    f = reactions[3 * ankle:3 * ankle + 3]
+    m = moments[ankle]
+    # -F + m g (up), -M - (G - o) x (0, 0, -m g)
+    out[0] = _ground_wrench(-f[0], -f[1], -f[2] + foot_mg, -m[0] + foot_mg * (g[1] - o[1]),
+                            -m[1] - foot_mg * (g[0] - o[0]), -m[2], o)
+    if toe >= 0:
+        n = P.shape[0] - 1
+        f = reactions[3 * toe:3 * toe + 3]
+        m = moments[toe]
+        out[1] = _ground_wrench(-f[0], -f[1], -f[2], -m[0], -m[1], -m[2], P[n])
+    return out
+
+
+# --- LU with a condition estimate (the double-support direct solve) ----------------------------
+@njit(**_OPTS)
+def lu_factor(A):
+    """LU with partial pivoting (LAPACK getrf's algorithm). Returns (LU, row swaps, ok)."""
+    n = A.shape[0]
+    LU = A.copy()
+    piv = np.empty(n, dtype=np.int64)
+    row = np.empty(n)
+    for k in range(n):
+        p = k
+        big = abs(LU[k, k])
+        for i in range(k + 1, n):
+            if abs(LU[i, k]) > big:
+                big = abs(LU[i, k])
+                p = i
+        piv[k] = p
+        if big == 0.0:
+            return LU, piv, False
+        if p != k:
+            for j in range(n):
+                t = LU[k, j]
+                LU[k, j] = LU[p, j]
+                LU[p, j] = t
+        inv = 1.0 / LU[k, k]
+        for j in range(k + 1, n):           # the pivot row in a buffer of its own: the update
+            row[j] = LU[k, j]               # loop then has no aliasing and vectorises
+        for i in range(k + 1, n):
+            Li = LU[i]
+            l = Li[k] * inv
+            Li[k] = l
+            for j in range(k + 1, n):
+                Li[j] -= l * row[j]
+    return LU, piv, True
+
+
+@njit(**_OPTS)
+def lu_solve(LU, piv, b, transposed):
+    """x of A x = b (or A' x = b) from lu_factor."""
+    n = LU.shape[0]
+    x = b.copy()
+    if not transposed:
+        for k in range(n):
+            p = piv[k]
+            if p != k:
+                t = x[k]
+                x[k] = x[p]
+                x[p] = t
+        for i in range(n):                  # L y = P b (unit diagonal)
+            acc = x[i]
+            for j in range(i):
+                acc -= LU[i, j] * x[j]
+            x[i] = acc
+        for i in range(n - 1, -1, -1):      # U x = y
+            acc = x[i]
+            for j in range(i + 1, n):
+                acc -= LU[i, j] * x[j]
+            x[i] = acc / LU[i, i]
+        return x
+    for i in range(n):                      # U' w = b
+        acc = x[i]
+        for j in range(i):
+            acc -= LU[j, i] * x[j]
+        x[i] = acc / LU[i, i]
+    for i in range(n - 1, -1, -1):          # L' v = w
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= LU[j, i] * x[j]
+        x[i] = acc
+    for k in range(n - 1, -1, -1):          # undo the row swaps
+        p = piv[k]
+        if p != k:
+            t = x[k]
+            x[k] = x[p]
+            x[p] = t
+    return x
+
+
+@njit(**_OPTS)
+def inverse_norm1_estimate(LU, piv):
+    """Hager-Higham estimate of ||A^-1||_1 from the LU factors (LAPACK's dlacon, as dgecon uses)."""
+    n = LU.shape[0]
+    x = np.full(n, 1.0 / n)
+    y = lu_solve(LU, piv, x, False)
+    est = np.abs(y).sum()
+    xi = np.where(y >= 0.0, 1.0, -1.0)
+    z = lu_solve(LU, piv, xi, True)
+    j = int(np.argmax(np.abs(z)))
+    for _ in range(4):
+        x[:] = 0.0
+        x[j] = 1.0
+        y = lu_solve(LU, piv, x, False)
+        new = np.abs(y).sum()
+        xi_new = np.where(y >= 0.0, 1.0, -1.0)
+        if new <= est or np.all(xi_new == xi):
+            est = max(est, new)
+            break
+        est = new
+        xi = xi_new
+        z = lu_solve(LU, piv, xi, True)
+        j_new = int(np.argmax(np.abs(z)))
+        if abs(z[j_new]) <= abs(z[j]) and j_new != j and np.abs(z).max() <= z @ x:
+            break
+        j = j_new
+    alt = np.empty(n)                        # Higham's safeguard vector
+    for i in range(n):
+        alt[i] = (1.0 if i % 2 == 0 else -1.0) * (1.0 + i / max(n - 1, 1))
+    y = lu_solve(LU, piv, alt, False)
+    return max(est, 2.0 * np.abs(y).sum() / (3.0 * n))
+
+
+@njit(**_OPTS)
+def equilibrated_lu_solve(M, rhs, rtol):
+    """x of M x = rhs by LU of the column-equilibrated M, with its reciprocal 1-norm condition
+    estimate. Returns (ok, x, rcond); ok is False when rcond <= rtol (the caller's SVD decides)."""
+    scale = column_scale(M)
+    Ms = M / scale
+    LU, piv, ok = lu_factor(Ms)
+    if not ok:
+        return False, np.zeros(M.shape[1]), 0.0
+    rcond = 1.0 / (norm1(Ms) * inverse_norm1_estimate(LU, piv))
+    if not rcond > rtol:
+        return False, np.zeros(M.shape[1]), rcond
+    return True, lu_solve(LU, piv, rhs, False) / scale, rcond
+
+
+# --- whole stages in one call (the per-call Python overhead, not the arithmetic, set the pace) ----
+# geo = (forward, is_x, axes, offsets) of kinematics._ChainGeometry; ne, moments, ground = the
+# argument tuples of newton_euler, joint_moments and ground_wrenches from newton_euler._Layout.
+@njit(**_OPTS)
+def _system(geo, ne, q, qd, root, gravity):
+    forward, is_x, axes, offsets = geo
+    (body, mass, com, inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol, joint_point,
+     con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body, act_axis, closed) = ne
+    R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    G, K, A = newton_euler(R, P, W, O, omega, v_joint, wdot, alpha_b, qd, gravity, body, mass, com,
+                           inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol, joint_point,
+                           con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,
+                           act_axis, closed)
+    return G, K, A, R, P, closed
+
+
+@njit(**_OPTS)
+def _direct(geo, ne, q, qd, root, gravity, torques, rtol):
+    """Direct dynamics (solve.direct_dynamics): (ok, [qdd; reactions], rcond, R, P). ok is False
+    when the double-support system is rank deficient or the solution is not finite."""
+    G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
+    rhs = K + A @ torques
+    if closed:
+        ok, x, rcond = equilibrated_lu_solve(G, rhs, rtol)
+    else:
+        x = np.linalg.solve(G, rhs)
+        ok, rcond = True, 1.0
+    return ok and np.isfinite(x).all(), x, rcond, R, P
+
+
+@njit(**_OPTS)
+def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor, gravity, torques,
+               dt, substeps, rk4, loop_tol, rtol, max_iter):
+    """One plant tick (plant.Plant.step): every reaction at the tick's state, then `substeps`
+    explicit Euler or RK4 steps with the torques held, each followed in double support by the
+    loop projection. Returns (ok, qdd, [qdd; reactions], rcond, joint moments, ground rows,
+    q, qd, position error, orientation error, joint positions P); ok False hands the tick to
+    the reference path (singular or non-finite), which reports it."""
+    n = q.shape[0]
+    closed = ne[-1]
+    ok, x, rcond, R, P = _direct(geo, ne, q, qd, root_dyn, gravity, torques, rtol)
+    (n_joints, con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,
+     act_axis) = moments_args
+    ankle, ankle_point, foot_com, foot_mg, toe = ground_args
+    qdd = x[:n].copy()
+    M = joint_moments(R, n, x[n:], torques, n_joints, con_joint, con_body, con_axis, con_col,
+                      act_joint, act_torque, act_body, act_axis)
+    ground = ground_wrenches(R, P, x[n:], M, ankle, ankle_point, foot_com, foot_mg, toe)
+    qc = q.copy()
+    vc = qd.copy()
+    pos_err = 0.0
+    ori_err = 0.0
+    h = dt / substeps
+    for i in range(substeps):
+        if not ok:
+            break
+        if i == 0:
+            k1 = qdd
+        else:
+            good, y, _, _, _ = _direct(geo, ne, qc, vc, root_dyn, gravity, torques, rtol)
+            ok = ok and good
+            k1 = y[:n]
+        if rk4:
+            v1 = vc
+            v2 = vc + 0.5 * h * k1
+            good, y, _, _, _ = _direct(geo, ne, qc + 0.5 * h * v1, v2, root_dyn, gravity, torques, rtol)
+            ok = ok and good
+            k2 = y[:n]
+            v3 = vc + 0.5 * h * k2
+            good, y, _, _, _ = _direct(geo, ne, qc + 0.5 * h * v2, v3, root_dyn, gravity, torques, rtol)
+            ok = ok and good
+            k3 = y[:n]
+            v4 = vc + h * k3
+            good, y, _, _, _ = _direct(geo, ne, qc + h * v3, v4, root_dyn, gravity, torques, rtol)
+            ok = ok and good
+            k4 = y[:n]
+            qc = qc + h / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
+            vc = vc + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        else:
+            qc, vc = qc + h * vc, vc + h * k1
+        if closed:
+            forward, is_x, axes, offsets = geo
+            qc, vc, pos_err, ori_err = project_loop(forward, is_x, axes, offsets, qc, vc, root, anchor,
+                                                    loop_tol, rtol, max_iter)
+    return ok, qdd, x, rcond, M, ground, qc, vc, pos_err, ori_err, P
+
+
+@njit(**_OPTS)
+def computed_torque(geo, ne, q, qd, root, gravity, rows, act, u, weights, rtol):
+    """Computed torque at (q, qd) for the command u (solve.inverse_dynamics): (ok, T, P)."""
+    G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
+    return inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed)
+
+
 def warm() -> None:
     """Compile (or load from the cache) every kernel on a small chain."""
     n = 3
@@ -483,5 +769,11 @@ def warm() -> None:
     solve(np.eye(2), np.ones(2))
     column_scale(np.eye(2))
     norm1(np.eye(2))
+    act = np.zeros(1, dtype=np.int64)
+    act.setflags(write=False)             # as PhaseChain.active
+    inverse_from_system(np.eye(2), np.ones(2), np.eye(2), 2, act, np.ones(1), np.ones(1), 1e-9, False)
+    inverse_from_system(np.eye(3)[:, :2].copy(), np.ones(3), np.eye(3), 3, act, np.ones(1), np.ones(1), 1e-9, True)
+    ground_wrenches(R, P, np.ones(6), np.ones((2, 3)), 0, 1, np.zeros(3), 1.0, 1)
+    equilibrated_lu_solve(np.eye(3) + 0.1, np.ones(3), 1e-9)
     direct_rhs(np.ones(2), np.eye(2), np.ones(2))
     solve_torques_and_reactions(np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]]), np.ones(2))

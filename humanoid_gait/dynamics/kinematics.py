@@ -50,7 +50,7 @@ class _ChainGeometry:
         if not np.all(self.is_x | (self.axes[:, 1] == 1.0)):
             raise ValueError("the walker's joints turn about x or y only")
         self.active = chain.active
-        self.arange = np.arange(chain.n)
+        self.args = (self.forward, self.is_x, self.axes, self.offsets)   # the kernels' `geo`
 
 
 _GEOMETRY: dict = {}

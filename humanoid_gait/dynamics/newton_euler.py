@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from ..model.tree import PhaseChain, WalkerModel
 from . import kernels
@@ -95,7 +94,8 @@ class _Layout:
                 if s:
                     fs, ms = self.slices[jt.name]
                     self.incidence.append((6 * ib, ij, s, self.n + fs.start, self.n + ms.start))
-        self.joint_point_index = np.array([chain.body_index[jt.point_body] for jt in chain.joints])
+        self.joint_point_index = np.array([chain.body_index[jt.point_body] for jt in chain.joints],
+                                          dtype=np.int64)
         # flat arrays for kernels.newton_euler / kernels.joint_moments
         i64 = np.int64
         self.inc_body = np.array([r0 // 6 for r0, *_ in self.incidence], dtype=i64)
@@ -118,6 +118,14 @@ class _Layout:
         self.com = self.com.astype(float)
         self.inertia = self.inertia.astype(float)
         self.closed = bool(chain.closed)
+        # argument tuples of the stage kernels (kernels.plant_step, kernels.computed_torque)
+        self.ne = (self.m, self.mass, self.com, self.inertia, self.n + self.n_react,
+                   self.inc_body, self.inc_joint, self.inc_sign, self.inc_fcol, self.joint_point_index,
+                   self.con_joint, self.con_body, self.con_axis, self.con_col,
+                   self.act_joint, self.act_torque, self.act_body, self.act_axis, self.closed)
+        self.moments_args = (len(self.slices), self.con_joint, self.con_body, self.con_axis,
+                             self.con_col, self.act_joint, self.act_torque, self.act_body,
+                             self.act_axis)
 
     def moments(self, kin, reactions, torques) -> np.ndarray:
         """(joints, 3): full moment the proximal body exerts at each joint of the chain."""
@@ -174,18 +182,13 @@ def least_norm_solve(M: np.ndarray, rhs: np.ndarray, rtol: float):
     """Rank-revealing solve of M x = rhs: the least-squares, least-(scaled-)norm solution.
     Returns (x, rank, conditioning).
 
-    Fast path: LU of the column-equilibrated matrix with LAPACK's reciprocal condition
-    estimate (dgecon); when that is above `rtol` the LU solution is the exact one and
+    Fast path: LU of the column-equilibrated matrix with the reciprocal 1-norm condition
+    estimate LAPACK's dgecon uses (kernels.equilibrated_lu_solve); when that is above `rtol` the LU solution is the exact one and
     `conditioning` is the estimate. Otherwise the SVD decides the rank and `conditioning` is the
     smallest kept / largest singular value."""
-    scale = kernels.column_scale(M)
-    Ms = M / scale
-    lu, piv, info = dgetrf(Ms)
-    if info == 0:
-        rcond, _ = dgecon(lu, kernels.norm1(Ms), norm="1")
-        if rcond > rtol:
-            y, _ = dgetrs(lu, piv, rhs)
-            return y / scale, M.shape[1], float(rcond)
+    ok, x, rcond = kernels.equilibrated_lu_solve(M, rhs, rtol)
+    if ok:
+        return x, M.shape[1], float(rcond)
     U, s, Vt, scale = equilibrated_svd(M)
     keep = s > rtol * s[0]
     r = int(keep.sum())

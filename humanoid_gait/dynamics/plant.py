@@ -15,9 +15,12 @@ from ..errors import NumericalFailure, StartPostureError
 from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, phase_id)
 from ..model.tree import WalkerModel
-from .kinematics import ChainKinematics, chain_kinematics
+from . import kernels
+from .kinematics import ChainKinematics, _geometry, chain_kinematics
 from .loop import project
-from .solve import DynamicsResult, direct_dynamics, dynamics_origin, joint_wrenches
+from .newton_euler import _layout
+from .solve import (DynamicsResult, GroundWrench, JointWrench, direct_dynamics, dynamics_origin,
+                    ground_kernel_args, ground_sides)
 
 FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
 FOOT = {"left": 10, "right": 11}
@@ -59,7 +62,7 @@ class StepOutput:
     loop_orientation_error: float = 0.0   # [rad]
     rank: int = 0
     conditioning: float = 1.0
-    joint_wrench_source: tuple | None = None    # (system, reactions, torques, moments, shift)
+    joint_wrench_arrays: tuple | None = None    # (names, forces, moments, points), see `joints`
 
     @property
     def joints(self) -> dict:
@@ -67,11 +70,20 @@ class StepOutput:
         cached = self.__dict__.get("_joints")
         if cached is None:
             cached = {}
-            if self.joint_wrench_source is not None:
-                system, model, reactions, torques, moments, shift = self.joint_wrench_source
-                cached = joint_wrenches(system, model, reactions, torques, moments, shift)
+            if self.joint_wrench_arrays is not None:
+                names, forces, moments, points = self.joint_wrench_arrays
+                cached = {name: JointWrench(forces[i].copy(), moments[i], points[i])
+                          for i, name in enumerate(names)}
             self.__dict__["_joints"] = cached
         return cached
+
+
+def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -> tuple:
+    """(names, forces (J, 3), moments (J, 3), points (J, 3)) of every joint of the chain, the
+    joint points moved by `shift`."""
+    names = tuple(jt.name for jt in system.chain.joints)
+    points = system.kin.P[_layout(model, system.chain).joint_point_index] + shift
+    return names, reactions[:3 * len(names)].reshape(-1, 3), moments, points
 
 
 class Plant:
@@ -92,6 +104,8 @@ class Plant:
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
+        self._kernel_args: dict = {}             # phase -> argument tuples of kernels.plant_step
+        self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
         self.tick = 0
         self.phase = 0
@@ -224,6 +238,75 @@ class Plant:
             self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
         T = T * self._active_mask(chain)          # a copy, zero on joints outside the chain
+        if self.compiled:
+            out = self._compiled_step(chain, T)
+            if out is not None:
+                return out
+        return self._reference_step(chain, T)
+
+    def _compiled_step(self, chain, T) -> StepOutput | None:
+        """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
+        reference path (a rank-deficient double-support system or a non-finite result)."""
+        model = self.model
+        args = self._kernel_args.get(chain.phase)
+        if args is None:
+            lay = _layout(model, chain)
+            args = self._kernel_args[chain.phase] = (
+                _geometry(model, chain).args, lay.ne, lay.moments_args,
+                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
+                dynamics_origin(model))
+        geo, ne, moments_args, ground_args, sides, origin = args
+        act = chain.active
+        ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_step(
+            geo, ne, moments_args, ground_args, self.q[act], self.qd[act], origin, self.root_origin,
+            self.toe_anchor, model.params.gravity, T, self.dt, self.substeps,
+            self.integrator == "rk4", self.loop_tol, self.rtol, 20)
+        if not ok:
+            return None
+        q = self.q.copy()
+        qd = self.qd.copy()
+        q[act] = q_a
+        qd[act] = qd_a
+        self._check_state(chain, q, qd, pos_err)
+        n = chain.n
+        qdd = np.zeros(12)
+        qdd[act] = qdd_a
+        reactions = x[n:]
+        shift = self.root_origin - origin
+        labels = _layout(model, chain).labels
+        res = DynamicsResult(qdd, T, reactions, labels, {}, x.shape[0], float(rcond), moments)
+        for row, side in zip(ground, sides):
+            if side is not None:
+                res.ground[side] = GroundWrench(row[:3], row[3:6], row[6:] + shift)
+        names = tuple(jt.name for jt in chain.joints)
+        points = P[_layout(model, chain).joint_point_index] + shift
+        out = StepOutput(self.t, self.tick, self.phase, qdd, T, self._fixed_reactions(res), res.ground,
+                         pos_err, ori_err, res.rank, res.conditioning,
+                         (names, reactions[:3 * len(names)].reshape(-1, 3), moments, points))
+        self._advance(q, qd, pos_err)
+        return out
+
+    def _check_state(self, chain, q, qd, pos_err) -> None:
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            self._fail("the state became non-finite")
+        fastest = float(np.max(np.abs(qd)))
+        if fastest > self.max_joint_speed:
+            k = int(np.argmax(np.abs(qd)))
+            self._fail(f"diverging state: theta{k + 2} at {fastest:.1f} rad/s "
+                       f"(> simulation.max_joint_speed = {self.max_joint_speed:g})")
+        if chain.closed and pos_err > self.loop_failure:
+            self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
+                       f"(> simulation.loop_failure = {self.loop_failure:g})")
+
+    def _advance(self, q, qd, pos_err) -> None:
+        self.q, self.qd = q, qd
+        self.tick += 1
+        self.t = self.tick * self.dt
+        self.loop_error = pos_err
+
+    def _reference_step(self, chain, T) -> StepOutput:
+        """The tick through the general functions (direct_dynamics, loop.project): the definition
+        the compiled step is tested against, and the path for ticks it hands back."""
         first = self._dynamics(self.q, self.qd, T)
         h = self.dt / self.substeps
         q, qd = self.q.copy(), self.qd.copy()
@@ -246,25 +329,13 @@ class Plant:
             if chain.closed:
                 q, qd, pos_err, ori_err = project(self.model, chain, q, qd, self.root_origin,
                                                   self.toe_anchor, self.loop_tol, self.rtol)
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            self._fail("the state became non-finite")
-        fastest = float(np.max(np.abs(qd)))
-        if fastest > self.max_joint_speed:
-            k = int(np.argmax(np.abs(qd)))
-            self._fail(f"diverging state: theta{k + 2} at {fastest:.1f} rad/s "
-                       f"(> simulation.max_joint_speed = {self.max_joint_speed:g})")
-        if chain.closed and pos_err > self.loop_failure:
-            self._fail(f"the double-support loop cannot be closed: toe {pos_err:.2e} m off "
-                       f"(> simulation.loop_failure = {self.loop_failure:g})")
+        self._check_state(chain, q, qd, pos_err)
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first), first.ground, pos_err, ori_err,
                          first.rank, first.conditioning,
-                         (first.system, self.model, first.reactions, T, first.moments,
-                          self.root_origin - dynamics_origin(self.model)))
-        self.q, self.qd = q, qd
-        self.tick += 1
-        self.t = self.tick * self.dt
-        self.loop_error = pos_err
+                         joint_wrench_arrays(first.system, self.model, first.reactions, first.moments,
+                                             self.root_origin - dynamics_origin(self.model)))
+        self._advance(q, qd, pos_err)
         return out
 
     @staticmethod

@@ -103,42 +103,35 @@ def _ground_spec(model: WalkerModel, chain) -> tuple:
     return spec
 
 
+def ground_kernel_args(model: WalkerModel, chain, gravity: float) -> tuple:
+    """The `ground_args` of kernels.plant_step / kernels.ground_wrenches for a chain."""
+    _, i, mass, com, _, k = _ground_spec(model, chain)
+    return (i, chain.body_index[chain.joints[i].point_body], com, mass * gravity, k)
+
+
+def ground_sides(model: WalkerModel, chain) -> tuple:
+    """(welded foot's side, ground toe's side or None) of the rows of kernels.ground_wrenches."""
+    side, _, _, _, toe_side, _ = _ground_spec(model, chain)
+    return side, toe_side
+
+
 def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,
                     gravity: float, moments: np.ndarray | None = None) -> dict:
     """Ground reaction on the welded foot (through its ankle, plus the foot's weight) and, in
     double support, on the toe welded to the ground (massless: equal to minus the toe joint
-    wrench)."""
+    wrench). Moments are about the centre of pressure (vertical free moment only)."""
     kin = system.kin
     chain = system.chain
     if moments is None:
         moments = joint_moments(system, model, reactions, torques)
     side, i, mass, com, toe_side, k = _ground_spec(model, chain)
-    o = kin.origin(chain.joints[i].point_body)
-    gpos = kin.P[0] + kin.R[0] @ com             # the welded foot is chain body 0
-    mg = mass * gravity
-    force = -reactions[3 * i:3 * i + 3]
-    force[2] += mg                                 # minus the foot's weight (0, 0, -m g)
-    # minus (G - o) x (0, 0, -m g)
-    moment = -moments[i] + np.array([mg * (gpos[1] - o[1]), -mg * (gpos[0] - o[0]), 0.0])
-    out = {side: _at_cop(force, moment, o)}
+    rows = kernels.ground_wrenches(kin.R, kin.P, reactions, moments, i,
+                                   chain.body_index[chain.joints[i].point_body], com,
+                                   mass * gravity, k)
+    out = {side: GroundWrench(rows[0, :3], rows[0, 3:6], rows[0, 6:])}
     if chain.closed:
-        out[toe_side] = _at_cop(-reactions[3 * k:3 * k + 3], -moments[k], kin.P[-1])
+        out[toe_side] = GroundWrench(rows[1, :3], rows[1, 3:6], rows[1, 6:])
     return out
-
-
-def _at_cop(force, moment_o, o) -> GroundWrench:
-    fx, fy, fz = float(force[0]), float(force[1]), float(force[2])
-    mx, my, mz = float(moment_o[0]), float(moment_o[1]), float(moment_o[2])
-    ox, oy, oz = float(o[0]), float(o[1]), float(o[2])
-    if abs(fz) < 1e-12:
-        cx, cy = ox, oy
-    else:
-        cx = ox - (my + oz * fx) / fz
-        cy = oy - (oz * fy - mx) / fz
-    # moment about the CoP: m_o + (o - cop) x f
-    dx, dy, dz = ox - cx, oy - cy, oz
-    m_cop = np.array([mx + dy * fz - dz * fy, my + dz * fx - dx * fz, mz + dx * fy - dy * fx])
-    return GroundWrench(force, m_cop, np.array([cx, cy, 0.0]))
 
 
 def direct_dynamics(model: WalkerModel, kin: ChainKinematics, torques, gravity: float,
@@ -176,24 +169,18 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
     n = chain.n
     act = chain.active
     u = np.asarray(u, dtype=float)
-    rows = system.n_dynamic_rows
-    Gq = system.gamma[:rows, :n]
-    Gp = system.gamma[:rows, n:]
-    A_T = np.ascontiguousarray(system.torque_map[:rows][:, act])
-    rhs = system.known[:rows] - Gq @ u[act]
     torques = np.zeros(12)
-    if not chain.closed:
-        y = kernels.solve_torques_and_reactions(A_T, np.ascontiguousarray(Gp), rhs)
-        torques[act] = y[:n]
-        reactions = y[n:]
-        return torques, reactions, system
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=float)[act]
-    if np.any(w <= 0):
+    if chain.closed and not (w > 0).all():
         raise ValueError("computed-torque weights must be > 0")
-    ok, T, reactions, _ = kernels.min_norm_torques(np.ascontiguousarray(Gp), A_T,
-                                                   rhs, w, rtol)
+    rows = system.n_dynamic_rows
+    ok, T, reactions = kernels.inverse_from_system(system.gamma, system.known, system.torque_map,
+                                                   rows, act, u[act], w, rtol, chain.closed)
     if not ok:                          # Gamma_P rank deficient (zero roll): the SVD decides
-        T, reactions = _min_norm_torques_svd(Gp, A_T, rhs, w, rtol)
+        Gq = system.gamma[:rows, :n]
+        Gp = system.gamma[:rows, n:]
+        A_T = system.torque_map[:rows][:, act]
+        T, reactions = _min_norm_torques_svd(Gp, A_T, system.known[:rows] - Gq @ u[act], w, rtol)
     torques[act] = T
     return torques, reactions, system
 
