@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
+from numba.np.linalg import _LAPACK, F_INT_nptype, get_blas_kind
 
 _OPTS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -362,18 +364,49 @@ def column_scale(M):
 
 
 @njit(**_OPTS)
-def _upper_inverse(R):
-    """Inverse of an upper-triangular matrix by back substitution (exact 1-norm condition)."""
+def upper_solve(R, b, transposed):
+    """x of R x = b (or R' x = b), R upper triangular."""
     r = R.shape[0]
-    X = np.zeros((r, r))
-    for j in range(r):
-        X[j, j] = 1.0 / R[j, j]
-        for i in range(j - 1, -1, -1):
-            acc = 0.0
-            for k in range(i + 1, j + 1):
-                acc += R[i, k] * X[k, j]
-            X[i, j] = -acc / R[i, i]
-    return X
+    x = b.copy()
+    if not transposed:
+        for i in range(r - 1, -1, -1):
+            acc = x[i]
+            for k in range(i + 1, r):
+                acc -= R[i, k] * x[k]
+            x[i] = acc / R[i, i]
+    else:
+        for i in range(r):
+            acc = x[i]
+            for k in range(i):
+                acc -= R[k, i] * x[k]
+            x[i] = acc / R[i, i]
+    return x
+
+
+@njit(**_OPTS)
+def upper_inverse_norm1_estimate(R):
+    """Hager's estimate of ||R^-1||_1 (R upper triangular), as inverse_norm1_estimate."""
+    r = R.shape[0]
+    x = np.full(r, 1.0 / r)
+    y = upper_solve(R, x, False)
+    est = np.abs(y).sum()
+    for _ in range(4):
+        xi = np.where(y >= 0.0, 1.0, -1.0)
+        z = upper_solve(R, xi, True)
+        j = int(np.argmax(np.abs(z)))
+        if abs(z[j]) <= z @ x:
+            break
+        x[:] = 0.0
+        x[j] = 1.0
+        y = upper_solve(R, x, False)
+        new = np.abs(y).sum()
+        if new <= est:
+            break
+        est = new
+    alt = np.empty(r)
+    for i in range(r):
+        alt[i] = (1.0 if i % 2 == 0 else -1.0) * (1.0 + i / max(r - 1, 1))
+    return max(est, 2.0 * np.abs(upper_solve(R, alt, False)).sum() / (3.0 * r))
 
 
 @njit(**_OPTS)
@@ -397,7 +430,7 @@ def min_norm_torques(Gp, A_T, rhs, weights, rtol):
     Gp), A = U2' A_T and C = -U2' rhs (A T = C); T = W^-1 A' (A W^-1 A')^+ C, then the
     reactions solve Gp P = rhs + A_T T. Returns (ok, T, P, conditioning); ok is False (and the
     caller takes the SVD path) when Gp is numerically rank deficient (1-norm condition of
-    its R above 1/rtol)."""
+    its R, estimated, above 1/rtol)."""
     rows, r = Gp.shape
     n = A_T.shape[1]
     scale = column_scale(Gp)
@@ -410,8 +443,7 @@ def min_norm_torques(Gp, A_T, rhs, weights, rtol):
     for j in range(r):
         if R[j, j] == 0.0:
             return False, np.zeros(n), np.zeros(r), 0.0
-    Rinv = _upper_inverse(Rr)
-    cond = 1.0 / (norm1(Rr) * norm1(Rinv))
+    cond = 1.0 / (norm1(Rr) * upper_inverse_norm1_estimate(Rr))
     if not cond > rtol:
         return False, np.zeros(n), np.zeros(r), cond
     U2 = np.ascontiguousarray(Q[:, r:])
@@ -426,7 +458,7 @@ def min_norm_torques(Gp, A_T, rhs, weights, rtol):
         y[k] = y[k] / lam_val[k] if abs(lam_val[k]) > cut else 0.0
     T = winv * (A.T @ (lam_vec @ y))
     b = rhs + A_T @ T
-    P = (Rinv @ (np.ascontiguousarray(Q[:, :r]).T @ b)) / scale
+    P = upper_solve(Rr, np.ascontiguousarray(Q[:, :r]).T @ b, False) / scale
     return True, T, P, cond
 
 
@@ -520,38 +552,35 @@ def ground_wrenches(R, P, reactions, moments, ankle, ankle_point, foot_com, foot
 
 
 # --- LU with a condition estimate (the double-support direct solve) ----------------------------
+def _getrf(a, ipiv):
+    """LAPACK getrf on the Fortran-ordered square `a` in place (overloaded below for nopython)."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(_getrf)
+def _getrf_impl(a, ipiv):
+    # numba's own binding of LAPACK (the one np.linalg.inv uses), so this caches like any kernel
+    xxgetrf = _LAPACK().numba_xxgetrf(a.dtype)
+    kind = ord(get_blas_kind(a.dtype, "getrf"))
+
+    def impl(a, ipiv):
+        n = a.shape[0]
+        return xxgetrf(kind, n, n, a.ctypes, n, ipiv.ctypes)
+    return impl
+
+
 @njit(**_OPTS)
 def lu_factor(A):
-    """LU with partial pivoting (LAPACK getrf's algorithm). Returns (LU, row swaps, ok)."""
+    """LU with partial pivoting (LAPACK getrf). Returns (LU, row swaps (0-based), ok); LU is
+    Fortran-ordered, indexed LU[i, j] like A."""
     n = A.shape[0]
-    LU = A.copy()
+    LU = np.asfortranarray(A.copy())
+    ipiv = np.empty(n, dtype=F_INT_nptype)
+    info = _getrf(LU, ipiv)
     piv = np.empty(n, dtype=np.int64)
-    row = np.empty(n)
     for k in range(n):
-        p = k
-        big = abs(LU[k, k])
-        for i in range(k + 1, n):
-            if abs(LU[i, k]) > big:
-                big = abs(LU[i, k])
-                p = i
-        piv[k] = p
-        if big == 0.0:
-            return LU, piv, False
-        if p != k:
-            for j in range(n):
-                t = LU[k, j]
-                LU[k, j] = LU[p, j]
-                LU[p, j] = t
-        inv = 1.0 / LU[k, k]
-        for j in range(k + 1, n):           # the pivot row in a buffer of its own: the update
-            row[j] = LU[k, j]               # loop then has no aliasing and vectorises
-        for i in range(k + 1, n):
-            Li = LU[i]
-            l = Li[k] * inv
-            Li[k] = l
-            for j in range(k + 1, n):
-                Li[j] -= l * row[j]
-    return LU, piv, True
+        piv[k] = ipiv[k] - 1
+    return LU, piv, info == 0
 
 
 @njit(**_OPTS)

@@ -53,14 +53,13 @@ class _ChainGeometry:
         self.args = (self.forward, self.is_x, self.axes, self.offsets)   # the kernels' `geo`
 
 
-_GEOMETRY: dict = {}
-
-
 def _geometry(model, chain) -> _ChainGeometry:
-    key = (id(model), chain.phase)
-    geo = _GEOMETRY.get(key)
+    """The chain's _ChainGeometry, kept on the chain (each model builds its own chains; a cache
+    keyed on id(model) would hand a new model the geometry of a collected one)."""
+    geo = chain.__dict__.get("_geometry")
     if geo is None:
-        geo = _GEOMETRY[key] = _ChainGeometry(model, chain)
+        geo = _ChainGeometry(model, chain)
+        object.__setattr__(chain, "_geometry", geo)
     return geo
 
 
@@ -83,7 +82,7 @@ def chain_kinematics(model, chain, q, qd=None, root_origin=(0.0, 0.0, 0.0)) -> "
     else:
         key = base + (np.asarray(qd, dtype=float)[idx].tobytes(),)
         hit = _CACHE.get(key)
-    if hit is not None:
+    if hit is not None and hit.model is model and hit.chain is chain:
         return hit
     kin = ChainKinematics(model, chain, q, qd, root)
     if len(_CACHE) >= _CACHE_SIZE:

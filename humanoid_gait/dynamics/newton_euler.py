@@ -134,14 +134,12 @@ class _Layout:
                                      self.act_joint, self.act_torque, self.act_body, self.act_axis)
 
 
-_LAYOUTS: dict = {}
-
-
 def _layout(model: WalkerModel, chain: PhaseChain) -> _Layout:
-    key = (id(model), chain.phase)
-    lay = _LAYOUTS.get(key)
+    """The chain's _Layout, kept on the chain (see kinematics._geometry)."""
+    lay = chain.__dict__.get("_layout")
     if lay is None:
-        lay = _LAYOUTS[key] = _Layout(model, chain)
+        lay = _Layout(model, chain)
+        object.__setattr__(chain, "_layout", lay)
     return lay
 
 
