@@ -132,22 +132,25 @@ def test_compiled_computed_torque_equals_inverse_dynamics(phase):
 
 
 def test_per_chain_caches_never_serve_another_model():
-    """Models built and dropped one after another (their ids get reused) each get their own
-    kinematics: standing straight, O1 sits thigh + shank + ankle height above the welded heel."""
+    """Models built and dropped one after another (CPython hands a new object the id of a freed
+    one) each get their own kinematics: standing straight, O1 sits thigh + shank + ankle height
+    above the welded heel."""
     import gc
 
     from humanoid_gait.dynamics import kinematics
     from humanoid_gait.dynamics.kinematics import chain_kinematics
     from humanoid_gait.sim import build_model
-    ids = set()
-    for i in range(12):
-        cfg = load_config(None, {"walker.height": 1.45 + 0.04 * i})
+    cfgs = [load_config(None, {"walker.height": 1.45 + 0.004 * i}) for i in range(100)]
+    zeros = np.zeros(12)
+    seen, repeats = set(), 0
+    for cfg in cfgs:
         model = build_model(cfg)
         p = model.params
-        kin = chain_kinematics(model, model.chain("LSS"), np.zeros(12), np.zeros(12), (0.0, 0.0, p.a_ankle))
+        kin = chain_kinematics(model, model.chain("LSS"), zeros, zeros, (0.0, 0.0, p.a_ankle))
         assert abs(kin.origin(1)[2] - (p.a_thigh + p.a_shank + p.a_ankle)) < 1e-12
-        ids.add(id(model))
+        repeats += id(model) in seen
+        seen.add(id(model))
         kinematics._CACHE.clear()            # nothing else holds the model: it is freed
         del model, kin
         gc.collect()
-    assert len(ids) < 12                     # an id came round again (what a stale cache needs)
+    assert repeats > 0                       # ids came round again (what a stale cache needs)

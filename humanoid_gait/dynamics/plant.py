@@ -105,6 +105,7 @@ class Plant:
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
         self._kernel_args: dict = {}             # phase -> argument tuples of kernels.plant_step
+        self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics)
         self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
         self.tick = 0
@@ -155,8 +156,17 @@ class Plant:
                 "toe_anchor": self.toe_anchor.copy()}
 
     def kinematics(self, with_velocity=True) -> ChainKinematics:
-        return chain_kinematics(self.model, self.model.chain(self.phase), self.q,
-                               self.qd if with_velocity else None, self.root_origin)
+        """Kinematics of the current state (with velocities either way: one build serves the
+        key points, their velocities and the phase switch), kept until the state arrays or the
+        phase are replaced (the plant never edits them in place without a phase change)."""
+        held = self._held_kinematics
+        if (held is not None and held[0] == self.phase and held[1] is self.q and held[2] is self.qd
+                and held[3] is self.root_origin):
+            return held[4]
+        kin = ChainKinematics(self.model, self.model.chain(self.phase), self.q, self.qd,
+                              self.root_origin)
+        self._held_kinematics = (self.phase, self.q, self.qd, self.root_origin, kin)
+        return kin
 
     def key_points(self) -> np.ndarray:
         # with velocities: the same kinematics then answers key_point_velocities, the
