@@ -143,13 +143,13 @@ class ReferenceGenerator:
         dt = self.dt_ds if ds else self.dt_ss
         v = self.speed_ds if ds else self.speed_ss
         tp = tau + dt
-        o1x0, o1y0, o1z0 = (float(c) for c in start[I_O1])
+        o1x0, o1y0, o1z0 = start[I_O1].tolist()
         Tb = self.speed_blend_time
         adv, v_now = blended_advance(tp, float(start_velocity[I_O1, 0]), v, Tb)
         w, dw = (1.0, 0.0) if Tb <= 0.0 or tp >= Tb else smoothstep(tp / Tb)
         dw = dw / Tb if Tb > 0.0 and tp < Tb else 0.0
         # O1 on the line (0, 0, o1_height); G1 - O1 from its start value to (0, 0, c1)
-        offx, offy, offz = (float(g - o) for g, o in zip(start[I_G1], start[I_O1]))
+        offx, offy, offz = (start[I_G1] - start[I_O1]).tolist()
         o1 = (o1x0 + adv, o1y0 + w * (0.0 - o1y0), o1z0 + w * (self.o1_height - o1z0))
         g1 = (o1[0] + offx + w * (0.0 - offx), o1[1] + offy + w * (0.0 - offy),
               o1[2] + offz + w * (self.c_hat - offz))
@@ -164,9 +164,9 @@ class ReferenceGenerator:
             heel_vz = (self.heel_rise - z0) * dsig / self.heel_rise_time if s_raw < 1.0 else 0.0
             return Reference(phase, DS_LABELS, np.array(o1 + g1 + (heel_z,)),
                              np.array(vel + vel_g1 + (heel_vz,)), dt)
-        h0 = [float(c) for c in start[HEEL[phase]]]
+        h0 = start[HEEL[phase]].tolist()
         rate = v / self.swing_advance                    # ds/dt
-        hv0 = [float(c) / rate for c in start_velocity[HEEL[phase]]]   # lift-off velocity in d/ds
+        hv0 = [c / rate for c in start_velocity[HEEL[phase]].tolist()]   # lift-off velocity in d/ds
         s_raw = v * tp / self.swing_advance
         s = min(max(s_raw, 0.0), 1.0)
         ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
