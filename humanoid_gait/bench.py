@@ -434,6 +434,7 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
     except ImportError as exc:
         return {"status": "skipped", "message": f"pinocchio is not installed ({exc})"}
     from .dynamics.kinematics import ChainKinematics
+    from .dynamics.plant import compiled_direct_dynamics
     from .dynamics.solve import direct_dynamics
     from .model.names import PHASES
     from .sim import build_model
@@ -452,6 +453,10 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
         pins[ph] = (pp, chain, np.asarray(chain.active))
 
     def ours(st):
+        phase, q, qd, _root, T = st
+        return compiled_direct_dynamics(model, phase, q, qd, T, rtol)
+
+    def ours_general(st):
         phase, q, qd, root, T = st
         chain = pins[phase][1]
         return direct_dynamics(model, ChainKinematics(model, chain, q, qd, root), T, gravity, rtol)[0]
@@ -469,7 +474,8 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
             continue
         t_ours = _time_pass(sel, ours, repeats)
         t_pin = _time_pass(sel, theirs, repeats)
-        entry = {"ours_s": _stats(t_ours), "pinocchio_s": _stats(t_pin),
+        t_general = _time_pass(sel, ours_general, repeats)
+        entry = {"ours_s": _stats(t_ours), "pinocchio_s": _stats(t_pin), "ours_general_s": _stats(t_general),
                  "pinocchio_method": "aba + rnea" if kind == "SS" else "constraintDynamics (6-D toe weld) + rnea"}
         entry["ratio_median"] = entry["ours_s"]["median"] / entry["pinocchio_s"]["median"]
         if kind == "DS":
@@ -481,21 +487,24 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
         for st in sel:
             phase, q, qd, root, T = st
             idx = pins[phase][2]
-            res = ours(st)
+            ok, qdd_ours, *_ = ours(st)
+            if not ok:                          # handed to the reference path (rank deficient)
+                qdd_ours = ours_general(st).qdd[idx]
             a, tau = theirs(st)
             scale = max(float(np.max(np.abs(a))), 1.0)
-            err_qdd = max(err_qdd, float(np.max(np.abs(res.qdd[idx] - a))) / scale)
+            err_qdd = max(err_qdd, float(np.max(np.abs(qdd_ours - a))) / scale)
             err_tau = max(err_tau, float(np.max(np.abs(tau - T[idx]))) / max(float(np.max(np.abs(T[idx]))), 1.0))
             if kind == "DS":
                 a_kkt, _ = theirs(st, kkt=True)
-                err_kkt = max(err_kkt, float(np.max(np.abs(res.qdd[idx] - a_kkt))) / scale)
+                err_kkt = max(err_kkt, float(np.max(np.abs(qdd_ours - a_kkt))) / scale)
         entry["max_rel_diff_qdd"] = err_qdd
         entry["max_rel_residual_tau"] = err_tau
         if kind == "DS":
             entry["max_rel_diff_qdd_kkt"] = err_kkt
         out[kind] = entry
-    out["note"] = ("ours = ChainKinematics + solve.direct_dynamics (q̈, every joint force and reaction moment, "
-                   "ground wrenches), uncached; Pinocchio SS = aba + rnea, DS = constraintDynamics + rnea with the "
+    out["note"] = ("ours = the plant's compiled direct dynamics (plant.compiled_direct_dynamics: kinematics, "
+                   "q̈, every joint force and reaction moment, joint moments, ground wrenches and CoP) in one call; "
+                   "ours_general = ChainKinematics + solve.direct_dynamics (the reference path); Pinocchio SS = aba + rnea, DS = constraintDynamics + rnea with the "
                    "toe wrench (also the numpy KKT of test/pinocchio_reference.py); both called from Python, "
                    f"each in its own pass over the same states, best of {repeats} per state")
     return out
@@ -1453,6 +1462,10 @@ def build_table(res: dict) -> Table:
                 r = p["ratio_median"]
                 t.add(sec, f"{kind} ratio ours/Pinocchio", r, f"{r:.1f} x" if _finite(r) else "—", "≤ 10 x",
                       TARGET_PINOCCHIO_RATIO)
+                g = p.get("ours_general_s")
+                if g:
+                    t.add(sec, f"{kind} ours, general functions (reference path)", g["median"], _ms(g["median"]),
+                          unit="s")
             kkt = pino["DS"].get("pinocchio_kkt_s")
             if kkt:
                 t.add(sec, "DS Pinocchio KKT in numpy (test reference), median", kkt["median"], _ms(kkt["median"]),

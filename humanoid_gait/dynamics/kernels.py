@@ -726,7 +726,7 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
     vc = qd.copy()
     pos_err = 0.0
     ori_err = 0.0
-    h = dt / substeps
+    h = dt / max(substeps, 1)          # substeps = 0: the dynamics only, no step
     for i in range(substeps):
         if not ok:
             break

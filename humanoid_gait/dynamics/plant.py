@@ -104,7 +104,6 @@ class Plant:
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
-        self._kernel_args: dict = {}             # phase -> argument tuples of kernels.plant_step
         self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics)
         self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
@@ -258,14 +257,7 @@ class Plant:
         """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
         reference path (a rank-deficient double-support system or a non-finite result)."""
         model = self.model
-        args = self._kernel_args.get(chain.phase)
-        if args is None:
-            lay = _layout(model, chain)
-            args = self._kernel_args[chain.phase] = (
-                _geometry(model, chain).args, lay.ne, lay.moments_args,
-                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
-                dynamics_origin(model))
-        geo, ne, moments_args, ground_args, sides, origin = args
+        geo, ne, moments_args, ground_args, sides, origin = stage_kernel_args(model, chain)
         act = chain.active
         ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_step(
             geo, ne, moments_args, ground_args, self.q[act], self.qd[act], origin, self.root_origin,
@@ -365,6 +357,33 @@ class Plant:
         out = np.zeros(len(self.reaction_labels))
         out[where] = res.reactions
         return out
+
+
+def stage_kernel_args(model: WalkerModel, chain) -> tuple:
+    """(geo, ne, moments_args, ground_args, ground sides, dynamics origin): the per-chain
+    arguments of kernels.plant_step, kept on the chain."""
+    args = chain.__dict__.get("_plant_kernel_args")
+    if args is None:
+        lay = _layout(model, chain)
+        args = (_geometry(model, chain).args, lay.ne, lay.moments_args,
+                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
+                dynamics_origin(model))
+        object.__setattr__(chain, "_plant_kernel_args", args)
+    return args
+
+
+def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, rtol: float = 1e-9):
+    """The plant's own direct dynamics (kernels.plant_step without integrating): (ok, qdd over the
+    chain, [qdd; every reaction], rcond, joint moments, ground rows). The benchmark's figure."""
+    chain = model.chain(phase)
+    geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
+    act = chain.active
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    out = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
+                             origin, model.params.gravity, np.asarray(torques, dtype=float),
+                             0.01, 0, False, 1e-12, rtol, 20)
+    return out[:6]
 
 
 KEY_POINT_BODIES = (1, 1, 10, 11, 10, 11)      # O1, G1, A10, A11, O12, O13 (KEY_POINTS order)
