@@ -9,22 +9,31 @@ DEPS_HASH := $(shell cat requirements.txt setup.py setup.cfg package.xml | sha25
 STAMP  := $(VENV)/.installed-$(DEPS_HASH)
 ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
-.PHONY: run test venv clean-venv
+# The core's kernels compiled ahead of time (numba.pycc): rebuilt when their source changes.
+AOT_SRC   := humanoid_gait/dynamics/jit_kernels.py humanoid_gait/control/jit_kernels.py
+AOT_STAMP := humanoid_gait/_aot_kernels.sha256
+
+.PHONY: run test venv kernels clean-venv
 
 venv: $(STAMP)
+
+kernels: $(AOT_STAMP)
+
+$(AOT_STAMP): $(STAMP) $(AOT_SRC)
+	$(VPY) -m humanoid_gait.build_kernels
 
 $(STAMP):
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
-	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	HUMANOID_GAIT_SKIP_AOT=1 $(VPY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
 	rm -f $(VENV)/.installed-*
 	touch $@
 
-run: $(STAMP)
+run: $(STAMP) $(AOT_STAMP)
 	mkdir -p bags
 	$(ROS_ENV) $(VPY) -m humanoid_gait.bringup --bag-dir bags $(ARGS)
 
-test: $(STAMP)
+test: $(STAMP) $(AOT_STAMP)
 	$(ROS_ENV) $(VPY) -m pytest -q test
 
 clean-venv:

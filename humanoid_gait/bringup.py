@@ -355,12 +355,12 @@ class Supervisor:
 
     def _spawn(self) -> None:
         env = self.plan.environment()
-        # compile (first run on a machine) or load the core's kernels once here, so the node
-        # processes load them from the on-disk cache instead of each compiling them at once
+        # with JIT kernels (no AOT build), compile (first run on a machine) or load them once here,
+        # so the node processes load them from numba's cache instead of each compiling them at once
         from humanoid_gait import compiled
         t0 = time.perf_counter()
-        compiled.warm()
-        self._say(f"core kernels ready in {time.perf_counter() - t0:.1f} s")
+        backend = compiled.warm()
+        self._say(f"core kernels: {backend}, ready in {time.perf_counter() - t0:.1f} s")
         group = None
         for name in reversed(self.plan.node_names):
             params = self.plan.write_parameter_file(name)

@@ -1,35 +1,44 @@
-"""The core's compiled kernels (numba, cached on disk) in one place.
+"""Getting the core's compiled kernels ready (see kernel_backend for AOT vs JIT).
 
-`warm()` compiles them (the first run on a machine, ~20 s on 2 cores) or loads them from the
-cache (~0.5 s) for every argument type the core passes. Bringup calls it before it starts the
-node processes, and the test session before its first test, so node processes only ever load.
-`signatures()` lists what is compiled, for tests that check a run compiles nothing new.
+`warm()`: with the AOT module there is nothing to do. With numba JIT it compiles the kernels (the
+first run on a machine, ≈ 45 s on 2 cores) or loads them from numba's on-disk cache (≈ 1 s), for
+every argument type a run uses; bringup calls it before it starts the node processes and the test
+session before its first test, so no node compiles in the middle of a lockstep run.
+`jit_signatures()`: what the JIT modules hold compiled — the AOT build exports exactly these, and a
+test checks that a run (in-process and through the node codecs) needs no other.
 """
 from __future__ import annotations
 
-
-def _modules():
-    from .control import kernels as control_kernels
-    from .dynamics import kernels as dynamics_kernels
-    return dynamics_kernels, control_kernels
+import importlib
 
 
-def warm() -> None:
-    for module in _modules():
+def _jit_modules():
+    from .kernel_backend import MODULES
+    return [importlib.import_module(name) for name in MODULES.values()]
+
+
+def warm(force_jit: bool = False) -> str:
+    """Returns the backend in use ("aot" or "jit")."""
+    from .kernel_backend import BACKEND
+    if BACKEND == "aot" and not force_jit:
+        return BACKEND
+    for module in _jit_modules():
         module.warm()
-    # the stage kernels take the model's argument tuples: compile them on the real model, in
-    # single and double support, Euler and RK4 with substeps
-    from .config import load_config
-    from .sim import Simulation
-    for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
-        Simulation(load_config(None, overrides)).run(duration=0.7)
+    if BACKEND == "jit":
+        # the stage kernels take the model's argument tuples: compile them on the real model, in
+        # single and double support, Euler and RK4 with substeps
+        from .config import load_config
+        from .sim import Simulation
+        for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
+            Simulation(load_config(None, overrides)).run(duration=0.7)
+    return BACKEND
 
 
-def signatures() -> dict:
-    """(module, kernel) -> the argument types it is compiled for."""
+def jit_signatures() -> dict:
+    """(module, kernel) -> the argument types the JIT kernel is compiled for."""
+    from .kernel_backend import kernel_names
     out = {}
-    for module in _modules():
-        for name, obj in vars(module).items():
-            if hasattr(obj, "signatures") and hasattr(obj, "py_func"):
-                out[(module.__name__, name)] = list(obj.signatures)
+    for module in _jit_modules():
+        for name in kernel_names(module):
+            out[(module.__name__, name)] = list(getattr(module, name).signatures)
     return out

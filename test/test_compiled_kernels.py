@@ -1,54 +1,67 @@
-"""The compiled kernels: `compiled.warm()` covers every argument type a run passes, so a node
-process never compiles (a compile takes seconds and would stall the lockstep loop)."""
-import numpy as np
+"""The compiled kernels: the JIT warm-up covers every argument type a run passes (the AOT build
+exports exactly those, and a JIT node process must never compile mid-run); the one-call stages
+equal the general functions; the AOT and JIT builds agree; the backend choice."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from humanoid_gait.config import load_config
+from humanoid_gait.sim import build_stages
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Run in a process of its own on the JIT backend: warm, then an in-process run with both control
+# laws and RK4, then the stages fed from decoded messages (the node path); print what got compiled.
+_SIGNATURE_PROBE = r"""
+import json, numpy as np
 from humanoid_gait import compiled
 from humanoid_gait.config import load_config
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
 from humanoid_gait.sim import Simulation, build_stages
+assert compiled.warm() == "jit"
+before = compiled.jit_signatures()
+Simulation().run(cycles=1)
+cfg = load_config(None, {"simulation.integrator": "rk4", "simulation.substeps": 2})
+Simulation(cfg, controller="resolved_acceleration").run(cycles=1)
+st = build_stages(load_config())
+clock = c.TickClock(0.01)
+joints, points_codec, refs = codec.JointStateCodec(clock), codec.key_point_states_codec(), codec.ReferenceCodec()
+phases = set()
+for tick in range(60):                                   # LDS into LSS
+    plant = st.plant
+    phase = st.selector.select(plant.phase, plant.key_points())
+    plant.set_phase(phase)
+    phases.add(int(phase))
+    states = np.stack([plant.key_points(), plant.key_point_velocities()])
+    _, _, states = codec.decode_key_point_states(points_codec.encode(tick, plant.t, states))
+    ref = st.reference.update(plant.t, phase, states[0], states[1])
+    _, _, ref = codec.ReferenceCodec.decode(refs.encode(tick, plant.t, ref))
+    _, q, qd = joints.decode(joints.encode(tick, plant.q, plant.qd))
+    u = st.controller.command(phase, q, qd, ref, states[0])
+    plant.step(st.torque.compute(phase, q, qd, u))
+after = compiled.jit_signatures()
+print(json.dumps({"phases": sorted(phases), "kernels": sum(1 for v in before.values() if v),
+                  "single": all(len(v) == 1 for v in before.values() if v),
+                  "new": {f"{m}.{k}": [str(s) for s in v if s not in before[(m, k)]]
+                          for (m, k), v in after.items() if len(v) > len(before[(m, k)])}}))
+"""
 
 
-def _new_signatures(before, after):
-    return {k: [s for s in v if s not in before.get(k, [])] for k, v in after.items()
-            if len(v) > len(before.get(k, []))}
-
-
-def test_warm_covers_an_in_process_run_with_both_control_laws_and_rk4():
-    compiled.warm()
-    before = compiled.signatures()
-    assert sum(len(v) for v in before.values()) >= 15
-    Simulation().run(cycles=1)
-    cfg = load_config(None, {"simulation.integrator": "rk4", "simulation.substeps": 2})
-    Simulation(cfg, controller="resolved_acceleration").run(cycles=1)
-    assert _new_signatures(before, compiled.signatures()) == {}
-
-
-def test_warm_covers_the_stage_inputs_as_nodes_decode_them():
-    """The controller, computed torque and plant fed from decoded messages (the node path)."""
-    compiled.warm()
-    before = compiled.signatures()
-    st = build_stages(load_config())
-    clock = c.TickClock(0.01)
-    joints = codec.JointStateCodec(clock)
-    points_codec = codec.key_point_states_codec()
-    refs = codec.ReferenceCodec()
-    phases = set()
-    for tick in range(60):                       # LDS into LSS
-        plant = st.plant
-        phase = st.selector.select(plant.phase, plant.key_points())
-        plant.set_phase(phase)
-        phases.add(phase)
-        states = np.stack([plant.key_points(), plant.key_point_velocities()])
-        _, _, states = codec.decode_key_point_states(points_codec.encode(tick, plant.t, states))
-        ref = st.reference.update(plant.t, phase, states[0], states[1])
-        _, _, ref = codec.ReferenceCodec.decode(refs.encode(tick, plant.t, ref))
-        _, q, qd = joints.decode(joints.encode(tick, plant.q, plant.qd))
-        u = st.controller.command(phase, q, qd, ref, states[0])
-        T = st.torque.compute(phase, q, qd, u)
-        plant.step(T)
-    assert {0, 1} <= phases
-    assert _new_signatures(before, compiled.signatures()) == {}
+def test_warm_covers_every_argument_type_of_a_run_and_of_the_node_decode_path():
+    env = dict(os.environ, HUMANOID_GAIT_KERNELS="jit")
+    out = subprocess.run([sys.executable, "-c", _SIGNATURE_PROBE], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert {0, 1} <= set(res["phases"])
+    assert res["kernels"] >= 18 and res["single"]          # one signature each: what the AOT build exports
+    assert res["new"] == {}
 
 
 def _state_in(cfg, phase_wanted, ticks_after=3):
@@ -69,9 +82,6 @@ def _state_in(cfg, phase_wanted, ticks_after=3):
 def _rel(a, b):
     a, b = np.asarray(a, float), np.asarray(b, float)
     return float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-9))
-
-
-import pytest  # noqa: E402
 
 
 @pytest.mark.parametrize("integrator,substeps", [("euler", 1), ("rk4", 2)])
@@ -154,3 +164,42 @@ def test_per_chain_caches_never_serve_another_model():
         del model, kin
         gc.collect()
     assert repeats > 0                       # ids came round again (what a stale cache needs)
+
+
+def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_computed_torque():
+    from humanoid_gait import kernel_backend
+    if kernel_backend.BACKEND != "aot":
+        pytest.skip("the AOT kernels are not built here (python -m humanoid_gait.build_kernels)")
+    from humanoid_gait.dynamics import jit_kernels
+    from humanoid_gait.dynamics.plant import stage_kernel_args
+    aot = kernel_backend._AOT
+    for phase in (0, 1):
+        st, T = _state_in(load_config(), phase)
+        plant, model = st.plant, st.model
+        chain = model.chain(phase)
+        geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
+        act = chain.active
+        args = (geo, ne, moments_args, ground_args, plant.q[act], plant.qd[act], origin, plant.root_origin,
+                plant.toe_anchor, model.params.gravity, T, plant.dt, 1, False, plant.loop_tol, plant.rtol, 20)
+        a, b = aot.dynamics__plant_step(*args), jit_kernels.plant_step(*args)
+        assert a[0] and b[0]
+        for x, y in zip(a[1:], b[1:]):
+            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
+
+
+def test_backend_choice(monkeypatch, capsys):
+    from humanoid_gait import kernel_backend
+    monkeypatch.setenv("HUMANOID_GAIT_KERNELS", "gpu")
+    with pytest.raises(ValueError, match="HUMANOID_GAIT_KERNELS='gpu'"):
+        kernel_backend._choose()
+    monkeypatch.setenv("HUMANOID_GAIT_KERNELS", "jit")
+    assert kernel_backend._choose() == ("jit", None)
+    # an AOT module built from other kernel source is refused: a note and JIT, or an error if asked for
+    monkeypatch.setattr(kernel_backend, "source_hash", lambda: "0" * 64)
+    monkeypatch.delenv("HUMANOID_GAIT_KERNELS")
+    assert kernel_backend._choose()[0] == "jit"
+    if (kernel_backend.PACKAGE / kernel_backend.HASH_FILE).exists():
+        assert "another version of the kernel source" in capsys.readouterr().err
+    monkeypatch.setenv("HUMANOID_GAIT_KERNELS", "aot")
+    with pytest.raises(ImportError, match="build_kernels"):
+        kernel_backend._choose()

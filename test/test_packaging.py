@@ -40,7 +40,8 @@ def colcon_install(tmp_path_factory):
         pytest.skip("colcon is not installed in this environment")
     work = tmp_path_factory.mktemp("colcon")
     shutil.copytree(REPO, work / "src" / "humanoid_gait", ignore=shutil.ignore_patterns(
-        ".venv", ".git", "bags", "build", "install", "log", "*.egg-info", "__pycache__", ".pytest_cache"))
+        ".venv", ".git", "bags", "build", "install", "log", "*.egg-info", "__pycache__", ".pytest_cache",
+        "_aot_kernels*"))                        # the build compiles its own kernels
     result = subprocess.run(
         [str(colcon), "--log-base", str(work / "log"), "build", "--base-paths", str(work / "src"),
          "--build-base", str(work / "build"), "--install-base", str(work / "install"), "--merge-install"],
@@ -70,13 +71,17 @@ def test_colcon_install_layout(colcon_install):
 def test_ament_index_finds_the_package_and_bringup_starts(colcon_install, tmp_path):
     env = _installed_env(colcon_install)
     code = ("from ament_index_python.packages import get_package_prefix; import humanoid_gait; "
-            "print(get_package_prefix('humanoid_gait')); print(humanoid_gait.__file__)")
+            "from humanoid_gait import kernel_backend; "
+            "print(get_package_prefix('humanoid_gait')); print(humanoid_gait.__file__); "
+            "print(kernel_backend.BACKEND, kernel_backend._AOT.__file__)")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120,
                          cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    prefix, module_file = out.stdout.split()
+    prefix, module_file, backend, aot_file = out.stdout.split()
     assert Path(prefix) == colcon_install
     assert Path(module_file).is_relative_to(colcon_install), "the installed copy is the one imported"
+    # the build compiled the kernels ahead of time into the installed package
+    assert backend == "aot" and Path(aot_file).is_relative_to(colcon_install)
     # `ros2 run humanoid_gait bringup` runs <prefix>/lib/humanoid_gait/bringup
     bringup = Path(prefix) / "lib" / "humanoid_gait" / "bringup"
     help_run = subprocess.run([str(bringup), "--help"], env=env, capture_output=True, text=True, timeout=120,

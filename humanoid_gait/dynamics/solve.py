@@ -186,7 +186,7 @@ def inverse_dynamics(model: WalkerModel, kin: ChainKinematics, u, gravity: float
 
 
 def _min_norm_torques_svd(Gp, A_T, rhs, w, rtol):
-    """kernels.min_norm_torques with the left null space and the reactions from the SVD of the
+    """jit_kernels._min_norm_torques (via inverse_from_system) with the left null space and the reactions from the SVD of the
     column-equilibrated Gamma_P (its rank decided by the cut-off rtol)."""
     U, s, Vt, scale = equilibrated_svd(Gp)
     r = int((s > rtol * s[0]).sum())
