@@ -335,6 +335,17 @@ def _gauss_newton_step(Phi, e, rtol):
 
 
 @njit(**_OPTS)
+def _tangent_correction(Phi, r, rtol):
+    """Phi^+ r. When Phi is well conditioned (sigma_min / sigma_max > 1e-5, so no singular value is
+    near the cut-off rtol and squaring the condition costs at most ~1e-6 of a correction that is
+    itself tiny) through the 6 x 6 Gram matrix; otherwise through the SVD with cut-off rtol."""
+    lam, V = np.linalg.eigh(Phi @ Phi.T)
+    if lam[0] > 1e-10 * lam[-1]:
+        return Phi.T @ (V @ ((V.T @ r) / lam))
+    return _pinv(Phi, rtol) @ r
+
+
+@njit(**_OPTS)
 def project_loop(forward, is_x, axes, offsets, q, qd, root, anchor, tol, rtol, max_iter):
     """Gauss-Newton projection of (q, qd) onto the closed loop (loop.project). Returns
     (q, qd, position error [m], orientation error [rad]) at the q returned; qd is projected on
@@ -346,7 +357,7 @@ def project_loop(forward, is_x, axes, offsets, q, qd, root, anchor, tol, rtol, m
             break
         q -= _gauss_newton_step(Phi, e, rtol)
         e, Phi = _closure(forward, is_x, axes, offsets, q, root, anchor)
-    qd = qd - _pinv(Phi, rtol) @ (Phi @ qd)
+    qd = qd - _tangent_correction(Phi, Phi @ qd, rtol)
     return (q, qd, math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2),
             math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2))
 

@@ -78,6 +78,7 @@ class _Layout:
 
     def __init__(self, model: WalkerModel, chain: PhaseChain):
         self.labels, self.slices = reaction_layout(chain)
+        self.joint_names = tuple(jt.name for jt in chain.joints)
         self.n = chain.n
         self.n_react = len(self.labels)
         bodies = [model.bodies[b] for b in chain.moving_bodies]

@@ -81,9 +81,9 @@ class StepOutput:
 def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -> tuple:
     """(names, forces (J, 3), moments (J, 3), points (J, 3)) of every joint of the chain, the
     joint points moved by `shift`."""
-    names = tuple(jt.name for jt in system.chain.joints)
-    points = system.kin.P[_layout(model, system.chain).joint_point_index] + shift
-    return names, reactions[:3 * len(names)].reshape(-1, 3), moments, points
+    lay = _layout(model, system.chain)
+    names = lay.joint_names
+    return names, reactions[:3 * len(names)].reshape(-1, 3), moments, system.kin.P[lay.joint_point_index] + shift
 
 
 class Plant:
@@ -270,21 +270,19 @@ class Plant:
         q[act] = q_a
         qd[act] = qd_a
         self._check_state(chain, q, qd, pos_err)
-        n = chain.n
+        lay = _layout(model, chain)
         qdd = np.zeros(12)
         qdd[act] = qdd_a
-        reactions = x[n:]
+        reactions = x[chain.n:]
         shift = self.root_origin - origin
-        labels = _layout(model, chain).labels
-        res = DynamicsResult(qdd, T, reactions, labels, {}, x.shape[0], float(rcond), moments)
-        for row, side in zip(ground, sides):
-            if side is not None:
-                res.ground[side] = GroundWrench(row[:3], row[3:6], row[6:] + shift)
-        names = tuple(jt.name for jt in chain.joints)
-        points = P[_layout(model, chain).joint_point_index] + shift
-        out = StepOutput(self.t, self.tick, self.phase, qdd, T, self._fixed_reactions(res), res.ground,
-                         pos_err, ori_err, res.rank, res.conditioning,
-                         (names, reactions[:3 * len(names)].reshape(-1, 3), moments, points))
+        ground_out = {sides[0]: GroundWrench(ground[0, :3], ground[0, 3:6], ground[0, 6:] + shift)}
+        if sides[1] is not None:
+            ground_out[sides[1]] = GroundWrench(ground[1, :3], ground[1, 3:6], ground[1, 6:] + shift)
+        out = StepOutput(self.t, self.tick, self.phase, qdd, T,
+                         self._fixed_reactions(lay.labels, reactions), ground_out, pos_err, ori_err,
+                         x.shape[0], float(rcond),
+                         (lay.joint_names, reactions[:3 * len(lay.joint_names)].reshape(-1, 3), moments,
+                          P[lay.joint_point_index] + shift))
         self._advance(q, qd, pos_err)
         return out
 
@@ -333,8 +331,8 @@ class Plant:
                                                   self.toe_anchor, self.loop_tol, self.rtol)
         self._check_state(chain, q, qd, pos_err)
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
-                         self._fixed_reactions(first), first.ground, pos_err, ori_err,
-                         first.rank, first.conditioning,
+                         self._fixed_reactions(first.reaction_labels, first.reactions), first.ground,
+                         pos_err, ori_err, first.rank, first.conditioning,
                          joint_wrench_arrays(first.system, self.model, first.reactions, first.moments,
                                              self.root_origin - dynamics_origin(self.model)))
         self._advance(q, qd, pos_err)
@@ -349,13 +347,13 @@ class Plant:
             object.__setattr__(chain, "_active_mask", mask)
         return mask
 
-    def _fixed_reactions(self, res: DynamicsResult) -> np.ndarray:
-        where = self._reaction_slots.get(res.reaction_labels)
+    def _fixed_reactions(self, labels: tuple, reactions: np.ndarray) -> np.ndarray:
+        where = self._reaction_slots.get(labels)
         if where is None:
-            where = self._reaction_slots[res.reaction_labels] = np.array(
-                [self._reaction_index[lab] for lab in res.reaction_labels], dtype=np.int64)
+            where = self._reaction_slots[labels] = np.array(
+                [self._reaction_index[lab] for lab in labels], dtype=np.int64)
         out = np.zeros(len(self.reaction_labels))
-        out[where] = res.reactions
+        out[where] = reactions
         return out
 
 
