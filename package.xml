@@ -8,6 +8,7 @@
   <maintainer email="humanoid-gait@example.com">humanoid_gait maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <build_depend>python3-numba</build_depend>  <!-- the ahead-of-time kernel build (setup.py build_py) -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
