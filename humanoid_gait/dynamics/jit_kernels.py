@@ -502,7 +502,6 @@ def inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed):
     over the Newton-Euler rows; SS: [-A_T | Gamma_P][T; P] = rhs; DS: _min_norm_torques.
     Returns (ok, T over the chain's joints, P); ok False: DS with Gamma_P rank deficient."""
     n = act.shape[0]
-    n_react = G.shape[1] - n
     Gp = np.ascontiguousarray(G[:rows, n:])
     A_T = np.empty((rows, n))
     rhs = np.empty(rows)

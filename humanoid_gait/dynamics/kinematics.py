@@ -175,13 +175,6 @@ class ChainKinematics:
         return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
                                        self.qd_active, m, X)
 
-    def batch_angular(self, m: np.ndarray):
-        """Angular Jacobians (P, 3, n) and bias accelerations (P, 3) of chain bodies m."""
-        n = self.chain.n
-        mask = (np.arange(n)[None, :] < m[:, None])[..., None]
-        J = (self.W[None, :, :] * mask).transpose(0, 2, 1)
-        return J, (None if self.qd_active is None else self._alpha_bias[m])
-
     def point_bias(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """Acceleration of the world point x fixed in `body` at thetadd = 0."""
         return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import NumericalFailure, StartPostureError
 from ..gait.reinit import TOE, reinitialise, hat_roll
-from ..model.names import (KEY_POINTS, PHASES, is_double_support, joint_index, phase_id)
+from ..model.names import PHASES, is_double_support, joint_index, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
 from .kinematics import ChainKinematics, _geometry, chain_kinematics

@@ -74,20 +74,6 @@ class JointWrench:
     point: np.ndarray
 
 
-def joint_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,
-                   moments: np.ndarray | None = None, shift=None) -> dict:
-    """Every joint of the phase: name -> JointWrench (joint points moved by `shift`, when given)."""
-    kin = system.kin
-    if moments is None:
-        moments = joint_moments(system, model, reactions, torques)
-    points = kin.P[_layout(model, system.chain).joint_point_index]
-    if shift is not None:
-        points = points + shift
-    joints = system.chain.joints
-    forces = reactions[:3 * len(joints)].reshape(-1, 3).copy()
-    return {jt.name: JointWrench(forces[i], moments[i], points[i]) for i, jt in enumerate(joints)}
-
-
 def _ground_spec(model: WalkerModel, chain) -> tuple:
     """(welded side, its ankle's joint index, foot mass, foot com (body frame),
     ground-toe side, its toe joint index) of a chain, cached on it."""
