@@ -26,6 +26,24 @@ def leading_time_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def multiarray_data_start(cdr: bytes) -> int | None:
+    """Offset of data[0] of a serialized std_msgs/Float64MultiArray (None: data is empty)."""
+    _require_little_endian(cdr)
+    pos = ENCAPSULATION
+    (n_dims,) = _U32.unpack_from(cdr, pos)
+    pos += 4
+    for _ in range(n_dims):
+        (label_len,) = _U32.unpack_from(cdr, pos)
+        pos += 4 + label_len
+        pos += -(pos - ENCAPSULATION) % 4
+        pos += 8
+    pos += 4
+    (n_data,) = _U32.unpack_from(cdr, pos)
+    pos += 4
+    pos += -(pos - ENCAPSULATION) % 8
+    return pos if n_data and pos + 8 <= len(cdr) else None
+
+
 def multiarray_padding(cdr: bytes, count: int = 2) -> tuple[float, ...]:
     """The first `count` data elements of a std_msgs/Float64MultiArray."""
     _require_little_endian(cdr)

@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import os
+import struct
 from collections import Counter
 from pathlib import Path
 
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from .schema import schema_text
@@ -43,6 +45,7 @@ class RawMcapWriter:
         self._sequence: Counter = Counter()
         self.counts: Counter = Counter()
         self.closed = False
+        self._fast = _FastMessages.attach(self._writer, chunk_size)
 
     def add_topic(self, topic: str, type_name: str, offered_qos: str = "") -> None:
         """Register a channel for `topic` carrying `type_name` ('pkg/msg/Type')."""
@@ -57,6 +60,12 @@ class RawMcapWriter:
         self.counts[topic] += 0
 
     def write(self, topic: str, cdr: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
+        if self._fast is not None:
+            self._fast.add(self._channels[topic], log_time_ns,
+                           log_time_ns if publish_time_ns is None else publish_time_ns, self._sequence[topic], cdr)
+            self._sequence[topic] += 1
+            self.counts[topic] += 1
+            return
         self._writer.add_message(
             channel_id=self._channels[topic], log_time=log_time_ns, data=cdr,
             publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
@@ -77,3 +86,61 @@ class RawMcapWriter:
             self._file.close()
             os.replace(self._tmp_path, self.path)
         return self.path
+
+
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")     # opcode, record length, channel, sequence, log, publish time
+_MESSAGE_OPCODE = 0x05
+
+
+class _FastMessages:
+    """mcap.Writer.add_message for a chunked writer with its per-message overhead cut: the Message
+    record is packed in one struct call straight into the chunk being filled, with the same
+    bookkeeping (statistics, the chunk's time range and message index, chunk finalisation) as
+    mcap 1.6's add_message. It works on the writer's private state, so it attaches only where that
+    state is as expected (else the writer's own add_message is used)."""
+
+    def __init__(self, writer: Writer, chunk_size: int):
+        self.writer = writer
+        self.chunk = writer._Writer__chunk_builder
+        self.stats = writer._Writer__statistics
+        self.finalize = writer._Writer__finalize_chunk
+        self.chunk_size = chunk_size
+
+    @classmethod
+    def attach(cls, writer: Writer, chunk_size: int) -> "_FastMessages | None":
+        try:
+            fast = cls(writer, chunk_size)
+            chunk = fast.chunk
+            ok = (chunk is not None and hasattr(chunk, "record_writer") and hasattr(chunk.record_writer, "_buffer")
+                  and hasattr(chunk, "message_indices") and hasattr(fast.stats, "channel_message_counts"))
+        except AttributeError:
+            return None
+        return fast if ok else None
+
+    def add(self, channel_id: int, log_time: int, publish_time: int, sequence: int, data: bytes) -> None:
+        stats, chunk = self.stats, self.chunk
+        if stats.message_count == 0:
+            stats.message_start_time = log_time
+        elif log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        if chunk.num_messages == 0:
+            chunk.message_start_time = log_time
+        elif log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        buffer = chunk.record_writer._buffer
+        index = chunk.message_indices.get(channel_id)
+        if not index:
+            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+        offset = buffer.tell()
+        index.records.append((log_time, offset))
+        chunk.num_messages += 1
+        buffer.write(_MESSAGE_HEAD.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time, publish_time))
+        buffer.write(data)
+        if offset + 31 + len(data) > self.chunk_size:
+            self.finalize()

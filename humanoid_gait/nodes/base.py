@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from . import contract as c
-from .codec import BadMessage, check_finite_output
+from .codec import BadMessage, check_finite_output, check_finite_values
 
 # Parameters the nodes themselves use; every other parameter is a core config key (dotted) and is
 # handed to humanoid_gait.config.load_config as an override.
@@ -204,6 +204,7 @@ class GraphNode(Node):
         self.lockstep_errors: list[str] = []
         # --- faults ---
         self.rejected: Counter = Counter()     # rejected input messages per topic
+        self.rejected_total = 0
         self.rejections: list[str] = []        # the first MAX_LOGGED_REJECTIONS reasons
         self.accepted: Counter = Counter()     # input messages acted on, per topic
         self.failure = ""                      # why this node could not go on ("" = fine)
@@ -246,6 +247,14 @@ class GraphNode(Node):
         self._data_pubs[topic].publish(msg)
         self.published[topic] += 1
 
+    def publish_cdr(self, topic: str, encoded) -> None:
+        """Publish a serialized message: `encoded` = (CDR bytes, the values they carry) as an
+        encoder's cdr() returns it. The same checks as publish_data, without rclpy's conversion."""
+        data, values = encoded
+        check_finite_values(topic, values)     # faults: never pass a NaN/Inf on (NumericalFailure)
+        self._data_pubs[topic].publish(data)
+        self.published[topic] += 1
+
     def add_output(self, topic: c.Topic):
         pub = self.create_publisher(topic.msg_type, topic.name, c.DATA_QOS)
         self._data_pubs[topic.name] = pub
@@ -256,11 +265,15 @@ class GraphNode(Node):
                                       lambda: pub.get_subscription_count() >= wanted))
         return pub
 
-    def add_input(self, topic: c.Topic, callback: Callable, *, raw: bool = False):
+    def add_input(self, topic: c.Topic, callback: Callable, *, raw: bool = False, serialized: bool = False):
+        """Subscribe `callback` to a data topic. raw: the recorder's way (CDR bytes; an error in the
+        callback rejects that message). serialized: CDR bytes too (the decoders of
+        humanoid_gait.nodes.codec read them without rclpy's message objects), with a stage's rules;
+        the callback also takes message objects (tests feed those)."""
         if topic.in_loop and self.get_name() in topic.subscribers:
             self._lockstep_inputs.append(topic.name)
         sub = self.create_subscription(topic.msg_type, topic.name, self._guarded(topic.name, callback, raw),
-                                       c.DATA_QOS, raw=raw)
+                                       c.DATA_QOS, raw=raw or serialized)
         self._link_checks.append((f"{topic.name} <- publisher", lambda: sub.get_publisher_count() >= 1))
         return sub
 
@@ -296,7 +309,7 @@ class GraphNode(Node):
         def on_message(msg) -> None:
             if self.failure:
                 return
-            before = sum(self.rejected.values())
+            before = self.rejected_total
             self._current_topic = topic
             try:
                 callback(msg)
@@ -312,7 +325,7 @@ class GraphNode(Node):
                 else:
                     self.fail(error)
                 return
-            if sum(self.rejected.values()) == before:
+            if self.rejected_total == before:
                 self.accepted[topic] += 1
                 if self.watch_ticks and not self.reported:
                     self.progress()
@@ -320,7 +333,8 @@ class GraphNode(Node):
 
     def reject(self, topic: str, reason: str) -> None:
         self.rejected[topic] += 1
-        n = sum(self.rejected.values())
+        self.rejected_total += 1
+        n = self.rejected_total
         text = f"{topic}: {reason}"
         if len(self.rejections) < MAX_LOGGED_REJECTIONS:
             self.rejections.append(text)

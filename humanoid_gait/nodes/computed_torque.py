@@ -22,9 +22,9 @@ class ComputedTorqueNode(StageNode):
         self.torque_out = codec.joint_vector_codec()
         for topic in c.outputs_of(c.TORQUE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
-        self.add_input(c.TOPIC["/joint_states"], self._on_joints)
-        self.add_input(c.TOPIC["/control/command_accel"], self._on_accel)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/joint_states"], self._on_joints, serialized=True)
+        self.add_input(c.TOPIC["/control/command_accel"], self._on_accel, serialized=True)
         self.start_link_check()
 
     def _on_phase(self, msg) -> None:
@@ -43,7 +43,7 @@ class ComputedTorqueNode(StageNode):
         q, qd = ready["joints"]
         t, u = ready["accel"]
         torques = self.torque.compute(ready["phase"], q, qd, u)
-        self.publish_data("/control/torques", self.torque_out.encode(tick, t, torques))
+        self.publish_cdr("/control/torques", self.torque_out.cdr(tick, t, torques))
 
 
 def main(argv=None) -> int:

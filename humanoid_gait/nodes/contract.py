@@ -25,6 +25,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import MarkerArray
 
+from . import cdr
+
 HEADER_LEN = 2                 # (tick, t) in the padding of every Float64MultiArray
 NS_PER_S = 1_000_000_000
 
@@ -172,6 +174,13 @@ class ArrayCodec:
         self._msg = Float64MultiArray()
         self._msg.layout.dim = dims
         self._msg.layout.data_offset = self.header_len
+        # the serialized form (humanoid_gait.nodes.cdr): constant prefix + header and values
+        n = self.header_len + self.size
+        self.prefix = cdr.multiarray_prefix([(d.label, d.size, d.stride) for d in dims], self.header_len, n)
+        self.nbytes = len(self.prefix) + 8 * n
+        self._buf = np.zeros(n)
+        if not _verified_layout(self):
+            raise AssertionError(f"hand-built CDR of a {self.shape} Float64MultiArray does not read back")
 
     def encode(self, tick: int, t: float, values, extra: Sequence[float] = ()) -> Float64MultiArray:
         """The (reused) message for tick k; publish it before encoding the next one."""
@@ -183,6 +192,43 @@ class ArrayCodec:
         header = [float(tick), float(t), *map(float, extra)]
         self._msg.data = _f64(np.concatenate((header, values.ravel())))
         return self._msg
+
+    def cdr(self, tick: int, t: float, values, extra: Sequence[float] = ()) -> tuple[bytes, np.ndarray]:
+        """The serialized message of tick k (what encode() would give, serialized) and the float64
+        values it carries (header and payload; for the caller's finiteness check)."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.size != self.size:
+            raise ValueError(f"expected {self.size} values ({self.shape}), got {values.shape}")
+        hl = self.header_len
+        if len(extra) != hl - HEADER_LEN:
+            raise ValueError(f"expected {hl - HEADER_LEN} extra header values")
+        buf = self._buf
+        buf[0] = tick
+        buf[1] = t
+        if extra:
+            buf[HEADER_LEN:hl] = extra
+        buf[hl:] = values.ravel()
+        return self.prefix + buf.tobytes(), buf
+
+    def values_of(self, data: bytes) -> np.ndarray | None:
+        """The float64 data (header and payload, read-only) of a serialized message with exactly this
+        layout as cdr() writes it, else None (another layout, or another writer's padding)."""
+        if len(data) == self.nbytes and data.startswith(self.prefix):
+            return np.frombuffer(data, dtype=np.float64, offset=len(self.prefix))
+        return None
+
+
+def _verified_layout(codec: ArrayCodec) -> bool:
+    """Whether rclpy reads the hand-built serialized form back as the codec's message."""
+    from rclpy.serialization import deserialize_message
+    values = np.arange(codec.size, dtype=float)
+    data, _ = codec.cdr(3, 0.03, values, [0.5] * (codec.header_len - HEADER_LEN))
+    msg = deserialize_message(data, Float64MultiArray)
+    ref = codec._msg
+    return (msg.layout.data_offset == ref.layout.data_offset
+            and [(d.label, d.size, d.stride) for d in msg.layout.dim]
+            == [(d.label, d.size, d.stride) for d in ref.layout.dim]
+            and list(msg.data) == [3.0, 0.03] + [0.5] * (codec.header_len - HEADER_LEN) + values.tolist())
 
 
 def decode_array(msg: Float64MultiArray) -> tuple[int, float, np.ndarray, tuple[tuple[str, ...], ...]]:

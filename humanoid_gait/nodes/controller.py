@@ -42,10 +42,10 @@ class ControllerNode(StageNode):
         self.accel_out = codec.joint_vector_codec()
         for topic in c.outputs_of(c.CONTROLLER):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
-        self.add_input(c.TOPIC["/joint_states"], self._on_joints)
-        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points)
-        self.add_input(c.TOPIC["/gait/reference"], self._on_reference)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/joint_states"], self._on_joints, serialized=True)
+        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
+        self.add_input(c.TOPIC["/gait/reference"], self._on_reference, serialized=True)
         self.start_link_check()
 
     def _on_phase(self, msg) -> None:
@@ -68,7 +68,7 @@ class ControllerNode(StageNode):
         q, qd = ready["joints"]
         t, ref = ready["reference"]
         u = np.asarray(self.controller.command(ready["phase"], q, qd, ref, ready["key_points"]), dtype=float)
-        self.publish_data("/control/command_accel", self.accel_out.encode(tick, t, u))
+        self.publish_cdr("/control/command_accel", self.accel_out.cdr(tick, t, u))
 
     def report(self, **extra) -> dict:
         extra.setdefault("controller", getattr(self.controller, "name", self.controller_spec))

@@ -21,8 +21,8 @@ class PhaseSelectorNode(StageNode):
         self.phase_out = codec.phase_codec()
         for topic in c.outputs_of(c.SELECTOR):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/plant/pre_switch/phase"], self._on_plant_phase)
-        self.add_input(c.TOPIC["/plant/pre_switch/key_points"], self._on_key_points)
+        self.add_input(c.TOPIC["/plant/pre_switch/phase"], self._on_plant_phase, serialized=True)
+        self.add_input(c.TOPIC["/plant/pre_switch/key_points"], self._on_key_points, serialized=True)
         self.start_link_check()
 
     def _on_plant_phase(self, msg) -> None:
@@ -36,7 +36,7 @@ class PhaseSelectorNode(StageNode):
     def on_tick(self, tick, ready) -> None:
         t, plant_phase = ready["phase"]
         phase = self.selector.select(plant_phase, ready["key_points"])
-        self.publish_data("/gait/phase", self.phase_out.encode(tick, t, [int(phase)]))
+        self.publish_cdr("/gait/phase", self.phase_out.cdr(tick, t, [int(phase)]))
 
 
 def main(argv=None) -> int:

@@ -27,7 +27,7 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from . import codec
+from . import cdr, codec
 from . import contract as c
 from .base import GraphNode, LockstepError, run_node, wall_clock
 
@@ -74,6 +74,9 @@ class PlantNode(GraphNode):
         for joint, msg in self.joint_wrench_msgs.items():
             msg.header.frame_id = joint
         self.joint_points_out = c.ArrayCodec([c.WRENCH_JOINTS, ("x", "y", "z")])
+        # serialized forms (humanoid_gait.nodes.cdr), checked against rclpy's reader once
+        self.wrench_layouts = {foot: self._wrench_layout(self.wrench_msgs[foot]) for foot in FEET}
+        self.joint_wrench_layouts = {j: self._wrench_layout(m) for j, m in self.joint_wrench_msgs.items()}
 
         self.expect_visualizer = bool(self.param("expect_visualizer"))
         for topic in c.outputs_of(c.PLANT):
@@ -84,8 +87,8 @@ class PlantNode(GraphNode):
                 wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
                 self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
                                           lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
-        self.add_input(c.TOPIC["/control/torques"], self._on_torques)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/control/torques"], self._on_torques, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
@@ -104,6 +107,15 @@ class PlantNode(GraphNode):
         self._beat = None
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
+
+    def _wrench_layout(self, template: WrenchStamped) -> cdr.WrenchLayout:
+        layout = cdr.WrenchLayout(template.header.frame_id)
+        period = self.tick_clock.period_ns
+        cdr.verify_round_trip(layout.encode(7, period, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0)), WrenchStamped, lambda m: (
+            m.header.frame_id == template.header.frame_id and self.tick_clock.tick_of(m.header.stamp) == 7
+            and (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y,
+                 m.wrench.torque.z) == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)))
+        return layout
 
     # --- start-up ---------------------------------------------------------------------------------
     def _on_ready(self, msg) -> None:
@@ -192,10 +204,10 @@ class PlantNode(GraphNode):
             return
         tick, t = self.plant.tick, self.plant.t
         self.progress()                # faults: the watchdog counts from the start of the tick
-        self.tick_clock.fill(self.clock_msg.clock, tick)
-        self.publish_data("/clock", self.clock_msg)
-        self.publish_data("/plant/pre_switch/phase", self.phase_out.encode(tick, t, [self.plant.phase]))
-        self.publish_data("/plant/pre_switch/key_points", self.points_out.encode(tick, t, self.plant.key_points()))
+        self._data_pubs["/clock"].publish(cdr.clock_cdr(tick, self.tick_clock.period_ns))
+        self.published["/clock"] += 1
+        self.publish_cdr("/plant/pre_switch/phase", self.phase_out.cdr(tick, t, [self.plant.phase]))
+        self.publish_cdr("/plant/pre_switch/key_points", self.points_out.cdr(tick, t, self.plant.key_points()))
         self.state = WAIT_PHASE
 
     def _expect(self, state: str, tick: int, what: str) -> bool:
@@ -227,9 +239,9 @@ class PlantNode(GraphNode):
                 return
         self.previous_phase = int(phase)
         t = self.plant.t
-        self.publish_data("/joint_states", self.joint_out.encode(tick, self.plant.q, self.plant.qd))
+        self.publish_cdr("/joint_states", self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
         point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
-        self.publish_data("/plant/key_points", self.point_states_out.encode(tick, t, point_states))
+        self.publish_cdr("/plant/key_points", self.point_states_out.cdr(tick, t, point_states))
         self.state = WAIT_TORQUES
 
     def _on_torques(self, msg) -> None:
@@ -258,36 +270,32 @@ class PlantNode(GraphNode):
             self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
-        self.publish_data("/plant/applied_effort", self.effort_out.encode(tick, effort=torques))
-        self.publish_data("/plant/joint_accel", self.accel_out.encode(tick, t, out.qdd))
-        self.publish_data("/plant/reactions", self.reactions_out.encode(tick, t, out.reactions))
-        self.publish_data("/plant/loop_error", self.loop_error_out.encode(tick, t, [out.loop_error]))
+        self.publish_cdr("/plant/applied_effort", self.effort_out.cdr(tick, effort=torques))
+        self.publish_cdr("/plant/joint_accel", self.accel_out.cdr(tick, t, out.qdd))
+        self.publish_cdr("/plant/reactions", self.reactions_out.cdr(tick, t, out.reactions))
+        self.publish_cdr("/plant/loop_error", self.loop_error_out.cdr(tick, t, [out.loop_error]))
         cop = np.full((2, 3), np.nan)
         for i, foot in enumerate(FEET):
             ground = out.ground.get(foot)
             if ground is None:
                 continue
-            force, moment, cop[i] = ground.force, ground.moment, ground.cop
-            msg = self.wrench_msgs[foot]
-            self.tick_clock.fill(msg.header.stamp, tick)
-            w = msg.wrench
-            w.force.x, w.force.y, w.force.z = map(float, force)
-            w.torque.x, w.torque.y, w.torque.z = map(float, moment)
-            self.publish_data(f"/plant/ground_wrench/{foot}", msg)
-        self.publish_data("/plant/ground_cop", self.cop_out.encode(tick, t, cop))
+            cop[i] = ground.cop
+            self._publish_wrench(f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot], tick,
+                                 ground.force, ground.moment)
+        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, cop))
         points = np.full((len(c.WRENCH_JOINTS), 3), np.nan)
         for i, joint in enumerate(c.WRENCH_JOINTS):
             wrench = out.joints.get(joint)
             if wrench is None:
                 continue
             points[i] = wrench.point
-            msg = self.joint_wrench_msgs[joint]
-            self.tick_clock.fill(msg.header.stamp, tick)
-            w = msg.wrench
-            w.force.x, w.force.y, w.force.z = map(float, wrench.force)
-            w.torque.x, w.torque.y, w.torque.z = map(float, wrench.moment)
-            self.publish_data(f"/plant/joint_wrench/{joint}", msg)
-        self.publish_data("/plant/joint_points", self.joint_points_out.encode(tick, t, points))
+            self._publish_wrench(f"/plant/joint_wrench/{joint}", self.joint_wrench_layouts[joint], tick,
+                                 wrench.force, wrench.moment)
+        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, points))
+
+    def _publish_wrench(self, topic: str, layout, tick: int, force, moment) -> None:
+        self._data_pubs[topic].publish(layout.encode(tick, self.tick_clock.period_ns, force, moment))
+        self.published[topic] += 1
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),

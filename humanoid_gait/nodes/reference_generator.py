@@ -22,8 +22,8 @@ class ReferenceGeneratorNode(StageNode):
         self.reference_out = codec.ReferenceCodec()
         for topic in c.outputs_of(c.REFERENCE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
-        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
         self.start_link_check()
 
     def _on_phase(self, msg) -> None:
@@ -37,7 +37,7 @@ class ReferenceGeneratorNode(StageNode):
     def on_tick(self, tick, ready) -> None:
         t, point_states = ready["key_points"]
         ref = self.reference.update(t, ready["phase"], point_states[0], point_states[1])
-        self.publish_data("/gait/reference", self.reference_out.encode(tick, t, ref))
+        self.publish_cdr("/gait/reference", self.reference_out.cdr(tick, t, ref))
 
 
 def main(argv=None) -> int:

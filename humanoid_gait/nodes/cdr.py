@@ -1,0 +1,171 @@
+"""Serialized (CDR) forms of the graph's own messages, built and read without rclpy's Python message
+objects: the stages publish these bytes (`Publisher.publish(bytes)`) and read their inputs from raw
+subscriptions. They are the plain little-endian CDR (XCDR1) rmw_fastrtps writes, so every other
+reader (the recorder, the visualizer, rosbags, `ros2 topic echo`) sees the same messages.
+
+Every message of one topic has the same layout but for the numbers, so a message is a constant
+prefix (layout, labels, names, sequence lengths; padding bytes zero) followed by float64 values.
+Building one is `prefix + values.tobytes()`; reading one is "does it start with the prefix I would
+have written?" plus `np.frombuffer`. Bytes from another writer (rclpy's serializer leaves padding
+bytes as they were, a foreign publisher may use another layout) do not match and go the slow way:
+rclpy deserializes them and the full checks of humanoid_gait.nodes.codec run, with their messages.
+Each layout is checked against rclpy's own deserializer when it is built.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Sequence
+
+import numpy as np
+
+ENCAPSULATION = b"\x00\x01\x00\x00"     # CDR, little endian
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")
+NS_PER_S = 1_000_000_000
+
+
+class CdrWriter:
+    """Appends CDR primitives; alignment is relative to the end of the encapsulation header."""
+
+    def __init__(self):
+        self.buf = bytearray(ENCAPSULATION)
+
+    def align(self, n: int) -> None:
+        self.buf += b"\0" * (-(len(self.buf) - 4) % n)
+
+    def u32(self, v: int) -> None:
+        self.align(4)
+        self.buf += _U32.pack(v)
+
+    def i32(self, v: int) -> None:
+        self.align(4)
+        self.buf += struct.pack("<i", v)
+
+    def string(self, s: str) -> None:
+        data = s.encode() + b"\0"
+        self.u32(len(data))
+        self.buf += data
+
+    def f64_sequence_head(self, n: int) -> None:
+        """The length of a float64 sequence, and the padding before its first element."""
+        self.u32(n)
+        if n:
+            self.align(8)
+
+    def f64s(self, values) -> None:
+        self.align(8)
+        self.buf += np.ascontiguousarray(values, dtype="<f8").tobytes()
+
+    def bytes(self) -> bytes:
+        return bytes(self.buf)
+
+
+def multiarray_prefix(dims: Sequence[tuple[str, int, int]], data_offset: int, n: int) -> bytes:
+    """std_msgs/Float64MultiArray up to its first data element: layout.dim (label, size, stride),
+    layout.data_offset, the length n of data and the padding before it."""
+    w = CdrWriter()
+    w.u32(len(dims))
+    for label, size, stride in dims:
+        w.string(label)
+        w.u32(size)
+        w.u32(stride)
+    w.u32(data_offset)
+    w.f64_sequence_head(n)
+    return w.bytes()
+
+
+def stamp_bytes(tick: int, period_ns: int) -> bytes:
+    """builtin_interfaces/Time of tick k (the first field of Clock and of every Header)."""
+    sec, nanosec = divmod(tick * period_ns, NS_PER_S)
+    return _TIME.pack(sec, nanosec)
+
+
+def clock_cdr(tick: int, period_ns: int) -> bytes:
+    """rosgraph_msgs/Clock of tick k."""
+    return ENCAPSULATION + stamp_bytes(tick, period_ns)
+
+
+class JointStateLayout:
+    """sensor_msgs/JointState with fixed joint names and frame_id "", position/velocity/effort each
+    either empty or one value per joint: header stamp | middle | values of the non-empty fields."""
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str]):
+        self.names = tuple(names)
+        self.fields = tuple(fields)
+        n = len(self.names)
+        w = CdrWriter()
+        w.i32(0)
+        w.u32(0)                      # stamp, replaced per message
+        self.stamp_end = len(w.buf)
+        w.string("")                  # frame_id
+        w.u32(n)
+        for name in self.names:
+            w.string(name)
+        # the three float64 sequences; only a sequence's length and padding are constant: the values
+        # of each non-empty field follow its head, so the message is head0 vals0 head1 vals1 ...
+        self.segments: list[bytes] = []        # constant bytes before each field's values (and the tail)
+        self.offsets: list[int] = []           # where each non-empty field's values start
+        start = self.stamp_end
+        for field in ("position", "velocity", "effort"):
+            count = n if field in self.fields else 0
+            w.f64_sequence_head(count)
+            if count:
+                self.segments.append(bytes(w.buf[start:]))
+                self.offsets.append(len(w.buf))
+                w.buf += b"\0" * (8 * n)
+                start = len(w.buf)
+        self.tail = bytes(w.buf[start:])       # heads of the empty fields after the last values
+        self.size = len(w.buf)
+        self.n = n
+
+    def encode(self, tick: int, period_ns: int, *values) -> bytes:
+        parts = [ENCAPSULATION, stamp_bytes(tick, period_ns)]
+        for segment, v in zip(self.segments, values):
+            parts.append(segment)
+            parts.append(np.ascontiguousarray(v, dtype="<f8").tobytes())
+        parts.append(self.tail)
+        return b"".join(parts)
+
+    def match(self, data: bytes) -> bool:
+        """Whether `data` has exactly this layout (then values() reads it)."""
+        if len(data) != self.size or data[:4] != ENCAPSULATION:
+            return False
+        pos = self.stamp_end
+        for segment, offset in zip(self.segments, self.offsets):
+            if data[pos:offset] != segment:
+                return False
+            pos = offset + 8 * self.n
+        return data[pos:] == self.tail
+
+    def stamp_ns(self, data: bytes) -> int:
+        sec, nanosec = _TIME.unpack_from(data, 4)
+        return sec * NS_PER_S + nanosec
+
+    def values(self, data: bytes) -> list[np.ndarray]:
+        """The non-empty fields' values (writable copies), in the order of `fields`."""
+        return [np.frombuffer(data, dtype="<f8", count=self.n, offset=o).copy() for o in self.offsets]
+
+
+class WrenchLayout:
+    """geometry_msgs/WrenchStamped with a fixed frame_id: stamp | frame_id | 6 float64."""
+
+    def __init__(self, frame_id: str):
+        w = CdrWriter()
+        w.i32(0)
+        w.u32(0)
+        w.string(frame_id)
+        w.align(8)
+        self.middle = bytes(w.buf[12:])
+
+    def encode(self, tick: int, period_ns: int, force, torque) -> bytes:
+        return b"".join((ENCAPSULATION, stamp_bytes(tick, period_ns), self.middle,
+                         struct.pack("<6d", *force, *torque)))
+
+
+def verify_round_trip(data: bytes, msg_type, check) -> None:
+    """Deserialize `data` with rclpy and assert `check(msg)`: the hand-built layout is what rclpy
+    reads (run once per layout, when it is built)."""
+    from rclpy.serialization import deserialize_message
+    msg = deserialize_message(data, msg_type)
+    if not check(msg):
+        raise AssertionError(f"hand-built CDR of {msg_type.__name__} does not read back as expected")
