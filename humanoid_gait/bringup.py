@@ -305,6 +305,8 @@ class Supervisor:
             self._start_live()
         if self.plan.composed:
             self._compose()
+        from humanoid_gait.nodes.base import freeze_heap
+        freeze_heap()
 
     # --- issue 7: live view -------------------------------------------------------------------------
     def _start_live(self) -> None:

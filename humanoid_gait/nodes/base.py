@@ -6,6 +6,7 @@ import json
 import os
 import time
 import traceback
+import weakref
 from collections import Counter
 from typing import Any, Callable, Iterable
 
@@ -175,6 +176,17 @@ def load_core_config(node: Node, overrides: dict[str, Any]):
 class GraphNode(Node):
     """A node of the humanoid_gait graph (one per stage, plus the recorder)."""
 
+    _alive: "weakref.WeakSet[GraphNode]" = weakref.WeakSet()
+
+    @classmethod
+    def nodes_in_process(cls) -> int:
+        """How many graph nodes this process holds (1 per process; all of them composed)."""
+        return len(cls._alive)
+
+    def destroy_node(self):
+        GraphNode._alive.discard(self)
+        return super().destroy_node()
+
     def __init__(self, name: str, parameters: dict[str, Any] | None = None, *,
                  sim_time_default: bool = True):
         overrides = {"start_type_description_service": False}
@@ -224,6 +236,7 @@ class GraphNode(Node):
         self._ready_pub = self.create_publisher(c.CONTROL_TYPE, c.READY, c.LATCHED_QOS)
         self._report_pub = self.create_publisher(c.CONTROL_TYPE, c.REPORT, c.LATCHED_QOS)
         self._link_timer = None
+        GraphNode._alive.add(self)
 
     # --- parameters -------------------------------------------------------------------------------
     def param(self, name: str) -> Any:
@@ -497,6 +510,15 @@ def make_executor(kind: str | None = None):
 SPIN_SLICE = 0.25   # s; see spin_until
 
 
+def freeze_heap() -> None:
+    """Once a process is set up: collect, then move every object alive into the collector's
+    permanent generation (gc.freeze), so the full collections of the run walk only what the run
+    allocates, not the ~10^5 objects of numpy, scipy and rclpy (a pause of several ms each)."""
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def spin_until(executor, future=None) -> None:
     """Spin until `future` is done or the context shuts down (Ctrl-C, SIGTERM: rclpy's handlers).
 
@@ -527,6 +549,7 @@ def run_node(node_factory: Callable[[], GraphNode], argv: list[str] | None = Non
             return 2
         executor = make_executor()
         executor.add_node(node)
+        freeze_heap()
         spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -20,6 +20,7 @@ name, a frame at the joint point (its row of /plant/joint_points) with the world
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -33,6 +34,8 @@ from .base import GraphNode, LockstepError, run_node, wall_clock
 
 FEET = ("left", "right")
 IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
+REAL_TIME_SPIN_S = 5e-4     # real time: the last 0.5 ms before a tick is due are spun, not slept
+REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
 
 
 def completed_cycle(start_phase: int, previous_phase: int, phase: int) -> bool:
@@ -104,7 +107,7 @@ class PlantNode(GraphNode):
         self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
         self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
         self.deadline_misses = 0
-        self._beat = None
+        self._yield_after_clock = False
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
 
@@ -137,7 +140,9 @@ class PlantNode(GraphNode):
             # caught up by the following ticks instead of shifting every later tick
             self._period_s = self.tick_clock.period_ns / c.NS_PER_S
             self._first_tick = int(self.plant.tick)
-            self._beat = self.create_timer(self._period_s, self._on_beat, clock=wall_clock())
+            # in its own process the plant waits for the phase right after starting a tick, which
+            # frees the CPU at once; composed, the same thread goes on with the other nodes' work
+            self._yield_after_clock = GraphNode.nodes_in_process() > 1
         self._start_tick()
 
     def _on_stop(self, msg) -> None:
@@ -181,9 +186,15 @@ class PlantNode(GraphNode):
         """Wall time (perf_counter) at which `tick` should start in real-time mode."""
         return self.wall_start + (tick - self._first_tick) * self._period_s
 
-    def _on_beat(self) -> None:
-        if self.state == IDLE and time.perf_counter() >= self._due(int(self.plant.tick)) - 5e-4:
-            self._start_tick()
+    def _wait_until(self, due: float) -> None:
+        """Block until perf_counter() reaches `due`: sleep to REAL_TIME_SPIN_S before it (the
+        kernel's timer wakes us a little late, more so on a busy machine), then spin. Called only
+        when a tick is complete and the next one is not due yet, so nothing of this node waits."""
+        rest = due - time.perf_counter() - REAL_TIME_SPIN_S
+        if rest > 0:
+            time.sleep(rest)
+        while time.perf_counter() < due:
+            pass
 
     def _end_reason(self) -> str:
         if self.stop_reason:
@@ -205,6 +216,11 @@ class PlantNode(GraphNode):
         tick, t = self.plant.tick, self.plant.t
         self.progress()                # faults: the watchdog counts from the start of the tick
         self._data_pubs["/clock"].publish(cdr.clock_cdr(tick, self.tick_clock.period_ns))
+        if self._yield_after_clock:
+            # real time, composed: let the subscribers /clock just woke (their threads may be queued
+            # on this CPU) take it now, before this thread goes on with the other nodes' callbacks
+            for _ in range(REAL_TIME_YIELDS):
+                os.sched_yield()
         self.published["/clock"] += 1
         self.publish_cdr("/plant/pre_switch/phase", self.phase_out.cdr(tick, t, [self.plant.phase]))
         self.publish_cdr("/plant/pre_switch/key_points", self.points_out.cdr(tick, t, self.plant.key_points()))
@@ -263,11 +279,13 @@ class PlantNode(GraphNode):
         if not self.real_time or self.stop_reason:
             self._start_tick()
             return
-        lateness = time.perf_counter() - self._due(int(self.plant.tick))
-        if lateness >= 0.0:            # the next tick is already due: start it now
-            if lateness > 1e-3:
-                self.deadline_misses += 1
-            self._start_tick()
+        due = self._due(int(self.plant.tick))
+        lateness = time.perf_counter() - due
+        if lateness > 1e-3:            # the next tick is overdue: a missed deadline, start it now
+            self.deadline_misses += 1
+        elif lateness < 0.0:           # on time: start it on the beat
+            self._wait_until(due)
+        self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
         self.publish_cdr("/plant/applied_effort", self.effort_out.cdr(tick, effort=torques))
@@ -311,8 +329,6 @@ class PlantNode(GraphNode):
         self.state = DONE
         self.stop_watchdog()
         self.wall_end = time.perf_counter()
-        if self._beat is not None:
-            self.destroy_timer(self._beat)
         wall = self.wall_end - self.wall_start if self.started else 0.0
         ticks = int(self.plant.tick)
         self._publish_status()
