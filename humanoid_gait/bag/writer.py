@@ -1,11 +1,15 @@
 """MCAP writer for serialized (CDR) ROS 2 messages, as rosbag2 writes them (profile "ros2")."""
 from __future__ import annotations
 
+import array
+import itertools
 import os
 import struct
+import sys
 from collections import Counter
 from pathlib import Path
 
+from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
@@ -73,6 +77,19 @@ class RawMcapWriter:
         self._sequence[topic] += 1
         self.counts[topic] += 1
 
+    def writer_for(self, topic: str):
+        """write(topic, ...) bound to one topic: a function (cdr, log_time_ns) for the hot path."""
+        if self._fast is None:
+            return lambda cdr, log_time_ns: self.write(topic, cdr, log_time_ns)
+        channel, add, sequence, counts = self._channels[topic], self._fast.add, self._sequence, self.counts
+
+        def write(cdr: bytes, log_time_ns: int) -> None:
+            n = sequence[topic]
+            add(channel, log_time_ns, log_time_ns, n, cdr)
+            sequence[topic] = n + 1
+            counts[topic] += 1
+        return write
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """An MCAP metadata record (name -> string map), e.g. the run's resolved configuration."""
         if not self.closed:
@@ -86,6 +103,17 @@ class RawMcapWriter:
             self._file.close()
             os.replace(self._tmp_path, self.path)
         return self.path
+
+
+class _PackedMessageIndex(MessageIndex):
+    """MessageIndex whose records are written in one pack (mcap's writes two struct calls each)."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(array.array("Q", itertools.chain.from_iterable(self.records)).tobytes())
+        stream.finish_record()
 
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")     # opcode, record length, channel, sequence, log, publish time
@@ -115,7 +143,7 @@ class _FastMessages:
                   and hasattr(chunk, "message_indices") and hasattr(fast.stats, "channel_message_counts"))
         except AttributeError:
             return None
-        return fast if ok else None
+        return fast if ok and sys.byteorder == "little" else None
 
     def add(self, channel_id: int, log_time: int, publish_time: int, sequence: int, data: bytes) -> None:
         stats, chunk = self.stats, self.chunk
@@ -136,7 +164,7 @@ class _FastMessages:
         buffer = chunk.record_writer._buffer
         index = chunk.message_indices.get(channel_id)
         if not index:
-            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+            index = chunk.message_indices[channel_id] = _PackedMessageIndex(channel_id=channel_id, records=[])
         offset = buffer.tell()
         index.records.append((log_time, offset))
         chunk.num_messages += 1

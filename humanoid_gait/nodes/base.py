@@ -10,6 +10,7 @@ import weakref
 from collections import Counter
 from typing import Any, Callable, Iterable
 
+import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -19,6 +20,7 @@ from rclpy.task import Future
 
 from . import contract as c
 from .codec import BadMessage, check_finite_output, check_finite_values
+from .codec import _all_finite as all_finite
 
 # Parameters the nodes themselves use; every other parameter is a core config key (dotted) and is
 # handed to humanoid_gait.config.load_config as an override.
@@ -264,7 +266,8 @@ class GraphNode(Node):
         """Publish a serialized message: `encoded` = (CDR bytes, the values they carry) as an
         encoder's cdr() returns it. The same checks as publish_data, without rclpy's conversion."""
         data, values = encoded
-        check_finite_values(topic, values)     # faults: never pass a NaN/Inf on (NumericalFailure)
+        if not (isinstance(values, np.ndarray) and all_finite(values)):
+            check_finite_values(topic, values)     # faults: never pass a NaN/Inf on (NumericalFailure)
         self._data_pubs[topic].publish(data)
         self.published[topic] += 1
 
@@ -319,6 +322,22 @@ class GraphNode(Node):
         """The subscription callback: a BadMessage or LockstepError rejects the message (counted, logged,
         never acted on); any other error is a failure of this node (fault "failed", the run is ended),
         except for raw subscriptions (the recorder), where it only rejects that message."""
+        if raw:
+            accepted = self.accepted
+
+            def on_raw(data) -> None:
+                # the recorder's: no lockstep input, no watchdog; an error rejects this message only
+                if self.failure:
+                    return
+                try:
+                    callback(data)
+                except Exception as error:
+                    self._current_topic = topic
+                    self.reject(topic, f"unreadable: {type(error).__name__}: {error}")
+                    return
+                accepted[topic] += 1
+            return on_raw
+
         def on_message(msg) -> None:
             if self.failure:
                 return

@@ -21,6 +21,7 @@ import numpy as np
 ENCAPSULATION = b"\x00\x01\x00\x00"     # CDR, little endian
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
+_HEAD = struct.Struct("<IiI")       # the encapsulation (as one little-endian word) and a stamp
 NS_PER_S = 1_000_000_000
 
 
@@ -119,10 +120,12 @@ class JointStateLayout:
         self.n = n
 
     def encode(self, tick: int, period_ns: int, *values) -> bytes:
-        parts = [ENCAPSULATION, stamp_bytes(tick, period_ns)]
+        """The message of tick k; `values`: one float64 array of n per non-empty field."""
+        sec, nanosec = divmod(tick * period_ns, NS_PER_S)
+        parts = [_HEAD.pack(0x100, sec, nanosec)]          # encapsulation 00 01 00 00, stamp
         for segment, v in zip(self.segments, values):
             parts.append(segment)
-            parts.append(np.ascontiguousarray(v, dtype="<f8").tobytes())
+            parts.append(v.tobytes())
         parts.append(self.tail)
         return b"".join(parts)
 
@@ -158,8 +161,15 @@ class WrenchLayout:
         self.middle = bytes(w.buf[12:])
 
     def encode(self, tick: int, period_ns: int, force, torque) -> bytes:
-        return b"".join((ENCAPSULATION, stamp_bytes(tick, period_ns), self.middle,
-                         struct.pack("<6d", *force, *torque)))
+        sec, nanosec = divmod(tick * period_ns, NS_PER_S)
+        return b"".join((_HEAD.pack(0x100, sec, nanosec), self.middle, _f64_bytes(force), _f64_bytes(torque)))
+
+
+def _f64_bytes(values) -> bytes:
+    """3 float64 as bytes (numpy arrays without a per-element round trip through Python floats)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.float64 and values.size == 3:
+        return values.tobytes()
+    return struct.pack("<3d", *map(float, values))
 
 
 def verify_round_trip(data: bytes, msg_type, check) -> None:

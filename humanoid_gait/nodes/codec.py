@@ -71,14 +71,18 @@ class JointStateCodec:
 
     def cdr(self, tick: int, position=None, velocity=None, effort=None) -> tuple[bytes, list[np.ndarray]]:
         """The serialized message encode() would give (a None field is empty), and its values."""
-        given = [(f, np.asarray(v, dtype=np.float64).reshape(-1)) for f, v in
-                 (("position", position), ("velocity", velocity), ("effort", effort)) if v is not None]
-        if any(v.size != len(self._msg.name) for _, v in given):
+        fields, values = [], []
+        for field, v in (("position", position), ("velocity", velocity), ("effort", effort)):
+            if v is not None:
+                fields.append(field)
+                values.append(np.asarray(v, dtype=np.float64).reshape(-1))
+        n = len(self._msg.name)
+        if any(v.size != n for v in values):
             # not the one-value-per-joint layout: serialize the message as it is
             from rclpy.serialization import serialize_message
-            return serialize_message(self.encode(tick, position, velocity, effort)), [v for _, v in given]
-        values = [v for _, v in given]
-        return self.layout(tuple(f for f, _ in given)).encode(tick, self.tick_clock.period_ns, *values), values
+            return serialize_message(self.encode(tick, position, velocity, effort)), values
+        layout = self._layouts.get(tuple(fields)) or self.layout(tuple(fields))
+        return layout.encode(tick, self.tick_clock.period_ns, *values), values
 
     def encode(self, tick: int, position=None, velocity=None, effort=None) -> JointState:
         self.tick_clock.fill(self._msg.header.stamp, tick)

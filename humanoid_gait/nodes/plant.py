@@ -33,6 +33,7 @@ from . import contract as c
 from .base import GraphNode, LockstepError, run_node, wall_clock
 
 FEET = ("left", "right")
+_NAN3 = np.full(3, np.nan)
 IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
 REAL_TIME_SPIN_S = 5e-4     # real time: the last 0.5 ms before a tick is due are spun, not slept
 REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
@@ -80,6 +81,8 @@ class PlantNode(GraphNode):
         # serialized forms (humanoid_gait.nodes.cdr), checked against rclpy's reader once
         self.wrench_layouts = {foot: self._wrench_layout(self.wrench_msgs[foot]) for foot in FEET}
         self.joint_wrench_layouts = {j: self._wrench_layout(m) for j, m in self.joint_wrench_msgs.items()}
+        self._ground_topics = [(foot, f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot]) for foot in FEET]
+        self._joint_topics = [(j, f"/plant/joint_wrench/{j}", self.joint_wrench_layouts[j]) for j in c.WRENCH_JOINTS]
 
         self.expect_visualizer = bool(self.param("expect_visualizer"))
         for topic in c.outputs_of(c.PLANT):
@@ -292,28 +295,25 @@ class PlantNode(GraphNode):
         self.publish_cdr("/plant/joint_accel", self.accel_out.cdr(tick, t, out.qdd))
         self.publish_cdr("/plant/reactions", self.reactions_out.cdr(tick, t, out.reactions))
         self.publish_cdr("/plant/loop_error", self.loop_error_out.cdr(tick, t, [out.loop_error]))
-        cop = np.full((2, 3), np.nan)
-        for i, foot in enumerate(FEET):
+        period_ns, pubs, published = self.tick_clock.period_ns, self._data_pubs, self.published
+        cop = [_NAN3] * 2
+        for i, (foot, topic, layout) in enumerate(self._ground_topics):
             ground = out.ground.get(foot)
             if ground is None:
                 continue
             cop[i] = ground.cop
-            self._publish_wrench(f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot], tick,
-                                 ground.force, ground.moment)
-        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, cop))
-        points = np.full((len(c.WRENCH_JOINTS), 3), np.nan)
-        for i, joint in enumerate(c.WRENCH_JOINTS):
+            pubs[topic].publish(layout.encode(tick, period_ns, ground.force, ground.moment))
+            published[topic] += 1
+        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, np.concatenate(cop)))
+        points = [_NAN3] * len(c.WRENCH_JOINTS)
+        for i, (joint, topic, layout) in enumerate(self._joint_topics):
             wrench = out.joints.get(joint)
             if wrench is None:
                 continue
             points[i] = wrench.point
-            self._publish_wrench(f"/plant/joint_wrench/{joint}", self.joint_wrench_layouts[joint], tick,
-                                 wrench.force, wrench.moment)
-        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, points))
-
-    def _publish_wrench(self, topic: str, layout, tick: int, force, moment) -> None:
-        self._data_pubs[topic].publish(layout.encode(tick, self.tick_clock.period_ns, force, moment))
-        self.published[topic] += 1
+            pubs[topic].publish(layout.encode(tick, period_ns, wrench.force, wrench.moment))
+            published[topic] += 1
+        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, np.concatenate(points)))
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),

@@ -90,7 +90,7 @@ class RecorderNode(GraphNode):
         builtin_interfaces/Time of header.stamp or Clock.clock). A message without a stamp (an empty
         MarkerArray) or with one MCAP cannot hold (negative: a foreign message of tick -1) is logged at
         the topic's previous stamp."""
-        write, name = self.bag.write, topic.name
+        write = self.bag.writer_for(topic.name)
         stamp_of = stamp_reader(ros_type_name(topic.msg_type), self.tick_clock.period_ns)
         last = [0]
 
@@ -99,7 +99,7 @@ class RecorderNode(GraphNode):
             if stamp is None or not 0 <= stamp < 1 << 63:     # no stamp, or one MCAP cannot hold
                 stamp = last[0]
             last[0] = stamp
-            write(name, data, stamp)
+            write(data, stamp)
         return on_message
 
     def _on_report(self, msg) -> None:
