@@ -505,8 +505,10 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         "live_url": getattr(sup, "live_url", None),
         "live_forwarded": dict(sup.live.counts) if sup.live is not None else None,
         # --- faults: rejected inputs per node and topic, faults seen, dead/hung nodes ---
-        "rejected": {n: r["rejected"] for n, r in sup.reports.items() if r.get("rejected")},
-        "rejections": {n: r["rejections"] for n, r in sup.reports.items() if r.get("rejections")},
+        # in the plan's node order (plant first), not the order the reports happened to arrive in
+        "rejected": {n: sup.reports[n]["rejected"] for n in _report_order(plan, sup) if sup.reports[n].get("rejected")},
+        "rejections": {n: sup.reports[n]["rejections"] for n in _report_order(plan, sup)
+                       if sup.reports[n].get("rejections")},
         **sup.faults.summary(),
         "bag_part": str(plan.bag_path) + ".part" if Path(str(plan.bag_path) + ".part").exists() else None,
     }
@@ -517,6 +519,12 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary
+
+
+def _report_order(plan: RunPlan, sup: Supervisor) -> list[str]:
+    """The nodes that reported, in the plan's order (then any other reporter)."""
+    names = [n for n in plan.node_names if n in sup.reports]
+    return names + [n for n in sup.reports if n not in names]
 
 
 def print_summary(s: dict) -> None:
