@@ -6,9 +6,11 @@ import json
 import os
 import time
 import traceback
+import weakref
 from collections import Counter
 from typing import Any, Callable, Iterable
 
+import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -17,7 +19,8 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from . import contract as c
-from .codec import BadMessage, check_finite_output
+from .codec import BadMessage, check_finite_output, check_finite_values
+from .codec import _all_finite as all_finite
 
 # Parameters the nodes themselves use; every other parameter is a core config key (dotted) and is
 # handed to humanoid_gait.config.load_config as an override.
@@ -175,6 +178,17 @@ def load_core_config(node: Node, overrides: dict[str, Any]):
 class GraphNode(Node):
     """A node of the humanoid_gait graph (one per stage, plus the recorder)."""
 
+    _alive: "weakref.WeakSet[GraphNode]" = weakref.WeakSet()
+
+    @classmethod
+    def nodes_in_process(cls) -> int:
+        """How many graph nodes this process holds (1 per process; all of them composed)."""
+        return len(cls._alive)
+
+    def destroy_node(self):
+        GraphNode._alive.discard(self)
+        return super().destroy_node()
+
     def __init__(self, name: str, parameters: dict[str, Any] | None = None, *,
                  sim_time_default: bool = True):
         overrides = {"start_type_description_service": False}
@@ -204,6 +218,7 @@ class GraphNode(Node):
         self.lockstep_errors: list[str] = []
         # --- faults ---
         self.rejected: Counter = Counter()     # rejected input messages per topic
+        self.rejected_total = 0
         self.rejections: list[str] = []        # the first MAX_LOGGED_REJECTIONS reasons
         self.accepted: Counter = Counter()     # input messages acted on, per topic
         self.failure = ""                      # why this node could not go on ("" = fine)
@@ -223,6 +238,7 @@ class GraphNode(Node):
         self._ready_pub = self.create_publisher(c.CONTROL_TYPE, c.READY, c.LATCHED_QOS)
         self._report_pub = self.create_publisher(c.CONTROL_TYPE, c.REPORT, c.LATCHED_QOS)
         self._link_timer = None
+        GraphNode._alive.add(self)
 
     # --- parameters -------------------------------------------------------------------------------
     def param(self, name: str) -> Any:
@@ -246,6 +262,15 @@ class GraphNode(Node):
         self._data_pubs[topic].publish(msg)
         self.published[topic] += 1
 
+    def publish_cdr(self, topic: str, encoded) -> None:
+        """Publish a serialized message: `encoded` = (CDR bytes, the values they carry) as an
+        encoder's cdr() returns it. The same checks as publish_data, without rclpy's conversion."""
+        data, values = encoded
+        if not (isinstance(values, np.ndarray) and all_finite(values)):
+            check_finite_values(topic, values)     # faults: never pass a NaN/Inf on (NumericalFailure)
+        self._data_pubs[topic].publish(data)
+        self.published[topic] += 1
+
     def add_output(self, topic: c.Topic):
         pub = self.create_publisher(topic.msg_type, topic.name, c.DATA_QOS)
         self._data_pubs[topic.name] = pub
@@ -256,11 +281,15 @@ class GraphNode(Node):
                                       lambda: pub.get_subscription_count() >= wanted))
         return pub
 
-    def add_input(self, topic: c.Topic, callback: Callable, *, raw: bool = False):
+    def add_input(self, topic: c.Topic, callback: Callable, *, raw: bool = False, serialized: bool = False):
+        """Subscribe `callback` to a data topic. raw: the recorder's way (CDR bytes; an error in the
+        callback rejects that message). serialized: CDR bytes too (the decoders of
+        humanoid_gait.nodes.codec read them without rclpy's message objects), with a stage's rules;
+        the callback also takes message objects (tests feed those)."""
         if topic.in_loop and self.get_name() in topic.subscribers:
             self._lockstep_inputs.append(topic.name)
         sub = self.create_subscription(topic.msg_type, topic.name, self._guarded(topic.name, callback, raw),
-                                       c.DATA_QOS, raw=raw)
+                                       c.DATA_QOS, raw=raw or serialized)
         self._link_checks.append((f"{topic.name} <- publisher", lambda: sub.get_publisher_count() >= 1))
         return sub
 
@@ -293,10 +322,26 @@ class GraphNode(Node):
         """The subscription callback: a BadMessage or LockstepError rejects the message (counted, logged,
         never acted on); any other error is a failure of this node (fault "failed", the run is ended),
         except for raw subscriptions (the recorder), where it only rejects that message."""
+        if raw:
+            accepted = self.accepted
+
+            def on_raw(data) -> None:
+                # the recorder's: no lockstep input, no watchdog; an error rejects this message only
+                if self.failure:
+                    return
+                try:
+                    callback(data)
+                except Exception as error:
+                    self._current_topic = topic
+                    self.reject(topic, f"unreadable: {type(error).__name__}: {error}")
+                    return
+                accepted[topic] += 1
+            return on_raw
+
         def on_message(msg) -> None:
             if self.failure:
                 return
-            before = sum(self.rejected.values())
+            before = self.rejected_total
             self._current_topic = topic
             try:
                 callback(msg)
@@ -312,7 +357,7 @@ class GraphNode(Node):
                 else:
                     self.fail(error)
                 return
-            if sum(self.rejected.values()) == before:
+            if self.rejected_total == before:
                 self.accepted[topic] += 1
                 if self.watch_ticks and not self.reported:
                     self.progress()
@@ -320,7 +365,8 @@ class GraphNode(Node):
 
     def reject(self, topic: str, reason: str) -> None:
         self.rejected[topic] += 1
-        n = sum(self.rejected.values())
+        self.rejected_total += 1
+        n = self.rejected_total
         text = f"{topic}: {reason}"
         if len(self.rejections) < MAX_LOGGED_REJECTIONS:
             self.rejections.append(text)
@@ -483,6 +529,15 @@ def make_executor(kind: str | None = None):
 SPIN_SLICE = 0.25   # s; see spin_until
 
 
+def freeze_heap() -> None:
+    """Once a process is set up: collect, then move every object alive into the collector's
+    permanent generation (gc.freeze), so the full collections of the run walk only what the run
+    allocates, not the ~10^5 objects of numpy, scipy and rclpy (a pause of several ms each)."""
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def spin_until(executor, future=None) -> None:
     """Spin until `future` is done or the context shuts down (Ctrl-C, SIGTERM: rclpy's handlers).
 
@@ -513,6 +568,7 @@ def run_node(node_factory: Callable[[], GraphNode], argv: list[str] | None = Non
             return 2
         executor = make_executor()
         executor.add_node(node)
+        freeze_heap()
         spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -20,6 +20,7 @@ name, a frame at the joint point (its row of /plant/joint_points) with the world
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -27,12 +28,15 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from . import codec
+from . import cdr, codec
 from . import contract as c
 from .base import GraphNode, LockstepError, run_node, wall_clock
 
 FEET = ("left", "right")
+_NAN3 = np.full(3, np.nan)
 IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
+REAL_TIME_SPIN_S = 5e-4     # real time: the last 0.5 ms before a tick is due are spun, not slept
+REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
 
 
 def completed_cycle(start_phase: int, previous_phase: int, phase: int) -> bool:
@@ -74,6 +78,11 @@ class PlantNode(GraphNode):
         for joint, msg in self.joint_wrench_msgs.items():
             msg.header.frame_id = joint
         self.joint_points_out = c.ArrayCodec([c.WRENCH_JOINTS, ("x", "y", "z")])
+        # serialized forms (humanoid_gait.nodes.cdr), checked against rclpy's reader once
+        self.wrench_layouts = {foot: self._wrench_layout(self.wrench_msgs[foot]) for foot in FEET}
+        self.joint_wrench_layouts = {j: self._wrench_layout(m) for j, m in self.joint_wrench_msgs.items()}
+        self._ground_topics = [(foot, f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot]) for foot in FEET]
+        self._joint_topics = [(j, f"/plant/joint_wrench/{j}", self.joint_wrench_layouts[j]) for j in c.WRENCH_JOINTS]
 
         self.expect_visualizer = bool(self.param("expect_visualizer"))
         for topic in c.outputs_of(c.PLANT):
@@ -84,8 +93,8 @@ class PlantNode(GraphNode):
                 wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
                 self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
                                           lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase)
-        self.add_input(c.TOPIC["/control/torques"], self._on_torques)
+        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/control/torques"], self._on_torques, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
@@ -101,9 +110,18 @@ class PlantNode(GraphNode):
         self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
         self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
         self.deadline_misses = 0
-        self._beat = None
+        self._yield_after_clock = False
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
+
+    def _wrench_layout(self, template: WrenchStamped) -> cdr.WrenchLayout:
+        layout = cdr.WrenchLayout(template.header.frame_id)
+        period = self.tick_clock.period_ns
+        cdr.verify_round_trip(layout.encode(7, period, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0)), WrenchStamped, lambda m: (
+            m.header.frame_id == template.header.frame_id and self.tick_clock.tick_of(m.header.stamp) == 7
+            and (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y,
+                 m.wrench.torque.z) == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)))
+        return layout
 
     # --- start-up ---------------------------------------------------------------------------------
     def _on_ready(self, msg) -> None:
@@ -125,7 +143,9 @@ class PlantNode(GraphNode):
             # caught up by the following ticks instead of shifting every later tick
             self._period_s = self.tick_clock.period_ns / c.NS_PER_S
             self._first_tick = int(self.plant.tick)
-            self._beat = self.create_timer(self._period_s, self._on_beat, clock=wall_clock())
+            # in its own process the plant waits for the phase right after starting a tick, which
+            # frees the CPU at once; composed, the same thread goes on with the other nodes' work
+            self._yield_after_clock = GraphNode.nodes_in_process() > 1
         self._start_tick()
 
     def _on_stop(self, msg) -> None:
@@ -169,9 +189,15 @@ class PlantNode(GraphNode):
         """Wall time (perf_counter) at which `tick` should start in real-time mode."""
         return self.wall_start + (tick - self._first_tick) * self._period_s
 
-    def _on_beat(self) -> None:
-        if self.state == IDLE and time.perf_counter() >= self._due(int(self.plant.tick)) - 5e-4:
-            self._start_tick()
+    def _wait_until(self, due: float) -> None:
+        """Block until perf_counter() reaches `due`: sleep to REAL_TIME_SPIN_S before it (the
+        kernel's timer wakes us a little late, more so on a busy machine), then spin. Called only
+        when a tick is complete and the next one is not due yet, so nothing of this node waits."""
+        rest = due - time.perf_counter() - REAL_TIME_SPIN_S
+        if rest > 0:
+            time.sleep(rest)
+        while time.perf_counter() < due:
+            pass
 
     def _end_reason(self) -> str:
         if self.stop_reason:
@@ -192,10 +218,15 @@ class PlantNode(GraphNode):
             return
         tick, t = self.plant.tick, self.plant.t
         self.progress()                # faults: the watchdog counts from the start of the tick
-        self.tick_clock.fill(self.clock_msg.clock, tick)
-        self.publish_data("/clock", self.clock_msg)
-        self.publish_data("/plant/pre_switch/phase", self.phase_out.encode(tick, t, [self.plant.phase]))
-        self.publish_data("/plant/pre_switch/key_points", self.points_out.encode(tick, t, self.plant.key_points()))
+        self._data_pubs["/clock"].publish(cdr.clock_cdr(tick, self.tick_clock.period_ns))
+        if self._yield_after_clock:
+            # real time, composed: let the subscribers /clock just woke (their threads may be queued
+            # on this CPU) take it now, before this thread goes on with the other nodes' callbacks
+            for _ in range(REAL_TIME_YIELDS):
+                os.sched_yield()
+        self.published["/clock"] += 1
+        self.publish_cdr("/plant/pre_switch/phase", self.phase_out.cdr(tick, t, [self.plant.phase]))
+        self.publish_cdr("/plant/pre_switch/key_points", self.points_out.cdr(tick, t, self.plant.key_points()))
         self.state = WAIT_PHASE
 
     def _expect(self, state: str, tick: int, what: str) -> bool:
@@ -227,9 +258,9 @@ class PlantNode(GraphNode):
                 return
         self.previous_phase = int(phase)
         t = self.plant.t
-        self.publish_data("/joint_states", self.joint_out.encode(tick, self.plant.q, self.plant.qd))
+        self.publish_cdr("/joint_states", self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
         point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
-        self.publish_data("/plant/key_points", self.point_states_out.encode(tick, t, point_states))
+        self.publish_cdr("/plant/key_points", self.point_states_out.cdr(tick, t, point_states))
         self.state = WAIT_TORQUES
 
     def _on_torques(self, msg) -> None:
@@ -251,43 +282,38 @@ class PlantNode(GraphNode):
         if not self.real_time or self.stop_reason:
             self._start_tick()
             return
-        lateness = time.perf_counter() - self._due(int(self.plant.tick))
-        if lateness >= 0.0:            # the next tick is already due: start it now
-            if lateness > 1e-3:
-                self.deadline_misses += 1
-            self._start_tick()
+        due = self._due(int(self.plant.tick))
+        lateness = time.perf_counter() - due
+        if lateness > 1e-3:            # the next tick is overdue: a missed deadline, start it now
+            self.deadline_misses += 1
+        elif lateness < 0.0:           # on time: start it on the beat
+            self._wait_until(due)
+        self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
-        self.publish_data("/plant/applied_effort", self.effort_out.encode(tick, effort=torques))
-        self.publish_data("/plant/joint_accel", self.accel_out.encode(tick, t, out.qdd))
-        self.publish_data("/plant/reactions", self.reactions_out.encode(tick, t, out.reactions))
-        self.publish_data("/plant/loop_error", self.loop_error_out.encode(tick, t, [out.loop_error]))
-        cop = np.full((2, 3), np.nan)
-        for i, foot in enumerate(FEET):
+        self.publish_cdr("/plant/applied_effort", self.effort_out.cdr(tick, effort=torques))
+        self.publish_cdr("/plant/joint_accel", self.accel_out.cdr(tick, t, out.qdd))
+        self.publish_cdr("/plant/reactions", self.reactions_out.cdr(tick, t, out.reactions))
+        self.publish_cdr("/plant/loop_error", self.loop_error_out.cdr(tick, t, [out.loop_error]))
+        period_ns, pubs, published = self.tick_clock.period_ns, self._data_pubs, self.published
+        cop = [_NAN3] * 2
+        for i, (foot, topic, layout) in enumerate(self._ground_topics):
             ground = out.ground.get(foot)
             if ground is None:
                 continue
-            force, moment, cop[i] = ground.force, ground.moment, ground.cop
-            msg = self.wrench_msgs[foot]
-            self.tick_clock.fill(msg.header.stamp, tick)
-            w = msg.wrench
-            w.force.x, w.force.y, w.force.z = map(float, force)
-            w.torque.x, w.torque.y, w.torque.z = map(float, moment)
-            self.publish_data(f"/plant/ground_wrench/{foot}", msg)
-        self.publish_data("/plant/ground_cop", self.cop_out.encode(tick, t, cop))
-        points = np.full((len(c.WRENCH_JOINTS), 3), np.nan)
-        for i, joint in enumerate(c.WRENCH_JOINTS):
+            cop[i] = ground.cop
+            pubs[topic].publish(layout.encode(tick, period_ns, ground.force, ground.moment))
+            published[topic] += 1
+        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, np.concatenate(cop)))
+        points = [_NAN3] * len(c.WRENCH_JOINTS)
+        for i, (joint, topic, layout) in enumerate(self._joint_topics):
             wrench = out.joints.get(joint)
             if wrench is None:
                 continue
             points[i] = wrench.point
-            msg = self.joint_wrench_msgs[joint]
-            self.tick_clock.fill(msg.header.stamp, tick)
-            w = msg.wrench
-            w.force.x, w.force.y, w.force.z = map(float, wrench.force)
-            w.torque.x, w.torque.y, w.torque.z = map(float, wrench.moment)
-            self.publish_data(f"/plant/joint_wrench/{joint}", msg)
-        self.publish_data("/plant/joint_points", self.joint_points_out.encode(tick, t, points))
+            pubs[topic].publish(layout.encode(tick, period_ns, wrench.force, wrench.moment))
+            published[topic] += 1
+        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, np.concatenate(points)))
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),
@@ -303,8 +329,6 @@ class PlantNode(GraphNode):
         self.state = DONE
         self.stop_watchdog()
         self.wall_end = time.perf_counter()
-        if self._beat is not None:
-            self.destroy_timer(self._beat)
         wall = self.wall_end - self.wall_start if self.started else 0.0
         ticks = int(self.plant.tick)
         self._publish_status()
