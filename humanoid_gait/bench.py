@@ -40,6 +40,7 @@ import re
 import resource
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -1067,7 +1068,12 @@ class EmptyNode:
         self.link_timer = self.node.create_timer(0.02, self._check_links, clock=pipe.steady())
 
     # --- messages -----------------------------------------------------------------------------
+    # The stages of the graph publish serialized CDR and read their inputs from raw subscriptions
+    # (humanoid_gait.nodes.cdr), so the floor does the same: each topic's message is serialized once
+    # by rclpy at set-up, and a tick only patches its tick number into the bytes (float64 data[0] of
+    # an array, the header stamp otherwise) and reads it back.
     def _message(self, kind: str, payload):
+        from rclpy.serialization import serialize_message
         if kind == "array":
             from std_msgs.msg import Float64MultiArray, MultiArrayDimension
             msg = Float64MultiArray()
@@ -1075,42 +1081,46 @@ class EmptyNode:
                                                   size=payload, stride=payload)]
             msg.layout.data_offset = 2
             msg.data = array.array("d", bytes(8 * (2 + payload)))
-            return msg
+            data = serialize_message(msg)
+            return data, len(data) - 8 * (2 + payload)          # where data[0] sits
         if kind == "joint_state":
             from sensor_msgs.msg import JointState
             msg = JointState()
             msg.name = [f"theta{k}" for k in range(2, 14)]
             for field in payload:
                 setattr(msg, field, array.array("d", bytes(8 * 12)))
-            return msg
-        if kind == "wrench":
+        elif kind == "wrench":
             from geometry_msgs.msg import WrenchStamped
-            return WrenchStamped()
-        from rosgraph_msgs.msg import Clock as ClockMsg
-        return ClockMsg()
+            msg = WrenchStamped()
+        else:
+            from rosgraph_msgs.msg import Clock as ClockMsg
+            msg = ClockMsg()
+        return serialize_message(msg), 4                          # the stamp after the encapsulation
 
-    def _stamp(self, kind: str, msg, tick: int) -> None:
-        if kind == "array":
-            msg.data[0] = float(tick)
-            msg.data[1] = tick * TICK_PERIOD
-            return
-        stamp = msg.clock if kind == "clock" else msg.header.stamp
-        stamp.sec, stamp.nanosec = divmod(tick * self.period_ns, NS_PER_S)
+    _F64X2 = struct.Struct("<dd")
+    _STAMP = struct.Struct("<iI")
 
-    def _tick_of(self, kind: str, msg) -> int:
+    def _stamp(self, kind: str, template, tick: int) -> bytes:
+        data, at = template
         if kind == "array":
-            return int(msg.data[0])
-        return (msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec) // self.period_ns
+            return b"".join((data[:at], self._F64X2.pack(float(tick), tick * TICK_PERIOD), data[at + 16:]))
+        return b"".join((data[:at], self._STAMP.pack(*divmod(tick * self.period_ns, NS_PER_S)), data[at + 8:]))
+
+    def _tick_of(self, kind: str, data: bytes, at: int = 4) -> int:
+        if kind == "array":
+            return int(struct.unpack_from("<d", data, at)[0])
+        sec, nanosec = self._STAMP.unpack_from(data, 4)
+        return (sec * NS_PER_S + nanosec) // self.period_ns
 
     def _publish(self, topic: str, tick: int) -> None:
-        pub, kind, msg = self.pubs[topic]
-        self._stamp(kind, msg, tick)
-        pub.publish(msg)
+        pub, kind, template = self.pubs[topic]
+        pub.publish(self._stamp(kind, template, tick))
 
     # --- wiring ---------------------------------------------------------------------------------
     def _setup_stage(self) -> None:
         node, qos = self.node, self.pipe.data_qos
         self.inputs = [name for name, _, _, subscribers, _, _ in EMPTY_TOPICS if self.role in subscribers]
+        self.array_at: dict[str, int] = {}          # topic -> byte offset of its tick
         for name, kind, publisher, subscribers, payload, step in EMPTY_TOPICS:
             if publisher == self.role:
                 pub = node.create_publisher(self._type(kind), name, qos)
@@ -1120,7 +1130,8 @@ class EmptyNode:
                     self.links.append((f"{name} -> {wanted} subscribers",
                                        lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
             if self.role in subscribers:
-                sub = node.create_subscription(self._type(kind), name, self._on_input(name, kind), qos)
+                self.array_at[name] = self._message(kind, payload)[1]      # where the tick sits
+                sub = node.create_subscription(self._type(kind), name, self._on_input(name, kind), qos, raw=True)
                 self.links.append((f"{name} <- publisher", lambda sub=sub: sub.get_publisher_count() >= 1))
         self.outputs = {step: [n for n, _, p, _, _, s in EMPTY_TOPICS if p == self.role and s == step]
                         for step in ("start", "phase", "torques", None)}
@@ -1205,16 +1216,17 @@ class EmptyNode:
             self._publish(topic, self.tick)
 
     def _on_input(self, name: str, kind: str):
+        at = self.array_at[name]
         if self.role == "plant":
             if name == "/gait/phase":
                 def on_phase(msg) -> None:
-                    tick = self._tick_of(kind, msg)
+                    tick = self._tick_of(kind, msg, at)
                     for topic in self.outputs["phase"]:
                         self._publish(topic, tick)
                 return on_phase
 
             def on_torques(msg) -> None:
-                tick = self._tick_of(kind, msg)
+                tick = self._tick_of(kind, msg, at)
                 for topic in self.outputs["torques"]:
                     if topic.startswith("/plant/ground_wrench/") and topic.rsplit("/", 1)[1] not in wrench_feet(tick):
                         continue
@@ -1230,7 +1242,7 @@ class EmptyNode:
         needed = len(self.inputs)
 
         def on_input(msg) -> None:
-            tick = self._tick_of(kind, msg)
+            tick = self._tick_of(kind, msg, at)
             got = self.pending.get(tick, 0) + 1
             if got < needed:
                 self.pending[tick] = got
