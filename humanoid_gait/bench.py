@@ -72,6 +72,7 @@ TARGET_BAG_B_PER_SIM_S = 1e6
 
 DEFAULTS = {        # full / quick
     "cycles": (10, 1), "ros_seconds": (10.0, 1.0), "rt_seconds": (60.0, 3.0), "repeats": (2, 1),
+    "core_passes": (3, 1),
     "startup_timeout": (60.0, 30.0), "rt_composed": (True, False),
 }
 
@@ -234,9 +235,8 @@ class StageTimer:
             self.samples[name][phase_type].append(self.current[name])
 
 
-def run_core(cfg: dict, cycles: int, collect_states: bool = True) -> tuple[dict, list]:
-    """Run `cycles` gait cycles tick by tick; time each tick. Returns (result, states), states =
-    [(phase, q, qd, root_origin, torques)] at the moment of each plant step."""
+def _core_pass(cfg: dict, cycles: int, collect_states: bool) -> dict:
+    """One in-process run of `cycles` gait cycles, every tick timed (see run_core)."""
     from .errors import GaitError
     from .sim import build_stages, tick_once
 
@@ -244,7 +244,6 @@ def run_core(cfg: dict, cycles: int, collect_states: bool = True) -> tuple[dict,
     timer = StageTimer(raw)
     st = timer.stages                   # the same stages, their calls timed
     plant = raw.plant
-    dt = plant.dt
     start_phase = previous = plant.phase
     completed = 0
     max_duration = 4.0 * max(cycles, 1) + 2.0
@@ -281,26 +280,44 @@ def run_core(cfg: dict, cycles: int, collect_states: bool = True) -> tuple[dict,
                 states.append(state)
     except GaitError as exc:
         status, message = "failed", str(exc)
-    walls_a = np.asarray(walls)
-    types_a = np.asarray(types)
-    switched_a = np.asarray(switched, dtype=bool)
+    return {"walls": np.asarray(walls), "types": np.asarray(types), "switched": np.asarray(switched, dtype=bool),
+            "states": states, "status": status, "message": message, "cycles": completed, "timer": timer,
+            "dt": plant.dt, "integrator": plant.integrator, "substeps": plant.substeps}
+
+
+def run_core(cfg: dict, cycles: int, collect_states: bool = True, passes: int = 1) -> tuple[dict, list]:
+    """Run `cycles` gait cycles tick by tick, `passes` times; time each tick. The run is
+    deterministic, so tick i is the same work in every pass: the figures use each tick's fastest
+    pass (timeit's best-of-N, which takes out this VM's run-to-run drift of up to 2x); every pass's
+    own real-time factor is kept beside them. Returns (result, states), states =
+    [(phase, q, qd, root_origin, torques)] at the moment of each plant step (first pass)."""
+    runs = [_core_pass(cfg, cycles, collect_states and i == 0) for i in range(max(passes, 1))]
+    first = runs[0]
+    same = all(len(r["walls"]) == len(first["walls"]) and np.array_equal(r["types"], first["types"]) for r in runs)
+    walls_a = np.min(np.vstack([r["walls"] for r in runs]), axis=0) if same else first["walls"]
+    best = min(runs, key=lambda r: float(r["walls"].sum())) if same else first
+    types_a, switched_a, dt = first["types"], first["switched"], first["dt"]
     total = float(walls_a.sum()) if walls_a.size else float("nan")
+    timer = best["timer"]
     result = {
-        "status": status, "message": message, "cycles": completed, "ticks": int(walls_a.size),
+        "status": first["status"], "message": first["message"], "cycles": first["cycles"],
+        "ticks": int(walls_a.size), "passes": len(runs), "per_tick_best_of_passes": same,
         "sim_s": walls_a.size * dt, "wall_s": total,
         "real_time_factor": walls_a.size * dt / total if walls_a.size else float("nan"),
+        "pass_real_time_factors": [float(len(r["walls"]) * dt / r["walls"].sum()) if len(r["walls"]) else None
+                                   for r in runs],
         "tick_s": {"all": _stats(walls_a), "SS": _stats(walls_a[types_a == "SS"]),
                    "DS": _stats(walls_a[types_a == "DS"]), "switch": _stats(walls_a[switched_a])},
         "stage_median_s": {name: {k: (float(np.median(v)) if v else None) for k, v in by_type.items()}
                            for name, by_type in timer.samples.items()},
         "stage_mean_s": {name: float(np.mean(by_type["SS"] + by_type["DS"])) if by_type["SS"] + by_type["DS"] else None
                          for name, by_type in timer.samples.items()},
-        "integrator": plant.integrator, "substeps": plant.substeps,
+        "integrator": first["integrator"], "substeps": first["substeps"],
         "note": "tick = sim.tick_once (selector, set_phase, key points, reference, OPC, computed torque) "
                 "+ plant.step (direct dynamics with all reactions, integration, loop projection); "
                 "recording excluded",
     }
-    return result, states
+    return result, first["states"]
 
 
 def profile_core(cfg: dict, cycles: int, top: int = 25) -> dict:
@@ -1447,6 +1464,11 @@ def build_table(res: dict) -> Table:
             t.note(sec, f"run {core.get('status')}: {core.get('message')}")
         t.note(sec, f"{core['ticks']} ticks, {core['cycles']} gait cycles, {core['sim_s']:.2f} s simulated, "
                     f"integrator {core['integrator']} x{core['substeps']}")
+        if core.get("passes", 1) > 1:
+            each = ", ".join(f"{r:.1f}x" for r in core["pass_real_time_factors"] if r)
+            t.note(sec, f"each tick's best of {core['passes']} passes"
+                        f"{'' if core.get('per_tick_best_of_passes') else ' (passes differ: first pass only)'}; "
+                        f"real-time factor of each pass on its own: {each}")
         for kind in ("SS", "DS"):
             s = core["tick_s"][kind]
             t.add(sec, f"tick {kind} median (n={s['n']})", s["median"], _ms(s["median"]), "≤ 0.200 ms",
@@ -1594,6 +1616,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="also run the real-time mode with --composed (default: yes, quick: no)")
     parser.add_argument("--repeats", type=int, default=None,
                         help="lockstep runs per set-up, the best kept (default 2, quick 1)")
+    parser.add_argument("--core-passes", type=int, default=None,
+                        help="passes of the in-process run; each tick's fastest is kept (default 3, quick 1)")
     parser.add_argument("--executor", choices=("events", "single"), default=None,
                         help="rclpy executor of the graph and the empty pipeline (default: $HUMANOID_GAIT_EXECUTOR "
                              "or events, as the nodes choose)")
@@ -1647,14 +1671,14 @@ def run(opts) -> int:
     cfg = load_config(opts.walker_config)
     res: dict = {"schema": SCHEMA, "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
                  "quick": opts.quick, "sections": sections, "machine": machine_info(),
-                 "settings": {k: getattr(opts, k) for k in ("cycles", "ros_seconds", "rt_seconds", "repeats",
+                 "settings": {k: getattr(opts, k) for k in ("cycles", "ros_seconds", "rt_seconds", "repeats", "core_passes",
                                                               "executor", "startup_timeout", "viz",
                                                               "rt_composed")}}
     wall0 = time.perf_counter()
     states: list = []
     if "core" in sections or "pinocchio" in sections:
         _say(f"core: {opts.cycles} gait cycle(s) in-process")
-        res["core"], states = run_core(cfg, opts.cycles)
+        res["core"], states = run_core(cfg, opts.cycles, passes=opts.core_passes)
     if "pinocchio" in sections:
         _say(f"pinocchio: {len(states)} states")
         res["pinocchio"] = run_pinocchio(cfg, states)
