@@ -42,22 +42,3 @@ def multiarray_data_start(cdr: bytes) -> int | None:
     pos += 4
     pos += -(pos - ENCAPSULATION) % 8
     return pos if n_data and pos + 8 <= len(cdr) else None
-
-
-def multiarray_padding(cdr: bytes, count: int = 2) -> tuple[float, ...]:
-    """The first `count` data elements of a std_msgs/Float64MultiArray."""
-    _require_little_endian(cdr)
-    pos = ENCAPSULATION
-    (n_dims,) = _U32.unpack_from(cdr, pos)
-    pos += 4
-    for _ in range(n_dims):
-        (label_len,) = _U32.unpack_from(cdr, pos)
-        pos += 4 + label_len                       # string bytes include the NUL
-        pos += -(pos - ENCAPSULATION) % 4          # align for uint32
-        pos += 8                                   # size, stride
-    pos += 4                                       # data_offset
-    (n_data,) = _U32.unpack_from(cdr, pos)
-    pos += 4
-    pos += -(pos - ENCAPSULATION) % 8              # align for float64
-    count = min(count, n_data)
-    return struct.unpack_from(f"<{count}d", cdr, pos)
