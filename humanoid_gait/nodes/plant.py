@@ -30,7 +30,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from . import cdr, codec
 from . import contract as c
-from .base import GraphNode, LockstepError, run_node, wall_clock
+from .base import GraphNode, LockstepError, run_node
 
 FEET = ("left", "right")
 _NAN3 = np.full(3, np.nan)
