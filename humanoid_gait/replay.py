@@ -183,6 +183,8 @@ class Replayer:
                     break
             self._flush()
             wall = time.monotonic() - wall0
+            if self.live is not None:
+                self._drain_live()
         finally:
             if self.live is not None:
                 self.live.close()
@@ -197,6 +199,13 @@ class Replayer:
         self.say(f"published {sum(self.sent.values())} messages in {wall:.2f} s"
                  + (f" ({self.stop_reason})" if self.stop_reason else ""))
         return result
+
+    def _drain_live(self) -> None:
+        """The Foxglove server sends from queues of its own, and stopping it drops what is still
+        queued: keep it up until every subscribed client has gone or --live-linger seconds pass."""
+        deadline = time.monotonic() + self.args.live_linger
+        while not self.stop_reason and time.monotonic() < deadline and self.live.has_subscribers():
+            time.sleep(0.05)
 
     def _wait_for_subscribers(self) -> None:
         n = self.args.wait_subscribers
@@ -274,6 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live-port", type=int, default=8765, help="port of the live server (0 = any free port)")
     p.add_argument("--live-host", default="127.0.0.1", help="interface of the live server (default loopback)")
     p.add_argument("--live-wait", action="store_true", help="with --live: start once a Foxglove client subscribes")
+    p.add_argument("--live-linger", type=float, default=2.0, metavar="S",
+                   help="with --live: after the last message, serve until the subscribed clients have gone, "
+                        "at most S seconds (default 2), so they receive the end of the bag")
     p.add_argument("--summary-json", default=None, help="write what was published (per topic) to this file")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
@@ -283,6 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     if args.rate < 0:
         print("replay: --rate must be >= 0", file=sys.stderr)
+        return 2
+    if not args.live_linger >= 0:
+        print(f"replay: --live-linger must be >= 0 s, got {args.live_linger}", file=sys.stderr)
         return 2
     from humanoid_gait.bag.reader import BagError
     try:

@@ -163,3 +163,11 @@ def test_replay_live_streams_the_bag_to_foxglove(short_bag, tmp_path):
         end_process(proc)
     assert proc.returncode == 0, output
     assert json.loads((tmp_path / "replay.json").read_text())["live_url"] == f"ws://127.0.0.1:{port}"
+
+
+@pytest.mark.parametrize("args,fragment", [(["--rate", "-1"], "--rate must be >= 0"),
+                                           (["--live-linger", "-0.5"], "--live-linger must be >= 0 s")])
+def test_replay_refuses_bad_timing_options(short_bag, capsys, args, fragment):
+    from humanoid_gait.replay import main
+    assert main([str(short_bag[0]), *args]) == 2
+    assert fragment in capsys.readouterr().err

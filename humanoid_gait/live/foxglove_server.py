@@ -90,7 +90,10 @@ class FoxgloveLive:
         ch.log(bytes(cdr), log_time=log_time_ns)
         self.counts[topic] += 1
 
-    def has_subscribers(self, topic: str) -> bool:
+    def has_subscribers(self, topic: str | None = None) -> bool:
+        """Whether a client subscribes to `topic` (any channel when None)."""
+        if topic is None:
+            return any(ch.has_sinks() for ch in self.channels.values())
         ch = self.channels.get(topic)
         return bool(ch is not None and ch.has_sinks())
 
