@@ -859,7 +859,7 @@ class RosBench:
             tree.rename({int(pid): name for name, pid in pids.items()})
             result["peak_rss_bytes"] = tree.peak_rss_bytes()
         for key in ("ok", "failure", "stop_reason", "ticks", "t_end", "cycles", "ticks_per_s", "loop_wall_s",
-                    "real_time_factor", "deadline_misses", "bag_bytes", "recorded", "missing", "compression",
+                    "real_time_factor", "deadline_misses", "start_lateness_s", "first_tick_s", "bag_bytes", "recorded", "missing", "compression",
                     "lockstep_errors", "exit_codes"):
             result[key] = summary.get(key)
         if summary.get("ready_s"):
@@ -1586,8 +1586,16 @@ def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
         t.add(sec, "lag behind the 100 Hz grid at the end", lag, _ms(lag), unit="s")
         rate = rt.get("ticks_per_s")
         t.add(sec, "achieved tick rate", rate, _tps(rate), unit="1/s")
+        first = rt.get("first_tick_s")
+        if first is not None:
+            t.add(sec, "first tick (one-time set-up; the schedule starts after it)", first, _ms(first), unit="s")
+        late = rt.get("start_lateness_s") or {}
+        if late:
+            t.add(sec, "tick start at the plant, lateness p50 / p99 / max", late.get("p99"),
+                  f"{_ms(late.get('median'))} / {_ms(late.get('p99'))} / {_ms(late.get('max'))}", unit="s")
         t.note(sec, "tick jitter = |interval between consecutive tick starts - 10 ms|, from the arrival of "
-                    "/clock at a subscriber in its own process (so it includes delivery)")
+                    "/clock at a subscriber in its own process (so it includes delivery); the plant's own "
+                    "start lateness is how late it began each tick against its 100 Hz schedule")
 
 
 def _tps_list(values) -> str:

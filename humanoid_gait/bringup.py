@@ -497,6 +497,7 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         "loop_wall_s": plant.get("wall_s", 0.0), "ticks_per_s": plant.get("ticks_per_s", 0.0),
         "real_time_factor": (plant.get("t_end", 0.0) / plant["wall_s"]) if plant.get("wall_s") else 0.0,
         "real_time": plant.get("real_time", False), "deadline_misses": plant.get("deadline_misses", 0),
+        "start_lateness_s": plant.get("start_lateness_s"), "first_tick_s": plant.get("first_tick_s"),
         "wall_s": wall, "published": published,
         "ready_s": sup.ready_s,
         "pids": {name: proc.pid for name, proc in sup.children.items()},

@@ -46,6 +46,9 @@ def _load_aot():
         return None, f"no AOT kernels built ({exc})"
     if not stamp.exists() or stamp.read_text().strip() != source_hash():
         return None, "the AOT kernels were built from another version of the kernel source"
+    # the kernels find LAPACK through scipy's Cython exports on their first call: import them now
+    # (≈ 0.2 s), while the process sets up, not in the middle of its first tick
+    importlib.import_module("scipy.linalg.cython_lapack")
     return module, ""
 
 

@@ -17,6 +17,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+import rclpy.serialization  # noqa: F401 - the codecs use it; imported at set-up, not in the first tick
 
 from . import contract as c
 from .codec import BadMessage, check_finite_output, check_finite_values

@@ -19,6 +19,7 @@ name, a frame at the joint point (its row of /plant/joint_points) with the world
 """
 from __future__ import annotations
 
+import array
 import json
 import os
 import sys
@@ -110,6 +111,8 @@ class PlantNode(GraphNode):
         self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
         self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
         self.deadline_misses = 0
+        self.start_lateness = array.array("d")      # real time: tick start - its deadline [s]
+        self.first_tick_s = None                     # real time: the unpaced first tick [s]
         self._yield_after_clock = False
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
@@ -142,7 +145,7 @@ class PlantNode(GraphNode):
             # absolute schedule: tick k is due at wall_start + k * period, so an overrun is
             # caught up by the following ticks instead of shifting every later tick
             self._period_s = self.tick_clock.period_ns / c.NS_PER_S
-            self._first_tick = int(self.plant.tick)
+            self._schedule = None          # (wall time, tick) the schedule counts from, set after the first tick
             # in its own process the plant waits for the phase right after starting a tick, which
             # frees the CPU at once; composed, the same thread goes on with the other nodes' work
             self._yield_after_clock = GraphNode.nodes_in_process() > 1
@@ -187,7 +190,8 @@ class PlantNode(GraphNode):
     # --- the tick -----------------------------------------------------------------------------
     def _due(self, tick: int) -> float:
         """Wall time (perf_counter) at which `tick` should start in real-time mode."""
-        return self.wall_start + (tick - self._first_tick) * self._period_s
+        start, first = self._schedule
+        return start + (tick - first) * self._period_s
 
     def _wait_until(self, due: float) -> None:
         """Block until perf_counter() reaches `due`: sleep to REAL_TIME_SPIN_S before it (the
@@ -282,12 +286,21 @@ class PlantNode(GraphNode):
         if not self.real_time or self.stop_reason:
             self._start_tick()
             return
+        if self._schedule is None:
+            # the first tick pays every stage's one-time set-up (lazy imports, first use of the
+            # compiled kernels, message layouts; ~0.2 s): the 100 Hz schedule starts after it, and
+            # its duration is reported as first_tick_s rather than as a burst of catch-up misses
+            self.first_tick_s = time.perf_counter() - self.wall_start
+            self._schedule = (time.perf_counter(), int(self.plant.tick))
+            self._start_tick()
+            return
         due = self._due(int(self.plant.tick))
         lateness = time.perf_counter() - due
         if lateness > 1e-3:            # the next tick is overdue: a missed deadline, start it now
             self.deadline_misses += 1
         elif lateness < 0.0:           # on time: start it on the beat
             self._wait_until(due)
+        self.start_lateness.append(time.perf_counter() - due)
         self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
@@ -335,8 +348,19 @@ class PlantNode(GraphNode):
         self.report(ticks=ticks, t_end=float(self.plant.t), cycles=self.cycles_done,
                     phase_runs=self.phase_runs, stop_reason=self.stop_reason,
                     wall_s=wall, ticks_per_s=ticks / wall if wall > 0 else 0.0,
-                    real_time=self.real_time, deadline_misses=self.deadline_misses)
+                    real_time=self.real_time, deadline_misses=self.deadline_misses,
+                    start_lateness_s=_quantiles(self.start_lateness), first_tick_s=self.first_tick_s)
+
         self.get_logger().info(f"run ended after {ticks} ticks ({self.stop_reason})")
+
+
+def _quantiles(values) -> dict | None:
+    """p50 / p99 / max of the real-time start lateness (None outside real time)."""
+    if not len(values):
+        return None
+    a = np.asarray(values)
+    return {"n": int(a.size), "median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
 
 
 def main(argv=None) -> int:
