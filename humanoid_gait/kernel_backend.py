@@ -46,9 +46,6 @@ def _load_aot():
         return None, f"no AOT kernels built ({exc})"
     if not stamp.exists() or stamp.read_text().strip() != source_hash():
         return None, "the AOT kernels were built from another version of the kernel source"
-    # the kernels find LAPACK through scipy's Cython exports on their first call: import them now
-    # (≈ 0.2 s), while the process sets up, not in the middle of its first tick
-    importlib.import_module("scipy.linalg.cython_lapack")
     return module, ""
 
 
@@ -70,6 +67,15 @@ def _choose():
 
 
 BACKEND, _AOT = _choose()
+
+
+def prime() -> None:
+    """Load what the kernels' first call would: on AOT, scipy's Cython LAPACK exports, through which
+    they find LAPACK (≈ 0.2 s and 20 MB). sim.build_stage calls this for the stages that run kernels
+    while their node process sets up, so the first tick of a run does not pay it (measured: a
+    first tick of 0.24 s becomes ≈ 0.013 s)."""
+    if BACKEND == "aot":
+        importlib.import_module("scipy.linalg.cython_lapack")
 
 
 def functions(part: str) -> dict:

@@ -43,6 +43,9 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     posture, the controller alone loads a plug-in)."""
     if name == "selector":
         return PhaseSelector.from_config(cfg["phase_selector"])
+    if name in ("plant", "torque", "controller"):
+        from .kernel_backend import prime
+        prime()                        # the stage runs compiled kernels: load LAPACK now, not in tick 0
     model = model or build_model(cfg)
     gait = scaled_gait(cfg["gait"], model.params.height)
     if name == "plant":

@@ -31,11 +31,10 @@ from .base import StageNode, TickInputs, run_node
 class ControllerNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.CONTROLLER, parameters)
-        from humanoid_gait.control.registry import load_controller
-        from humanoid_gait.sim import build_model
+        from humanoid_gait.sim import build_stage
         cfg = self.core_config()
         self.controller_spec = str(self.param("controller") or cfg["simulation"]["controller"] or "opc")
-        self.controller = load_controller(self.controller_spec, build_model(cfg), cfg)
+        self.controller = build_stage(cfg, "controller", controller=self.controller_spec)
         self.get_logger().info(f"control law: {self.controller.name} (spec {self.controller_spec!r})")
         self.inputs = TickInputs(["phase", "joints", "key_points", "reference"])
         self.joints_in = codec.JointStateCodec(self.tick_clock)
