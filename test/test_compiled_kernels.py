@@ -171,7 +171,7 @@ def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_computed_torque():
     if kernel_backend.BACKEND != "aot":
         pytest.skip("the AOT kernels are not built here (python -m humanoid_gait.build_kernels)")
     from humanoid_gait.dynamics import jit_kernels
-    from humanoid_gait.dynamics.plant import stage_kernel_args
+    from humanoid_gait.dynamics.solve import stage_kernel_args
     aot = kernel_backend._AOT
     for phase in (0, 1):
         st, T = _state_in(load_config(), phase)

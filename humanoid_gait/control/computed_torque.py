@@ -10,9 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import kernels
-from ..dynamics.kinematics import _geometry, chain_kinematics
-from ..dynamics.newton_euler import _layout
-from ..dynamics.solve import dynamics_origin, inverse_dynamics
+from ..dynamics.kinematics import chain_kinematics
+from ..dynamics.solve import inverse_dynamics, stage_kernel_args
 from ..model.names import phase_id
 from ..model.tree import WalkerModel
 
@@ -25,7 +24,6 @@ class ComputedTorque:
         self.weights = np.asarray(ct["weights"], dtype=float)
         self.power_weight = float(ct.get("power_weight", 0.0))
         self.rtol = rtol
-        self._kernel_args: dict = {}     # phase -> argument tuples of kernels.computed_torque
         if self.weights.shape != (12,):
             raise ValueError(f"computed_torque.weights must have 12 entries, got {self.weights.shape}")
 
@@ -41,14 +39,10 @@ class ComputedTorque:
             raise ValueError("computed-torque weights must be > 0")
         # dynamics are translation invariant: evaluated with the welded heel at the origin
         act = chain.active
-        args = self._kernel_args.get(chain.phase)
-        if args is None:
-            args = self._kernel_args[chain.phase] = (
-                _geometry(self.model, chain).args, _layout(self.model, chain).ne,
-                dynamics_origin(self.model), 6 * len(chain.moving_bodies))
-        geo, ne, origin, rows = args
+        geo, ne, _, _, _, origin = stage_kernel_args(self.model, chain)
         ok, T_a, _ = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
-                                             rows, act, np.asarray(u, dtype=float)[act], w[act], self.rtol)
+                                             6 * len(chain.moving_bodies), act, np.asarray(u, dtype=float)[act],
+                                             w[act], self.rtol)
         if ok:
             T = np.zeros(12)
             T[act] = T_a

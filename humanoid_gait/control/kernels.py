@@ -2,5 +2,6 @@
 humanoid_gait.kernel_backend and dynamics/kernels.py."""
 from ..kernel_backend import BACKEND, functions
 
-globals().update(functions("control"))
-__all__ = sorted(functions("control")) + ["BACKEND"]
+_FUNCTIONS = functions("control")
+globals().update(_FUNCTIONS)
+__all__ = sorted(_FUNCTIONS) + ["BACKEND"]

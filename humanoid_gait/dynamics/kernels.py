@@ -4,5 +4,6 @@ types the core passes (C-contiguous float64 / int64 arrays as built in kinematic
 newton_euler.py and plant.py): the AOT module converts nothing."""
 from ..kernel_backend import BACKEND, functions
 
-globals().update(functions("dynamics"))
-__all__ = sorted(functions("dynamics")) + ["BACKEND"]
+_FUNCTIONS = functions("dynamics")
+globals().update(_FUNCTIONS)
+__all__ = sorted(_FUNCTIONS) + ["BACKEND"]

@@ -16,11 +16,11 @@ from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import PHASES, is_double_support, joint_index, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
-from .kinematics import ChainKinematics, _geometry, chain_kinematics
+from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import _layout
 from .solve import (DynamicsResult, GroundWrench, JointWrench, direct_dynamics, dynamics_origin,
-                    ground_kernel_args, ground_sides)
+                    stage_kernel_args)
 
 FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
 FOOT = {"left": 10, "right": 11}
@@ -355,19 +355,6 @@ class Plant:
         out = np.zeros(len(self.reaction_labels))
         out[where] = reactions
         return out
-
-
-def stage_kernel_args(model: WalkerModel, chain) -> tuple:
-    """(geo, ne, moments_args, ground_args, ground sides, dynamics origin): the per-chain
-    arguments of kernels.plant_step, kept on the chain."""
-    args = chain.__dict__.get("_plant_kernel_args")
-    if args is None:
-        lay = _layout(model, chain)
-        args = (_geometry(model, chain).args, lay.ne, lay.moments_args,
-                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
-                dynamics_origin(model))
-        object.__setattr__(chain, "_plant_kernel_args", args)
-    return args
 
 
 def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, rtol: float = 1e-9):

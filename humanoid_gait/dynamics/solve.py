@@ -22,7 +22,7 @@ import numpy as np
 
 from ..model.tree import WalkerModel
 from . import kernels
-from .kinematics import ChainKinematics
+from .kinematics import ChainKinematics, _geometry
 from .newton_euler import NewtonEulerSystem, _layout, assemble, equilibrated_svd, least_norm_solve
 
 FOOT_SIDE = {10: "left", 11: "right", 12: "left", 13: "right"}
@@ -99,6 +99,19 @@ def ground_sides(model: WalkerModel, chain) -> tuple:
     """(welded foot's side, ground toe's side or None) of the rows of kernels.ground_wrenches."""
     side, _, _, _, toe_side, _ = _ground_spec(model, chain)
     return side, toe_side
+
+
+def stage_kernel_args(model: WalkerModel, chain) -> tuple:
+    """(geo, ne, moments_args, ground_args, ground sides, dynamics origin): the per-chain
+    arguments of the stage kernels (kernels.plant_step, kernels.computed_torque), kept on the chain."""
+    args = chain.__dict__.get("_plant_kernel_args")
+    if args is None:
+        lay = _layout(model, chain)
+        args = (_geometry(model, chain).args, lay.ne, lay.moments_args,
+                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
+                dynamics_origin(model))
+        object.__setattr__(chain, "_plant_kernel_args", args)
+    return args
 
 
 def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,

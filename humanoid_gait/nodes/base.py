@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 import rclpy.serialization  # noqa: F401 - the codecs use it; imported at set-up, not in the first tick
 
+from . import codec
 from . import contract as c
 from .codec import BadMessage, check_finite_output, check_finite_values
 from .codec import _all_finite as all_finite
@@ -509,6 +510,17 @@ class StageNode(GraphNode):
 
     def on_tick(self, tick: int, ready: dict) -> None:
         raise NotImplementedError
+
+    # the inputs several stages share (each a subscription callback; checked: BadMessage is rejected)
+    def on_phase_input(self, msg) -> None:
+        """/gait/phase -> input "phase" (the phase id)."""
+        tick, _, phase = codec.decode_phase(msg)
+        self.offer(tick, "phase", phase)
+
+    def on_joints_input(self, msg) -> None:
+        """/joint_states -> input "joints" ((q, qd)); needs self.joints_in, a codec.JointStateCodec."""
+        tick, q, qd = self.joints_in.decode(msg)
+        self.offer(tick, "joints", (q, qd))
 
     def ticks_done(self) -> int:
         return self.inputs.next_tick if self.inputs is not None else 0

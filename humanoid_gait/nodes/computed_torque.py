@@ -22,18 +22,10 @@ class ComputedTorqueNode(StageNode):
         self.torque_out = codec.joint_vector_codec()
         for topic in c.outputs_of(c.TORQUE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
-        self.add_input(c.TOPIC["/joint_states"], self._on_joints, serialized=True)
+        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
+        self.add_input(c.TOPIC["/joint_states"], self.on_joints_input, serialized=True)
         self.add_input(c.TOPIC["/control/command_accel"], self._on_accel, serialized=True)
         self.start_link_check()
-
-    def _on_phase(self, msg) -> None:
-        tick, _, phase = codec.decode_phase(msg)
-        self.offer(tick, "phase", phase)
-
-    def _on_joints(self, msg) -> None:
-        tick, q, qd = self.joints_in.decode(msg)
-        self.offer(tick, "joints", (q, qd))
 
     def _on_accel(self, msg) -> None:
         tick, t, u = codec.decode_joint_vector(msg)          # checked: BadMessage is rejected

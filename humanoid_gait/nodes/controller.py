@@ -41,19 +41,11 @@ class ControllerNode(StageNode):
         self.accel_out = codec.joint_vector_codec()
         for topic in c.outputs_of(c.CONTROLLER):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
-        self.add_input(c.TOPIC["/joint_states"], self._on_joints, serialized=True)
+        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
+        self.add_input(c.TOPIC["/joint_states"], self.on_joints_input, serialized=True)
         self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
         self.add_input(c.TOPIC["/gait/reference"], self._on_reference, serialized=True)
         self.start_link_check()
-
-    def _on_phase(self, msg) -> None:
-        tick, _, phase = codec.decode_phase(msg)
-        self.offer(tick, "phase", phase)
-
-    def _on_joints(self, msg) -> None:
-        tick, q, qd = self.joints_in.decode(msg)
-        self.offer(tick, "joints", (q, qd))
 
     def _on_key_points(self, msg) -> None:
         tick, _, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected

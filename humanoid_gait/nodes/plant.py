@@ -308,25 +308,24 @@ class PlantNode(GraphNode):
         self.publish_cdr("/plant/joint_accel", self.accel_out.cdr(tick, t, out.qdd))
         self.publish_cdr("/plant/reactions", self.reactions_out.cdr(tick, t, out.reactions))
         self.publish_cdr("/plant/loop_error", self.loop_error_out.cdr(tick, t, [out.loop_error]))
+        cop = self._publish_wrenches(tick, self._ground_topics, out.ground, "cop")
+        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, cop))
+        points = self._publish_wrenches(tick, self._joint_topics, out.joints, "point")
+        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, points))
+
+    def _publish_wrenches(self, tick: int, topics, wrenches: dict, where: str) -> np.ndarray:
+        """A WrenchStamped for each (name, topic, layout) of `topics` that `wrenches` holds; returns
+        their `where` points (CoP or joint point) concatenated, NaN for the ones it does not hold."""
         period_ns, pubs, published = self.tick_clock.period_ns, self._data_pubs, self.published
-        cop = [_NAN3] * 2
-        for i, (foot, topic, layout) in enumerate(self._ground_topics):
-            ground = out.ground.get(foot)
-            if ground is None:
-                continue
-            cop[i] = ground.cop
-            pubs[topic].publish(layout.encode(tick, period_ns, ground.force, ground.moment))
-            published[topic] += 1
-        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, np.concatenate(cop)))
-        points = [_NAN3] * len(c.WRENCH_JOINTS)
-        for i, (joint, topic, layout) in enumerate(self._joint_topics):
-            wrench = out.joints.get(joint)
+        points = [_NAN3] * len(topics)
+        for i, (name, topic, layout) in enumerate(topics):
+            wrench = wrenches.get(name)
             if wrench is None:
                 continue
-            points[i] = wrench.point
+            points[i] = getattr(wrench, where)
             pubs[topic].publish(layout.encode(tick, period_ns, wrench.force, wrench.moment))
             published[topic] += 1
-        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, np.concatenate(points)))
+        return np.concatenate(points)
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),

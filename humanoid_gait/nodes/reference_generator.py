@@ -22,13 +22,9 @@ class ReferenceGeneratorNode(StageNode):
         self.reference_out = codec.ReferenceCodec()
         for topic in c.outputs_of(c.REFERENCE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
+        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
         self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
         self.start_link_check()
-
-    def _on_phase(self, msg) -> None:
-        tick, _, phase = codec.decode_phase(msg)
-        self.offer(tick, "phase", phase)
 
     def _on_key_points(self, msg) -> None:
         tick, t, point_states = codec.decode_key_point_states(msg)   # checked: BadMessage is rejected
