@@ -16,3 +16,7 @@ plant:
 recorder:
   ros__parameters:
     drain_timeout: 10.0      # wall s to wait at the end for messages still in flight
+    nice: 10                 # niceness of its process: the loop's stages go first (0..19; not composed)
+visualizer:
+  ros__parameters:
+    nice: 10                 # as the recorder: it only observes

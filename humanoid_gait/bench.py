@@ -1318,6 +1318,12 @@ def _make_executor(kind: str):
     return SingleThreadedExecutor()
 
 
+def recorder_nice() -> int:
+    """The niceness bringup gives the recorder's process (its `nice` in config/nodes.yaml)."""
+    from .bringup import config_dir, read_parameter_file
+    return int(read_parameter_file(config_dir() / "nodes.yaml", "recorder").get("nice", 0))
+
+
 def empty_node_main(role: str, ticks: int, result_path: str | None, startup_timeout: float) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -1325,6 +1331,8 @@ def empty_node_main(role: str, ticks: int, result_path: str | None, startup_time
     if any(r not in EMPTY_ROLES for r in roles):
         print(f"unknown role {role!r}; expected one of {EMPTY_ROLES} or 'all'", file=sys.stderr)
         return 2
+    if role == "recorder":
+        os.nice(recorder_nice())           # as the graph's recorder process (config/nodes.yaml)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     pipe = EmptyPipeline(ticks, roles, startup_timeout)
     executor = _make_executor(os.environ.get("HUMANOID_GAIT_EXECUTOR", "events"))

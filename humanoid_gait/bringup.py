@@ -500,6 +500,7 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         "start_lateness_s": plant.get("start_lateness_s"), "first_tick_s": plant.get("first_tick_s"),
         "wall_s": wall, "published": published,
         "ready_s": sup.ready_s,
+        "nice": {n: r.get("nice") for n, r in sup.reports.items()},     # each node's process niceness
         "pids": {name: proc.pid for name, proc in sup.children.items()},
         "exit_codes": {name: proc.returncode for name, proc in sup.children.items()},
         "lockstep_errors": {n: r.get("lockstep_errors", []) for n, r in sup.reports.items() if r.get("lockstep_errors")},

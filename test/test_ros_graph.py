@@ -41,6 +41,18 @@ def test_run_ended_cleanly(graph_run):
     assert summary["missing"] == {}
 
 
+def test_observers_run_at_lower_priority_than_the_loop(graph_run):
+    """The recorder's process yields the CPU to the loop's stages (config/nodes.yaml: nice 10);
+    composed, every node shares bringup's process and nothing is reniced."""
+    summary, _ = graph_run
+    nice = summary["nice"]
+    stages = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque")
+    assert set(stages) | {"recorder"} <= set(nice)
+    assert {nice[s] for s in stages} == {0}
+    assert nice["recorder"] == (10 if summary["mode"] == "processes" else 0)
+    assert nice.get("visualizer", nice["recorder"]) == nice["recorder"]
+
+
 def test_graph_reproduces_in_process_runner(graph_run, in_process_record):
     summary, _ = graph_run
     rec = in_process_record

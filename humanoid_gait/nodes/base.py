@@ -44,6 +44,9 @@ NODE_PARAMETERS: dict[str, Any] = {
     # --- faults ---
     "tick_timeout": 5.0,          # wall s a stage (or the plant) waits for an input of its tick before it
                                   # reports a stall on /humanoid_gait/fault (bringup then ends the run)
+    "nice": 0,                    # niceness added to the node's own process at start (not composed): the
+                                  # observers (recorder, visualizer; config/nodes.yaml) yield the CPU to
+                                  # the loop, whose stages wait for each other
 }
 ROS_PARAMETERS = {"use_sim_time", "start_type_description_service"}
 LINK_POLL_PERIOD = 0.02           # s of wall time between link-matching checks before tick 0
@@ -67,6 +70,7 @@ PARAMETER_RULES: dict[str, tuple[type, float | None, bool]] = {   # name: (type,
     "status_every": (int, 1, True),
     "drain_timeout": (float, 0.0, False),
     "tick_timeout": (float, 0.0, False),
+    "nice": (int, 0, True),
 }
 
 
@@ -165,6 +169,10 @@ class TickInputs:
         self.next_tick += 1
         return slot
 
+    def held(self, tick: int) -> dict[str, Any]:
+        """The inputs of `tick` in so far (not yet handed over)."""
+        return self._pending.get(tick, {})
+
 
 def wall_clock() -> Clock:
     """Timers on this clock run before /clock exists and regardless of use_sim_time."""
@@ -215,6 +223,8 @@ class GraphNode(Node):
             self.set_parameters([Parameter("use_sim_time", value=sim_time_default)])
         for key in NODE_PARAMETERS:            # faults: types and ranges (ConfigError names the key)
             check_node_parameter(key, self.param(key))
+        if not in_process and self.param("nice"):
+            os.nice(int(self.param("nice")))
         self.tick_clock = c.TickClock(self.param("tick_period"))
         self.published: Counter = Counter()
         self.lockstep_errors: list[str] = []
@@ -463,7 +473,7 @@ class GraphNode(Node):
         body = {"node": self.get_name(), "pid": os.getpid(), "published": dict(self.published),
                 "lockstep_errors": self.lockstep_errors,
                 "rejected": dict(self.rejected), "rejections": self.rejections,    # faults
-                "failure": self.failure, **extra}
+                "failure": self.failure, "nice": os.getpriority(os.PRIO_PROCESS, 0), **extra}
         self._report_pub.publish(c.CONTROL_TYPE(data=json.dumps(body)))
         self.reported = True
         return body
@@ -497,9 +507,13 @@ class StageNode(GraphNode):
 
     # --- lockstep inputs: a subclass sets self.inputs = TickInputs([...]) and defines on_tick ----
     inputs: "TickInputs | None" = None
+    # the inputs from which on_prepare can start the tick's work before the last input is in (the
+    # stage's output is affine in that one); empty: no early start
+    prepare_with: frozenset = frozenset()
 
     def offer(self, tick: int, name: str, value) -> None:
-        """Hold one input of `tick`; once every input of the tick is in, act on it exactly once."""
+        """Hold one input of `tick`; once every input of the tick is in, act on it exactly once.
+        Once the `prepare_with` inputs are in (and the tick still waits for another), on_prepare."""
         try:
             ready = self.inputs.put(tick, name, value)
         except LockstepError as error:
@@ -507,9 +521,16 @@ class StageNode(GraphNode):
             return
         if ready is not None:
             self.on_tick(tick, ready)
+        elif name in self.prepare_with:
+            held = self.inputs.held(tick)
+            if self.prepare_with <= held.keys():
+                self.on_prepare(tick, held)
 
     def on_tick(self, tick: int, ready: dict) -> None:
         raise NotImplementedError
+
+    def on_prepare(self, tick: int, held: dict) -> None:
+        """Hook: the `prepare_with` inputs of `tick` are in; on_tick follows with all of them."""
 
     # the inputs several stages share (each a subscription callback; checked: BadMessage is rejected)
     def on_phase_input(self, msg) -> None:
