@@ -15,7 +15,9 @@ Sections (all figures SI; the table prints each one beside its target with PASS/
   ros        lockstep ticks/s of the node graph (bringup, one process per node, recorder on) and
              `--composed`, beside an EMPTY pipeline of the same nodes, topics, message types, QoS
              and lockstep hops with no computation (the middleware floor; this module's own rclpy
-             nodes, `python -m humanoid_gait.bench --empty-node ROLE`), processes and composed.
+             nodes, `python -m humanoid_gait.bench --empty-node ROLE`), processes and composed, in
+             two kinds: its stages publish and read serialized CDR as ours do (the strict floor), or
+             rclpy message objects (rclpy serialises and deserialises: the usual rclpy pipeline).
   realtime   the graph paced at 100 Hz (bringup --real-time), processes and composed: missed
              deadlines (the plant's own count), tick jitter |interval between tick starts - 10 ms|
              and the lag behind the 100 Hz grid, both from the arrival of /clock at a subscriber in
@@ -875,7 +877,7 @@ class RosBench:
         return result
 
     # --- the empty pipeline ------------------------------------------------------------------
-    def run_empty(self, label: str, *, composed: bool, ticks: int) -> dict:
+    def run_empty(self, label: str, *, composed: bool, ticks: int, typed: bool = False) -> dict:
         name = self._name(label)
         domain = pick_domain_id()
         env = ros_environment(domain, self.opts.executor)
@@ -890,7 +892,8 @@ class RosBench:
             with open(self.work / f"{name}.{role}.log", "wb") as log:
                 procs.append(subprocess.Popen(
                     [sys.executable, "-m", "humanoid_gait.bench", "--empty-node", role, "--empty-ticks", str(ticks),
-                     "--result", str(paths[role]), "--startup-timeout", f"{self.opts.startup_timeout:g}"],
+                     "--result", str(paths[role]), "--startup-timeout", f"{self.opts.startup_timeout:g}"]
+                    + (["--empty-typed"] if typed else []),
                     env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
         tree = ProcessTree([p.pid for p in procs])
         budget = self.opts.startup_timeout + ticks / 20.0 + 30.0
@@ -1025,12 +1028,13 @@ def _contract_topology() -> tuple[bool | None, str]:
 class EmptyPipeline:
     """The nodes of one empty-pipeline process and their shared end condition."""
 
-    def __init__(self, ticks: int, roles, startup_timeout: float):
+    def __init__(self, ticks: int, roles, startup_timeout: float, typed: bool = False):
         import rclpy
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         self.rclpy = rclpy
         self.ticks = ticks
+        self.typed = typed              # stages publish and take rclpy message objects (else CDR bytes)
         self.roles = tuple(roles)
         self.deadline = time.monotonic() + startup_timeout + ticks / 20.0 + 20.0
         self.steady = lambda: Clock(clock_type=ClockType.STEADY_TIME)
@@ -1088,8 +1092,11 @@ class EmptyNode:
     # The stages of the graph publish serialized CDR and read their inputs from raw subscriptions
     # (humanoid_gait.nodes.cdr), so the floor does the same: each topic's message is serialized once
     # by rclpy at set-up, and a tick only patches its tick number into the bytes (float64 data[0] of
-    # an array, the header stamp otherwise) and reads it back.
+    # an array, the header stamp otherwise) and reads it back. The typed kind (--empty-typed) patches
+    # the tick into one message object per topic and lets rclpy serialise and deserialise it.
     def _message(self, kind: str, payload):
+        if self.pipe.typed:
+            return self._template(kind, payload), None
         from rclpy.serialization import serialize_message
         if kind == "array":
             from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -1114,6 +1121,45 @@ class EmptyNode:
             msg = ClockMsg()
         return serialize_message(msg), 4                          # the stamp after the encapsulation
 
+    @staticmethod
+    def _template(kind: str, payload):
+        """The message object a typed stage publishes (its tick patched in per tick)."""
+        if kind == "array":
+            from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+            msg = Float64MultiArray()
+            msg.layout.dim = [MultiArrayDimension(label=",".join(f"v{i}" for i in range(payload)),
+                                                  size=payload, stride=payload)]
+            msg.layout.data_offset = 2
+            msg.data = array.array("d", bytes(8 * (2 + payload)))
+            return msg
+        if kind == "joint_state":
+            from sensor_msgs.msg import JointState
+            msg = JointState()
+            msg.name = [f"theta{k}" for k in range(2, 14)]
+            for field in payload:
+                setattr(msg, field, array.array("d", bytes(8 * 12)))
+            return msg
+        if kind == "wrench":
+            from geometry_msgs.msg import WrenchStamped
+            return WrenchStamped()
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        return ClockMsg()
+
+    def _stamp_typed(self, kind: str, msg, tick: int):
+        if kind == "array":
+            msg.data[0] = float(tick)
+            msg.data[1] = tick * TICK_PERIOD
+            return msg
+        stamp = msg.clock if kind == "clock" else msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(tick * self.period_ns, NS_PER_S)
+        return msg
+
+    def _tick_typed(self, kind: str, msg) -> int:
+        if kind == "array":
+            return int(msg.data[0])
+        stamp = msg.clock if kind == "clock" else msg.header.stamp
+        return (stamp.sec * NS_PER_S + stamp.nanosec) // self.period_ns
+
     _F64X2 = struct.Struct("<dd")
     _STAMP = struct.Struct("<iI")
 
@@ -1123,7 +1169,9 @@ class EmptyNode:
             return b"".join((data[:at], self._F64X2.pack(float(tick), tick * TICK_PERIOD), data[at + 16:]))
         return b"".join((data[:at], self._STAMP.pack(*divmod(tick * self.period_ns, NS_PER_S)), data[at + 8:]))
 
-    def _tick_of(self, kind: str, data: bytes, at: int = 4) -> int:
+    def _tick_of(self, kind: str, data, at: int = 4) -> int:
+        if self.pipe.typed:
+            return self._tick_typed(kind, data)
         if kind == "array":
             return int(struct.unpack_from("<d", data, at)[0])
         sec, nanosec = self._STAMP.unpack_from(data, 4)
@@ -1131,7 +1179,10 @@ class EmptyNode:
 
     def _publish(self, topic: str, tick: int) -> None:
         pub, kind, template = self.pubs[topic]
-        pub.publish(self._stamp(kind, template, tick))
+        if self.pipe.typed:
+            pub.publish(self._stamp_typed(kind, template[0], tick))
+        else:
+            pub.publish(self._stamp(kind, template, tick))
 
     # --- wiring ---------------------------------------------------------------------------------
     def _setup_stage(self) -> None:
@@ -1148,7 +1199,8 @@ class EmptyNode:
                                        lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
             if self.role in subscribers:
                 self.array_at[name] = self._message(kind, payload)[1]      # where the tick sits
-                sub = node.create_subscription(self._type(kind), name, self._on_input(name, kind), qos, raw=True)
+                sub = node.create_subscription(self._type(kind), name, self._on_input(name, kind), qos,
+                                               raw=not self.pipe.typed)
                 self.links.append((f"{name} <- publisher", lambda sub=sub: sub.get_publisher_count() >= 1))
         self.outputs = {step: [n for n, _, p, _, _, s in EMPTY_TOPICS if p == self.role and s == step]
                         for step in ("start", "phase", "torques", None)}
@@ -1324,7 +1376,8 @@ def recorder_nice() -> int:
     return int(read_parameter_file(config_dir() / "nodes.yaml", "recorder").get("nice", 0))
 
 
-def empty_node_main(role: str, ticks: int, result_path: str | None, startup_timeout: float) -> int:
+def empty_node_main(role: str, ticks: int, result_path: str | None, startup_timeout: float,
+                    typed: bool = False) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     roles = EMPTY_ROLES if role == "all" else (role,)
@@ -1334,7 +1387,7 @@ def empty_node_main(role: str, ticks: int, result_path: str | None, startup_time
     if role == "recorder":
         os.nice(recorder_nice())           # as the graph's recorder process (config/nodes.yaml)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    pipe = EmptyPipeline(ticks, roles, startup_timeout)
+    pipe = EmptyPipeline(ticks, roles, startup_timeout, typed)
     executor = _make_executor(os.environ.get("HUMANOID_GAIT_EXECUTOR", "events"))
     for n in pipe.nodes:
         executor.add_node(n.node)
@@ -1530,18 +1583,27 @@ def build_table(res: dict) -> Table:
                 g, e = ros["graph"].get(mode, {}), ros["empty"].get(mode, {})
                 t.add(sec, f"graph, {mode}" + (" (recorder on)" if mode == "processes" else ""),
                       g.get("ticks_per_s"), _tps(g.get("ticks_per_s")), unit="1/s")
-                t.add(sec, f"empty pipeline, {mode}", e.get("ticks_per_s"), _tps(e.get("ticks_per_s")), unit="1/s")
+                t.add(sec, f"empty pipeline, {mode}, serialized CDR", e.get("ticks_per_s"), _tps(e.get("ticks_per_s")),
+                      unit="1/s")
+                et = (ros.get("empty_typed") or {}).get(mode, {})
+                t.add(sec, f"empty pipeline, {mode}, message objects", et.get("ticks_per_s"),
+                      _tps(et.get("ticks_per_s")), unit="1/s")
                 r = ros["ratio"].get(mode)
-                t.add(sec, f"{mode}: tick time ours/empty", r, f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x",
-                      TARGET_LOCKSTEP_RATIO)
+                t.add(sec, f"{mode}: tick time ours/empty (CDR floor)", r, f"{r:.2f} x" if _finite(r) else "—",
+                      "≤ 1.5 x", TARGET_LOCKSTEP_RATIO)
+                r = (ros.get("ratio_typed") or {}).get(mode)
+                t.add(sec, f"{mode}: tick time ours/empty (message-object floor)", r,
+                      f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x", TARGET_LOCKSTEP_RATIO)
             v = ros.get("graph_with_visualizer_ticks_per_s")
             if v is not None:
                 t.add(sec, "graph as bringup's default (+ visualizer), processes", v, _tps(v), unit="1/s")
             for mode in ("processes", "composed"):
                 g, e = ros["graph"].get(mode, {}), ros["empty"].get(mode, {})
                 if len(g.get("all_ticks_per_s", [])) > 1 or len(e.get("all_ticks_per_s", [])) > 1:
+                    et = (ros.get("empty_typed") or {}).get(mode, {})
                     t.note(sec, f"{mode}, every run: graph {_tps_list(g.get('all_ticks_per_s'))}, "
-                                f"empty {_tps_list(e.get('all_ticks_per_s'))}")
+                                f"empty CDR {_tps_list(e.get('all_ticks_per_s'))}, "
+                                f"empty objects {_tps_list(et.get('all_ticks_per_s'))}")
             for msg in ros.get("problems", []):
                 t.note(sec, msg)
     for key, title in (("realtime", "4. real-time mode (100 Hz)"),
@@ -1649,6 +1711,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     # internal: the processes the bench starts
     parser.add_argument("--empty-node", default=None, metavar="ROLE", help=argparse.SUPPRESS)
     parser.add_argument("--empty-ticks", type=int, default=100, help=argparse.SUPPRESS)
+    parser.add_argument("--empty-typed", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--result", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--clock-probe", default=None, metavar="JSON", help=argparse.SUPPRESS)
     parser.add_argument("--probe-timeout", type=float, default=120.0, help=argparse.SUPPRESS)
@@ -1673,7 +1736,8 @@ def _resolve(opts) -> None:
 def run(opts) -> int:
     """The benchmark for parsed options (the `humanoid-gait bench` subcommand)."""
     if opts.empty_node:
-        return empty_node_main(opts.empty_node, opts.empty_ticks, opts.result, opts.startup_timeout or 60.0)
+        return empty_node_main(opts.empty_node, opts.empty_ticks, opts.result, opts.startup_timeout or 60.0,
+                               opts.empty_typed)
     if opts.clock_probe:
         return clock_probe_main(opts.clock_probe, opts.probe_timeout)
     _resolve(opts)
@@ -1747,10 +1811,12 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                 mode = "composed" if composed else "processes"
                 _say(f"ros: empty pipeline, {mode}, {ticks} ticks (run {rep + 1}/{opts.repeats})")
                 empty = (lambda c=composed, m=mode: rb.run_empty(f"empty-{m}", composed=c, ticks=ticks))
+                typed = (lambda c=composed, m=mode: rb.run_empty(f"empty_typed-{m}", composed=c, ticks=ticks,
+                                                                 typed=True))
                 _say(f"ros: graph, {mode}, {opts.ros_seconds:g} s (run {rep + 1}/{opts.repeats})")
                 graph = (lambda c=composed, m=mode: rb.run_graph(f"graph-{m}", composed=c,
                                                                  seconds=opts.ros_seconds, viz=opts.viz))
-                for measure in (empty, graph):
+                for measure in (empty, typed, graph):
                     # a failed run is recorded in `problems` and measured once more, so one stalled
                     # start-up (seen about once in four quick runs of the empty pipeline in separate
                     # processes on a loaded 2-core machine) does not leave a figure out
@@ -1771,8 +1837,8 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                 problems.append(f"{r['run']}: {r.get('message', 'failed')}"[:600])
             else:
                 _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
-        best = {"graph": {}, "empty": {}}
-        for kind in ("graph", "empty"):
+        best = {"graph": {}, "empty": {}, "empty_typed": {}}
+        for kind in best:
             for mode in ("processes", "composed"):
                 ok = [r for r in runs if r["label"] == f"{kind}-{mode}" and r["status"] == "ok"
                       and _finite(r.get("ticks_per_s"))]
@@ -1780,10 +1846,11 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                     b = max(ok, key=lambda r: r["ticks_per_s"])
                     best[kind][mode] = {"ticks_per_s": b["ticks_per_s"], "run": b["run"],
                                         "all_ticks_per_s": [r["ticks_per_s"] for r in ok]}
-        ratio = {}
+        ratio, ratio_typed = {}, {}
         for mode in ("processes", "composed"):
-            g, e = best["graph"].get(mode, {}), best["empty"].get(mode, {})
+            g, e, et = (best[k].get(mode, {}) for k in ("graph", "empty", "empty_typed"))
             ratio[mode] = (e["ticks_per_s"] / g["ticks_per_s"]) if g and e else None
+            ratio_typed[mode] = (et["ticks_per_s"] / g["ticks_per_s"]) if g and et else None
         contract = next((r.get("topology_matches_contract") for r in runs if "topology_matches_contract" in r), None)
         if contract is False:
             note = next(r.get("topology_note") for r in runs if r.get("topology_matches_contract") is False)
@@ -1793,8 +1860,11 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                       "visualizer": opts.viz or "--no-viz" not in BRINGUP_OPTIONS,
                       "graph_with_visualizer_ticks_per_s": viz_run["ticks_per_s"] if viz_run else None,
                       "sim_s": opts.ros_seconds, "repeats": opts.repeats, "graph": best["graph"],
-                      "empty": best["empty"], "ratio": ratio, "topology_matches_contract": contract,
-                      "ratio_note": "tick time ours / empty = empty ticks/s / graph ticks/s", "problems": problems,
+                      "empty": best["empty"], "ratio": ratio, "empty_typed": best["empty_typed"],
+                      "ratio_typed": ratio_typed, "topology_matches_contract": contract,
+                      "ratio_note": "tick time ours / empty = empty ticks/s / graph ticks/s; empty: the stages "
+                                    "publish and read serialized CDR (as ours do); empty_typed: rclpy message "
+                                    "objects (rclpy serialises and deserialises)", "problems": problems,
                       "runs": runs}
     rt = None
     if "realtime" in sections:

@@ -53,3 +53,20 @@ def ra_bag(tmp_path_factory):
     summary, output = run_bringup(out, "ra", "--composed", "--cycles", "2", "controller:=resolved_acceleration")
     assert summary["ok"], output
     return summary, Path(summary["bag"])
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """rclpy initialised for the module, on loopback, in a private ROS domain (nodes fed directly)."""
+    import os
+    import rclpy
+    from ros_support import private_domain_id
+    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(domain_id=private_domain_id())
+    yield
+    rclpy.try_shutdown()
+    if saved is None:
+        os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    else:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved

@@ -17,8 +17,9 @@ CORE_KEYS = (
 PINOCCHIO_KEYS = tuple(
     f"pinocchio.{kind}.{key}" for kind in ("SS", "DS")
     for key in ("ours_s.median", "pinocchio_s.median", "ratio_median", "max_rel_diff_qdd"))
-ROS_KEYS = tuple(f"ros.{kind}.{mode}.ticks_per_s" for kind in ("graph", "empty")
-                 for mode in ("processes", "composed")) + ("ros.ratio.processes", "ros.ratio.composed")
+ROS_KEYS = tuple(f"ros.{kind}.{mode}.ticks_per_s" for kind in ("graph", "empty", "empty_typed")
+                 for mode in ("processes", "composed")) + tuple(
+    f"ros.{ratio}.{mode}" for ratio in ("ratio", "ratio_typed") for mode in ("processes", "composed"))
 REALTIME_KEYS = ("realtime.ticks", "realtime.deadline_misses", "realtime.jitter_s.median", "realtime.jitter_s.p99",
                  "realtime.jitter_s.max", "realtime.startup_to_first_tick_s", "realtime.first_tick_s",
                  "realtime.start_lateness_s.median", "realtime.start_lateness_s.p99", "realtime.start_lateness_s.max")
@@ -91,3 +92,24 @@ def test_quick_ros_sections(tmp_path):
     assert len(nodes) >= len(GRAPH_NODES), rss
     assert all(math.isfinite(b) and b > 0 for b in rss.values()), rss
     _assert_table(data)
+
+
+@pytest.mark.parametrize("typed", [False, True])
+def test_the_two_floors_publish_and_take_what_they_say(ros, typed):
+    """The empty pipeline's stages take serialized CDR (the strict floor) or rclpy message objects
+    (the message-object floor), and a tick round-trips through either."""
+    from std_msgs.msg import Float64MultiArray
+    pipe = bench.EmptyPipeline(5, ("computed_torque",), 10.0, typed=typed)
+    node = pipe.nodes[0]
+    try:
+        subs = [s for s in node.node.subscriptions if s.topic_name == "/control/command_accel"]
+        assert len(subs) == 1 and subs[0].raw is (not typed)
+        _, kind, template = node.pubs["/control/torques"]
+        assert isinstance(template[0], Float64MultiArray) == typed
+        if typed:
+            msg = node._stamp_typed(kind, template[0], 7)
+        else:
+            msg = node._stamp(kind, template, 7)
+        assert node._tick_of(kind, msg, template[1] if not typed else 4) == 7
+    finally:
+        node.node.destroy_node()

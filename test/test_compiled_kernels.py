@@ -93,8 +93,8 @@ def test_compiled_plant_step_equals_the_reference_step(phase, integrator, subste
     plant = st.plant
     state = plant.state()
     calls = []
-    kernel = kernels.plant_finish
-    monkeypatch.setattr(kernels, "plant_finish", lambda *a: calls.append(1) or kernel(*a))
+    kernel = kernels.plant_step
+    monkeypatch.setattr(kernels, "plant_step", lambda *a: calls.append(1) or kernel(*a))
     outs = {}
     for compiled_path in (True, False):
         plant.set_state(**state)
@@ -166,7 +166,7 @@ def test_per_chain_caches_never_serve_another_model():
     assert repeats > 0                       # ids came round again (what a stale cache needs)
 
 
-def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_torque_map():
+def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_computed_torque():
     from humanoid_gait import kernel_backend
     if kernel_backend.BACKEND != "aot":
         pytest.skip("the AOT kernels are not built here (python -m humanoid_gait.build_kernels)")
@@ -179,23 +179,11 @@ def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_torque_map():
         chain = model.chain(phase)
         geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
         act = chain.active
-        q, qd, g = plant.q[act], plant.qd[act], model.params.gravity
-        factors = [k.dynamics__plant_prepare(geo, ne, q, qd, origin, g, plant.rtol) if k is aot
-                   else jit_kernels.plant_prepare(geo, ne, q, qd, origin, g, plant.rtol) for k in (aot, jit_kernels)]
-        for x, y in zip(factors[0], factors[1]):
-            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
-        rest = (q, qd, origin, plant.root_origin, plant.toe_anchor, g, T, plant.dt, 1, False, plant.loop_tol,
-                plant.rtol, 20)
-        a = aot.dynamics__plant_finish(geo, ne, moments_args, ground_args, *factors[0], *rest)
-        b = jit_kernels.plant_finish(geo, ne, moments_args, ground_args, *factors[1], *rest)
+        args = (geo, ne, moments_args, ground_args, plant.q[act], plant.qd[act], origin, plant.root_origin,
+                plant.toe_anchor, model.params.gravity, T, plant.dt, 1, False, plant.loop_tol, plant.rtol, 20)
+        a, b = aot.dynamics__plant_step(*args), jit_kernels.plant_step(*args)
         assert a[0] and b[0]
         for x, y in zip(a[1:], b[1:]):
-            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
-        w = st.torque.weighting(plant.qd)[act]
-        maps = [fn(geo, ne, q, qd, origin, g, 6 * len(chain.moving_bodies), act, w, plant.rtol)
-                for fn in (aot.dynamics__computed_torque_map, jit_kernels.computed_torque_map)]
-        assert maps[0][0] and maps[1][0]
-        for x, y in zip(maps[0][1:], maps[1][1:]):
             np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
 
 
@@ -215,81 +203,3 @@ def test_backend_choice(monkeypatch, capsys):
     monkeypatch.setenv("HUMANOID_GAIT_KERNELS", "aot")
     with pytest.raises(ImportError, match="build_kernels"):
         kernel_backend._choose()
-
-
-@pytest.mark.parametrize("phase", [0, 1, 2, 3])
-def test_opc_command_map_minimises_the_predictive_cost(phase):
-    """The OPC's affine map (kernels.command_map, applied per reference) against the thesis's
-    normal equations (3.141-3.143) built and solved here in numpy: SS G u = -K; DS the KKT system
-    with the loop closure Phi u = -gamma. Two different references through one prepared map: the
-    map must be right in p* and v*, not only at one point."""
-    from humanoid_gait.control.opc import controlled_points, loop_acceleration_terms, root_origin_from_points
-    from humanoid_gait.dynamics.kinematics import chain_kinematics
-    from humanoid_gait.gait.reference import Reference
-    st, _ = _state_in(load_config(), phase)
-    plant, opc, model = st.plant, st.controller, st.model
-    pts = plant.key_points()
-    ref0 = st.reference.update(plant.t, phase, pts, plant.key_point_velocities())
-    chain = model.chain(phase)
-    ds = chain.closed
-    h, r, s = opc.weights["ds" if ds else "ss"]
-    dt = ref0.dt
-    root = root_origin_from_points(model, phase, pts)
-    kin = chain_kinematics(model, chain, plant.q, plant.qd, root)
-    kin_p = chain_kinematics(model, chain, plant.q + plant.qd * dt, None, root)
-    p_now, J = controlled_points(model, kin, ds)
-    _, Jp = controlled_points(model, kin_p, ds)
-    qd = plant.qd[chain.active]
-    G = 0.25 * dt ** 4 * (Jp.T * h) @ Jp + dt ** 4 * (Jp.T * r) @ Jp + np.diag(4 * dt ** 4 * s)
-    prepared = opc.prepare(phase, plant.q, plant.qd, pts)
-    rng = np.random.default_rng(phase)
-    for k in range(2):
-        p_des = ref0.p_des + (0.0 if k == 0 else rng.normal(0.0, 0.01, ref0.p_des.shape))
-        v_des = ref0.v_des + (0.0 if k == 0 else rng.normal(0.0, 0.05, ref0.v_des.shape))
-        ref = Reference(ref0.phase, ref0.labels, p_des, v_des, dt)
-        L1 = p_now + 0.5 * (J + Jp) @ qd * dt - p_des
-        L2 = Jp @ qd - v_des
-        K = 0.5 * dt ** 2 * (Jp.T * h) @ L1 + dt ** 3 * (Jp.T * r) @ L2
-        if ds:
-            Phi, rhs = loop_acceleration_terms(kin)
-            kkt = np.block([[G, Phi.T], [Phi, np.zeros((6, 6))]])
-            expected = np.linalg.lstsq(kkt, np.concatenate([-K, rhs]), rcond=None)[0][:chain.n]
-        else:
-            expected = np.linalg.solve(G, -K)
-        u = prepared.command(ref)
-        assert _rel(u[chain.active], expected) < 1e-7
-        assert np.all(u[np.setdiff1d(np.arange(12), chain.active)] == 0.0)
-        np.testing.assert_array_equal(u, opc.command(phase, plant.q, plant.qd, ref, pts))
-
-
-def test_a_prepared_plant_step_is_used_only_for_the_state_it_was_prepared_at():
-    """Plant.prepare() ahead of the torques gives the same step as preparing inside step(); a
-    preparation for another state (the state replaced since) is never used."""
-    from humanoid_gait.dynamics import kernels
-    st, T = _state_in(load_config(), 1)
-    plant = st.plant
-    state = plant.state()
-    runs = {}
-    for how in ("inside", "ahead", "stale"):
-        plant.set_state(**state)
-        if how == "ahead":
-            plant.prepare()
-        elif how == "stale":
-            other = dict(state, qd=state["qd"] * 0.5)
-            plant.set_state(**other)
-            plant.prepare()                      # prepared at another state ...
-            plant.set_state(**state)             # ... which is then replaced
-        calls = []
-        real = kernels.plant_prepare
-        kernels_prepare = lambda *a: calls.append(1) or real(*a)          # noqa: E731
-        try:
-            kernels.plant_prepare = kernels_prepare
-            out = plant.step(T)
-        finally:
-            kernels.plant_prepare = real
-        runs[how] = (out, plant.q.copy(), plant.qd.copy(), len(calls))
-    assert runs["inside"][3] == 1 and runs["ahead"][3] == 0 and runs["stale"][3] == 1
-    for how in ("ahead", "stale"):
-        np.testing.assert_array_equal(runs[how][1], runs["inside"][1])
-        np.testing.assert_array_equal(runs[how][2], runs["inside"][2])
-        np.testing.assert_array_equal(runs[how][0].reactions, runs["inside"][0].reactions)

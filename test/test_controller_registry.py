@@ -127,29 +127,3 @@ def test_import_error_keeps_its_cause(plugin_dir, model, cfg):
     with pytest.raises(ControllerLoadError) as err:
         load_controller("no_such_pkg_4711:Thing", model, cfg)
     assert isinstance(err.value.__cause__, ImportError)
-
-
-def test_the_early_start_is_offered_only_where_prepare_answers_for_command(model, cfg):
-    """The controller node prepares early only when `prepare` belongs with `command`: the OPC, a
-    subclass overriding both or only prepare; never a subclass that overrides command alone (its
-    override would be bypassed), nor a law without prepare."""
-    from humanoid_gait.control.opc import OptimalPredictiveController as OPC
-    from humanoid_gait.control.registry import prepares
-
-    class OwnCommand(OPC):
-        def command(self, phase, q, qd, ref, points):
-            return super().command(phase, q, qd, ref, points)
-
-    class Both(OwnCommand):
-        def prepare(self, phase, q, qd, points, dt=None):
-            return super().prepare(phase, q, qd, points, dt)
-
-    class OwnPrepare(OPC):
-        def prepare(self, phase, q, qd, points, dt=None):
-            return super().prepare(phase, q, qd, points, dt)
-
-    laws = {k: cls(model, cfg["opc"]) for k, cls in
-            {"opc": OPC, "own_command": OwnCommand, "both": Both, "own_prepare": OwnPrepare}.items()}
-    assert {k: prepares(v) for k, v in laws.items()} == {
-        "opc": True, "own_command": False, "both": True, "own_prepare": True}
-    assert not prepares(load_controller("resolved_acceleration", model, cfg))

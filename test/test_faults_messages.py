@@ -130,20 +130,7 @@ def test_node_parameters_are_checked():
 
 
 # --- nodes fed directly ------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def ros():
-    import os
-    import rclpy
-    from ros_support import private_domain_id
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    rclpy.init(domain_id=private_domain_id())
-    yield
-    rclpy.try_shutdown()
-    if saved is None:
-        os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    else:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+# (the `ros` fixture, rclpy initialised in a private domain, is in conftest.py)
 
 
 def feed(node, topic: str):
@@ -226,7 +213,7 @@ def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
 
         def singular(*_):
             raise NumericalFailure("singular Newton-Euler system", 0, "LDS")
-        node.torque.prepare = singular          # the map is built once phase and joints are in
+        node.torque.compute = singular
         for topic, msg in (("/gait/phase", phase), ("/joint_states", joints),
                            ("/control/command_accel", vector_msg(0, np.zeros(12)))):
             feed(node, topic)(msg)
@@ -240,47 +227,11 @@ def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
     node = ComputedTorqueNode(parameters={"tick_period": 0.01})
     try:
         node.publish_fault = lambda kind, **body: None
-        class NaNMap:
-            def torques(self, u):
-                return np.full(12, np.nan)
-        node.torque.prepare = lambda *_: NaNMap()                     # a NaN output is never published
+        node.torque.compute = lambda *_: np.full(12, np.nan)          # a NaN output is never published
         for topic, msg in (("/gait/phase", phase), ("/joint_states", joints),
                            ("/control/command_accel", vector_msg(0, np.zeros(12)))):
             feed(node, topic)(msg)
         assert node.published["/control/torques"] == 0
         assert "computed a non-finite /control/torques" in node.failure
-    finally:
-        node.destroy_node()
-
-
-def test_a_stage_prepares_its_tick_from_the_early_inputs_and_gives_the_same_output_in_any_order(ros):
-    """The computed torque builds its torque map as soon as phase and joint state are in (the
-    command arrives last in the loop) and publishes exactly what the core computes; with the
-    command first, it computes the whole tick when the last input arrives, with the same result."""
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
-    from humanoid_gait.config import load_config
-    from humanoid_gait.sim import build_stages
-    st = build_stages(load_config())
-    u = np.random.default_rng(3).uniform(-2.0, 2.0, 12)
-    expected = st.torque.compute(0, st.plant.q, st.plant.qd, u)
-    node = ComputedTorqueNode(parameters={"tick_period": 0.01})
-    try:
-        out, prepared = [], []
-        # the values a message carries: tick, t, then the 12 torques
-        node.publish_cdr = lambda topic, encoded: out.append(np.ravel(encoded[1])[-12:].astype(float))
-        real_prepare = node.torque.prepare
-        node.torque.prepare = lambda *a: prepared.append(1) or real_prepare(*a)
-        on = {t: feed(node, t) for t in ("/gait/phase", "/joint_states", "/control/command_accel")}
-        for tick, order in enumerate((("/gait/phase", "/joint_states", "/control/command_accel"),
-                                      ("/control/command_accel", "/gait/phase", "/joint_states"))):
-            phase, joints = stage_inputs(tick)
-            msgs = {"/gait/phase": phase, "/joint_states": joints, "/control/command_accel": vector_msg(tick, u)}
-            for i, topic in enumerate(order):
-                on[topic](msgs[topic])
-                if tick == 0 and topic == "/joint_states":
-                    assert prepared == [1] and out == []        # prepared, nothing published yet
-            assert len(out) == tick + 1 and node.prepared is None
-            np.testing.assert_allclose(out[-1], expected, rtol=1e-12, atol=1e-12)
-        assert len(prepared) == 2 and not node.failure and node.inputs.next_tick == 2
     finally:
         node.destroy_node()

@@ -42,8 +42,9 @@ def test_run_ended_cleanly(graph_run):
 
 
 def test_observers_run_at_lower_priority_than_the_loop(graph_run):
-    """The recorder's process yields the CPU to the loop's stages (config/nodes.yaml: nice 10);
-    composed, every node shares bringup's process and nothing is reniced."""
+    """The recorder's and the visualizer's processes yield the CPU to the loop's stages
+    (config/nodes.yaml: nice 10); composed, every node shares bringup's process and nothing is
+    reniced."""
     summary, _ = graph_run
     nice = summary["nice"]
     stages = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque")

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..dynamics import kernels
 from ..dynamics.kinematics import chain_kinematics
-from ..dynamics.solve import dynamics_origin, inverse_dynamics, stage_kernel_args
+from ..dynamics.solve import inverse_dynamics, stage_kernel_args
 from ..model.names import phase_id
 from ..model.tree import WalkerModel
 
@@ -31,13 +31,6 @@ class ComputedTorque:
         return self.weights * (1.0 + self.power_weight * np.asarray(qd, float) ** 2)
 
     def compute(self, phase, q, qd, u) -> np.ndarray:
-        """T (12,) for the command u at (phase, q, qd): prepare(phase, q, qd).torques(u)."""
-        return self.prepare(phase, q, qd).torques(u)
-
-    def prepare(self, phase, q, qd) -> "TorqueMap":
-        """What the state alone decides (kernels.computed_torque_map): the torques are affine in
-        the command, T = c + B u, so a node can build the map while the controller works and apply
-        it when u arrives."""
         chain = self.model.chain(phase_id(phase))
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
@@ -47,27 +40,14 @@ class ComputedTorque:
         # dynamics are translation invariant: evaluated with the welded heel at the origin
         act = chain.active
         geo, ne, _, _, _, origin = stage_kernel_args(self.model, chain)
-        ok, c, B = kernels.computed_torque_map(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
-                                               6 * len(chain.moving_bodies), act, w[act], self.rtol)
-        return TorqueMap(self, chain, q, qd, w, (c, B) if ok else None)
-
-
-class TorqueMap:
-    """ComputedTorque.prepare's result: torques(u) = c + B u on the chain's joints, 0 elsewhere."""
-
-    def __init__(self, stage: ComputedTorque, chain, q, qd, w, affine):
-        self.stage, self.chain, self.q, self.qd, self.w, self.affine = stage, chain, q, qd, w, affine
-
-    def torques(self, u) -> np.ndarray:
-        u = np.asarray(u, dtype=float)
-        if self.affine is not None:
-            c, B = self.affine
+        ok, T_a, _ = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
+                                             6 * len(chain.moving_bodies), act, np.asarray(u, dtype=float)[act],
+                                             w[act], self.rtol)
+        if ok:
             T = np.zeros(12)
-            T[self.chain.active] = c + B @ u[self.chain.active]
+            T[act] = T_a
             return T
         # rank-deficient double support (zero roll): the general path decides by SVD
-        stage = self.stage
-        model = stage.model
-        kin = chain_kinematics(model, self.chain, self.q, self.qd, dynamics_origin(model))
-        T, _, _ = inverse_dynamics(model, kin, u, model.params.gravity, self.w, stage.rtol)
+        kin = chain_kinematics(self.model, chain, q, qd, origin)
+        T, _, _ = inverse_dynamics(self.model, kin, u, self.model.params.gravity, w, self.rtol)
         return T

@@ -37,8 +37,15 @@ def _predictive_normal_equations(J, Jp, p_now, p_des, v_des, qd, h, r, s, dt):
 
 
 @njit(**_OPTS)
-def _null_space(Phi, rhs, rtol):
-    """x_p = Phi^+ rhs and N spanning null(Phi) (rank-revealing SVD of Phi, relative cut-off rtol)."""
+def _minimise(G, K):
+    """qdd = -G^-1 K."""
+    return -np.linalg.solve(G, K)
+
+
+@njit(**_OPTS)
+def _minimise_constrained(G, K, Phi, rhs, rtol):
+    """argmin 1/2 x'G x + K'x subject to Phi x = rhs (null-space method, rank-revealing SVD of
+    Phi with relative cut-off rtol): x = x_p + N z, x_p = Phi^+ rhs, N spanning null(Phi)."""
     U, sv, Vt = np.linalg.svd(Phi)
     rank = 0
     for k in range(sv.shape[0]):
@@ -46,7 +53,9 @@ def _null_space(Phi, rhs, rtol):
             rank += 1
     y = (U[:, :rank].T @ rhs) / sv[:rank]
     x_p = Vt[:rank].T @ y
-    return x_p, np.ascontiguousarray(Vt[rank:].T)
+    N = np.ascontiguousarray(Vt[rank:].T)
+    z = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ x_p + K))
+    return x_p + N @ z
 
 
 @njit(**_OPTS)
@@ -88,53 +97,36 @@ def _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd):
 
 
 @njit(**_OPTS)
-def command_map(forward, is_x, axes, offsets, q, qd, root, m, local, rows, h, r, s, dt, closed, rtol):
-    """The OPC's command accelerations over the chain's joints as an affine map of the references
-    (opc.py, OptimalPredictiveController.prepare): qdd = x0 + Bp p* + Bv v*.
-
-    Outputs and Jacobian at q, Jacobian at q + qd dt, the normal equations G qdd + K = 0 (3.141-3.143),
-    in which K = K0 - Jp' (a p* + b v*), a = dt^2/2 h, b = dt^3 r, K0 = K at p* = v* = 0. SS: qdd =
-    -G^-1 K. DS, the loop closure Phi qdd = -gamma as the equality (x_p = Phi^+ (-gamma), N spanning
-    null(Phi)): qdd = x_p - L (G x_p + K), L = N (N'G N)^-1 N'; SS is the case L = G^-1, x_p = 0."""
+def command(forward, is_x, axes, offsets, q, qd, root, m, local, rows, p_des, v_des,
+            h, r, s, dt, closed, rtol):
+    """The OPC's command accelerations over the chain's joints (opc.py): outputs and Jacobian at q,
+    Jacobian at q + qd dt, the normal equations, then SS: their solution; DS: the constrained
+    minimum with the loop closure as the equality."""
     R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
     p_now, J = _outputs(R, P, W, O, m, local, rows)
     Rp, Pp, Wp, Op = frames(forward, is_x, axes, offsets, q + qd * dt, root)
     _, Jp = _outputs(Rp, Pp, Wp, Op, m, local, rows)
-    k = rows.shape[0]
-    n = q.shape[0]
-    G, K0 = _predictive_normal_equations(J, Jp, p_now, np.zeros(k), np.zeros(k), qd, h, r, s, dt)
-    if closed:
-        omega, v_joint, wdot, alpha_b = rates(W, O, qd)
-        Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
-        x_p, N = _null_space(Phi, rhs, rtol)
-        L = np.ascontiguousarray(N @ np.linalg.solve(N.T @ G @ N, np.ascontiguousarray(N.T)))
-    else:
-        x_p = np.zeros(n)
-        L = np.ascontiguousarray(np.linalg.solve(G, np.eye(n)))
-    x0 = x_p - L @ (G @ x_p + K0)
-    LJ = L @ np.ascontiguousarray(Jp.T)
-    Bp = np.empty((n, k))
-    Bv = np.empty((n, k))
-    for j in range(k):
-        a = 0.5 * dt * dt * h[j]
-        b = dt * dt * dt * r[j]
-        for i in range(n):
-            Bp[i, j] = LJ[i, j] * a
-            Bv[i, j] = LJ[i, j] * b
-    return x0, Bp, Bv
+    G, K = _predictive_normal_equations(J, Jp, p_now, p_des, v_des, qd, h, r, s, dt)
+    if not closed:
+        return _minimise(G, K)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
+    return _minimise_constrained(G, K, Phi, rhs, rtol)
 
 
 def warm() -> None:
     n = 3
     J = np.ones((2, n))
-    _predictive_normal_equations(J, J, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(n),
-                                 np.ones(2), np.ones(2), np.ones(n), 0.01)
-    _null_space(np.ones((1, n)), np.ones(1), 1e-9)
+    G, K = _predictive_normal_equations(J, J, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(n),
+                                       np.ones(2), np.ones(2), np.ones(n), 0.01)
+    _minimise(G + np.eye(n), K)
+    _minimise_constrained(np.eye(n), K, np.ones((1, n)), np.ones(1), 1e-9)
     forward = np.array([False, True, True])
     is_x = np.array([True, False, True])
     axes = np.array([[1.0, 0, 0], [0, 1.0, 0], [1.0, 0, 0]])
     m = np.array([1, 2, 3], dtype=np.int64)
     rows = np.arange(7, dtype=np.int64)
     for closed in (False, True):
-        command_map(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1), np.zeros(3),
-                    m, np.zeros((3, 3)), rows, np.ones(7), np.ones(7), np.ones(n), 0.01, closed, 1e-9)
+        command(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1), np.zeros(3),
+                m, np.zeros((3, 3)), rows, np.zeros(7), np.zeros(7), np.ones(7), np.ones(7), np.ones(n),
+                0.01, closed, 1e-9)

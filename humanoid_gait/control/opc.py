@@ -88,8 +88,6 @@ class OptimalPredictiveController:
         for tag in ("ss", "ds"):
             self.weights[tag] = tuple(np.asarray(opc[f"{k}_{tag}"], dtype=float)
                                       for k in ("h", "r", "s"))
-        # the prediction range Delta t the references carry (gait/reference.py reads the same keys)
-        self.prediction_dt = {False: opc.get("dt_ss"), True: opc.get("dt_ds")}
         self.ds_mode = str(opc.get("ds_mode", "constrained"))
         if self.ds_mode not in ("constrained", "thesis"):
             raise ValueError(f"opc.ds_mode = {self.ds_mode!r}: expected 'constrained' or 'thesis'")
@@ -99,41 +97,24 @@ class OptimalPredictiveController:
                               np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
 
     def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
-        """u (12,) for the references of tick k: prepare(phase, q, qd, points, ref.dt).command(ref)."""
-        return self.prepare(phase, q, qd, points, ref.dt).command(ref)
-
-    def prepare(self, phase, q, qd, points, dt: float | None = None) -> "CommandMap":
-        """What the state alone decides (kernels.command_map): u is affine in the references,
-        u = x0 + Bp p* + Bv v*, so a node can build the map while the reference generator works
-        and apply it when the reference arrives. dt: the prediction step the references will
-        carry (Reference.dt; default opc.dt_ss / dt_ds); CommandMap.command checks it."""
         ph = phase_id(phase)
         ds = is_double_support(ph)
-        if dt is None:
-            dt = self.prediction_dt[ds]
-            if dt is None:
-                raise ValueError(f"opc.{'dt_ds' if ds else 'dt_ss'} is not set: pass prepare() the dt")
-        q = np.asarray(q, float)
-        qd = np.asarray(qd, float)
-        affine = None
-        if not (ds and self.ds_mode == "thesis"):
-            chain = self.model.chain(ph)
-            root = root_origin_from_points(self.model, ph, points)
-            h, r, s = self.weights["ds" if ds else "ss"]
-            geo = _geometry(self.model, chain)
-            m, local, rows = _controlled_spec(self.model, chain, ds)
-            affine = kernels.command_map(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
-                                         qd[chain.active], root, m, local, rows, h, r, s, float(dt), ds,
-                                         self.rtol)
-        return CommandMap(self, ph, q, qd, points, float(dt), affine)
-
-    def _thesis_command(self, ph, q, qd, ref: Reference, points) -> np.ndarray:
-        """DS with ds_mode 'thesis' (3.144-3.149), in numpy."""
         chain = self.model.chain(ph)
         root = root_origin_from_points(self.model, ph, points)
-        ds = True
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
         dt = ref.dt
-        h, r, s = self.weights["ds"]
+        h, r, s = self.weights["ds" if ds else "ss"]
+        if not (ds and self.ds_mode == "thesis"):
+            geo = _geometry(self.model, chain)
+            m, local, rows = _controlled_spec(self.model, chain, ds)
+            qdd = kernels.command(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
+                                  qd[chain.active], root, m, local, rows,
+                                  np.asarray(ref.p_des, dtype=float), np.asarray(ref.v_des, dtype=float),
+                                  h, r, s, dt, ds, self.rtol)
+            u = np.zeros(12)
+            u[chain.active] = qdd
+            return u
         kin = chain_kinematics(self.model, chain, q, qd, root)
         q_pred = q + qd * dt
         kin_p = chain_kinematics(self.model, chain, q_pred, None, root)
@@ -158,24 +139,4 @@ class OptimalPredictiveController:
         qdd[5:] = np.linalg.solve(Phi[:, 5:], rhs - Phi[:, f] @ qdd[f])
         u = np.zeros(12)
         u[chain.active] = qdd
-        return u
-
-
-class CommandMap:
-    """OptimalPredictiveController.prepare's result: command(ref) = x0 + Bp p* + Bv v* on the
-    chain's joints, 0 elsewhere (the thesis-mode DS solve when ds_mode is 'thesis')."""
-
-    def __init__(self, stage: OptimalPredictiveController, phase: int, q, qd, points, dt: float, affine):
-        self.stage, self.phase, self.q, self.qd, self.points = stage, phase, q, qd, points
-        self.dt, self.affine = dt, affine
-
-    def command(self, ref: Reference) -> np.ndarray:
-        if ref.dt != self.dt:           # prepared for another prediction step: prepare again
-            return self.stage.prepare(self.phase, self.q, self.qd, self.points, ref.dt).command(ref)
-        if self.affine is None:
-            return self.stage._thesis_command(self.phase, self.q, self.qd, ref, self.points)
-        x0, Bp, Bv = self.affine
-        u = np.zeros(12)
-        u[self.stage.model.chain(self.phase).active] = (x0 + Bp @ np.asarray(ref.p_des, dtype=float)
-                                                        + Bv @ np.asarray(ref.v_des, dtype=float))
         return u

@@ -52,19 +52,6 @@ class Controller(Protocol):
     def command(self, phase, q, qd, ref, points) -> np.ndarray: ...
 
 
-def prepares(controller) -> bool:
-    """True when `controller.prepare(phase, q, qd, points)` answers for its `command`: the
-    optional early start of the controller node (its `command(ref)` gives the same u). Only when
-    `prepare` is defined by the class that defines `command`, or by a subclass of it: a law that
-    overrides `command` of a class with `prepare` (e.g. an OPC subclass) is always asked
-    `command`, so its override is never bypassed."""
-    def owner(name):
-        return next((k for k in type(controller).__mro__ if name in vars(k)), None)
-    prep, cmd = owner("prepare"), owner("command")
-    return (prep is not None and cmd is not None and issubclass(prep, cmd)
-            and callable(getattr(controller, "prepare", None)))
-
-
 class ControllerLoadError(ValueError):
     """The spec could not be turned into a controller; the message says why."""
 

@@ -433,14 +433,15 @@ def _norm1(M):
 
 
 @njit(**_OPTS)
-def _min_norm_factors(Gp, A_T, weights, rtol):
-    """What the double-support computed torque (3.123-3.135) needs of the state alone.
+def _min_norm_torques(Gp, A_T, rhs, weights, rtol):
+    """Double-support computed torque (3.123-3.135) with the reactions eliminated.
 
-    Gp (rows, r) reaction columns of the Newton-Euler rows, A_T (rows, n) torque map. With U2
-    spanning the left null space of Gp (QR of the column-scaled Gp), A = U2' A_T and the
-    eigen-decomposition of A W^-1 A'. Returns (ok, Q, Rr, scale, U2, A, winv, lam_val, lam_vec,
-    cut, cond); ok is False when Gp is numerically rank deficient (1-norm condition of its R,
-    estimated, above 1/rtol): the caller takes the SVD path."""
+    Gp (rows, r) reaction columns of the Newton-Euler rows, A_T (rows, n) torque map,
+    rhs = K - Gamma_q u. With U2 spanning the left null space of Gp (QR of the column-scaled
+    Gp), A = U2' A_T and C = -U2' rhs (A T = C); T = W^-1 A' (A W^-1 A')^+ C, then the
+    reactions solve Gp P = rhs + A_T T. Returns (ok, T, P, conditioning); ok is False (and the
+    caller takes the SVD path) when Gp is numerically rank deficient (1-norm condition of
+    its R, estimated, above 1/rtol)."""
     rows, r = Gp.shape
     n = A_T.shape[1]
     scale = _column_scale(Gp)
@@ -450,46 +451,23 @@ def _min_norm_factors(Gp, A_T, weights, rtol):
             M[i, j] = Gp[i, j] / scale[j]
     Q, R = np.linalg.qr(M)
     Rr = np.ascontiguousarray(R[:r, :r])
-    U2 = np.ascontiguousarray(Q[:, r:])
-    A = U2.T @ A_T
-    winv = 1.0 / weights
-    AWA = (A * winv) @ A.T
-    lam_val, lam_vec = np.linalg.eigh(AWA)        # (A W^-1 A')^+, symmetric pseudo-inverse
-    cut = lam_val.shape[0] * 2.220446049250313e-16 * max(abs(lam_val[0]), abs(lam_val[-1]))
     for j in range(r):
         if R[j, j] == 0.0:
-            return False, Q, Rr, scale, U2, A, winv, lam_val, lam_vec, cut, 0.0
+            return False, np.zeros(n), np.zeros(r), 0.0
     cond = 1.0 / (_norm1(Rr) * _upper_inverse_norm1_estimate(Rr))
-    return cond > rtol, Q, Rr, scale, U2, A, winv, lam_val, lam_vec, cut, cond
-
-
-@njit(**_OPTS)
-def _min_norm_solve(U2, A, winv, lam_val, lam_vec, cut, RHS):
-    """T (n, m) = W^-1 A' (A W^-1 A')^+ C for each column rhs of RHS (rows, m), C = -U2' rhs."""
-    y = lam_vec.T @ -(U2.T @ RHS)
-    for k in range(y.shape[0]):
-        inv = 1.0 / lam_val[k] if abs(lam_val[k]) > cut else 0.0
-        for j in range(y.shape[1]):
-            y[k, j] *= inv
-    T = A.T @ (lam_vec @ y)
-    for i in range(T.shape[0]):
-        for j in range(T.shape[1]):
-            T[i, j] *= winv[i]
-    return T
-
-
-@njit(**_OPTS)
-def _min_norm_torques(Gp, A_T, rhs, weights, rtol):
-    """Double-support computed torque (3.123-3.135) with the reactions eliminated, for
-    rhs = K - Gamma_q u: A T = C (_min_norm_factors), T = W^-1 A' (A W^-1 A')^+ C, then the
-    reactions solve Gp P = rhs + A_T T. Returns (ok, T, P, conditioning); ok False: see
-    _min_norm_factors."""
-    r = Gp.shape[1]
-    n = A_T.shape[1]
-    ok, Q, Rr, scale, U2, A, winv, lam_val, lam_vec, cut, cond = _min_norm_factors(Gp, A_T, weights, rtol)
-    if not ok:
+    if not cond > rtol:
         return False, np.zeros(n), np.zeros(r), cond
-    T = _min_norm_solve(U2, A, winv, lam_val, lam_vec, cut, rhs.reshape(-1, 1))[:, 0].copy()
+    U2 = np.ascontiguousarray(Q[:, r:])
+    A = U2.T @ A_T
+    C = -(U2.T @ rhs)
+    winv = 1.0 / weights
+    AWA = (A * winv) @ A.T
+    lam_val, lam_vec = np.linalg.eigh(AWA)        # (A W^-1 A')^+ C, symmetric pseudo-inverse
+    cut = lam_val.shape[0] * 2.220446049250313e-16 * max(abs(lam_val[0]), abs(lam_val[-1]))
+    y = lam_vec.T @ C
+    for k in range(y.shape[0]):
+        y[k] = y[k] / lam_val[k] if abs(lam_val[k]) > cut else 0.0
+    T = winv * (A.T @ (lam_vec @ y))
     b = rhs + A_T @ T
     P = _upper_solve(Rr, np.ascontiguousarray(Q[:, :r]).T @ b, False) / scale
     return True, T, P, cond
@@ -723,52 +701,30 @@ def _system(geo, ne, q, qd, root, gravity):
 
 
 @njit(**_OPTS)
-def plant_prepare(geo, ne, q, qd, root, gravity, rtol):
-    """The torque-independent part of a plant tick (plant.Plant.prepare): the Newton-Euler system
-    G x = K + A T at (q, qd), assembled and LU-factorised (getrf); in double support G is
-    column-equilibrated first and its reciprocal 1-norm condition estimated. Returns (ok, LU, piv,
-    scale, K, A, rcond, R, P); ok is False when G is singular or, in double support, rcond <= rtol
-    (the reference path's SVD then decides)."""
-    G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
-    scale = _column_scale(G) if closed else np.ones(G.shape[1])
-    Gs = G / scale
-    LU, piv, ok = _lu_factor(Gs)
-    rcond = 1.0
-    if ok and closed:
-        rcond = 1.0 / (_norm1(Gs) * _inverse_norm1_estimate(LU, piv))
-        ok = rcond > rtol
-    return ok, LU, piv, scale, K, A, rcond, R, P
-
-
-@njit(**_OPTS)
-def _prepared_solve(ok, LU, piv, scale, K, A, torques):
-    """x = [qdd; reactions] of G x = K + A T from plant_prepare; (ok and x finite, x)."""
-    if not ok:
-        return False, np.zeros(LU.shape[0])
-    x = _lu_solve(LU, piv, K + A @ torques, False) / scale
-    return np.isfinite(x).all(), x
-
-
-@njit(**_OPTS)
 def _direct(geo, ne, q, qd, root, gravity, torques, rtol):
-    """Direct dynamics (solve.direct_dynamics): (ok, [qdd; reactions], rcond, R, P)."""
-    ok, LU, piv, scale, K, A, rcond, R, P = plant_prepare(geo, ne, q, qd, root, gravity, rtol)
-    ok, x = _prepared_solve(ok, LU, piv, scale, K, A, torques)
-    return ok, x, rcond, R, P
+    """Direct dynamics (solve.direct_dynamics): (ok, [qdd; reactions], rcond, R, P). ok is False
+    when the double-support system is rank deficient or the solution is not finite."""
+    G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
+    rhs = K + A @ torques
+    if closed:
+        ok, x, rcond = equilibrated_lu_solve(G, rhs, rtol)
+    else:
+        x = np.linalg.solve(G, rhs)
+        ok, rcond = True, 1.0
+    return ok and np.isfinite(x).all(), x, rcond, R, P
 
 
 @njit(**_OPTS)
-def plant_finish(geo, ne, moments_args, ground_args, ok, LU, piv, scale, K, A, rcond, R, P, q, qd,
-                 root_dyn, root, anchor, gravity, torques, dt, substeps, rk4, loop_tol, rtol, max_iter):
-    """The rest of the plant tick once the torques are in (plant.Plant.step), from plant_prepare's
-    factors at (q, qd): every reaction at the tick's state, then `substeps` explicit Euler or RK4
-    steps with the torques held, each followed in double support by the loop projection. Returns
-    (ok, qdd, [qdd; reactions], rcond, joint moments, ground rows, q, qd, position error,
-    orientation error, joint positions P); ok False hands the tick to the reference path
-    (singular or non-finite), which reports it."""
+def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor, gravity, torques,
+               dt, substeps, rk4, loop_tol, rtol, max_iter):
+    """One plant tick (plant.Plant.step): every reaction at the tick's state, then `substeps`
+    explicit Euler or RK4 steps with the torques held, each followed in double support by the
+    loop projection. Returns (ok, qdd, [qdd; reactions], rcond, joint moments, ground rows,
+    q, qd, position error, orientation error, joint positions P); ok False hands the tick to
+    the reference path (singular or non-finite), which reports it."""
     n = q.shape[0]
     closed = ne[-1]
-    ok, x = _prepared_solve(ok, LU, piv, scale, K, A, torques)
+    ok, x, rcond, R, P = _direct(geo, ne, q, qd, root_dyn, gravity, torques, rtol)
     (n_joints, con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,
      act_axis) = moments_args
     ankle, ankle_point, foot_com, foot_mg, toe = ground_args
@@ -816,34 +772,10 @@ def plant_finish(geo, ne, moments_args, ground_args, ok, LU, piv, scale, K, A, r
 
 
 @njit(**_OPTS)
-def computed_torque_map(geo, ne, q, qd, root, gravity, rows, act, weights, rtol):
-    """The computed torque at (q, qd) as an affine map of the command (ComputedTorque.prepare):
-    T = c + B u over the chain's joints. The right-hand side K - Gamma_q u is W [1; -u] with
-    W = [K | Gamma_q] over the Newton-Euler rows, so each stage of the solve runs on the columns
-    of W: SS the first n rows of [-A_T | Gamma_P]^-1 W (3.118); DS the weighted minimum-norm
-    torques (_min_norm_factors, _min_norm_solve). Returns (ok, c, B); ok False: DS with Gamma_P
-    rank deficient (the caller's SVD path decides, per command)."""
+def computed_torque(geo, ne, q, qd, root, gravity, rows, act, u, weights, rtol):
+    """Computed torque at (q, qd) for the command u (solve.inverse_dynamics): (ok, T, P)."""
     G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
-    n = act.shape[0]
-    Wm = np.empty((rows, n + 1))
-    A_T = np.empty((rows, n))
-    for i in range(rows):
-        Wm[i, 0] = K[i]
-        for j in range(n):
-            Wm[i, 1 + j] = G[i, j]
-            A_T[i, j] = A[i, act[j]]
-    Gp = np.ascontiguousarray(G[:rows, n:])
-    if closed:
-        ok, Q, Rr, scale, U2, Am, winv, lam_val, lam_vec, cut, cond = _min_norm_factors(Gp, A_T, weights, rtol)
-        if not ok:
-            return False, np.zeros(n), np.zeros((n, n))
-        X = _min_norm_solve(U2, Am, winv, lam_val, lam_vec, cut, Wm)
-    else:
-        M = np.empty((rows, rows))
-        M[:, :n] = -A_T
-        M[:, n:] = Gp
-        X = np.linalg.solve(M, Wm)[:n]
-    return True, X[:, 0].copy(), -np.ascontiguousarray(X[:, 1:])
+    return inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed)
 
 
 def warm() -> None:

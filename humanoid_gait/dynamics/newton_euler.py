@@ -119,7 +119,7 @@ class _Layout:
         self.com = self.com.astype(float)
         self.inertia = self.inertia.astype(float)
         self.closed = bool(chain.closed)
-        # argument tuples of the stage kernels (kernels.plant_prepare, plant_finish, computed_torque_map)
+        # argument tuples of the stage kernels (kernels.plant_step, kernels.computed_torque)
         self.ne = (self.m, self.mass, self.com, self.inertia, self.n + self.n_react,
                    self.inc_body, self.inc_joint, self.inc_sign, self.inc_fcol, self.joint_point_index,
                    self.con_joint, self.con_body, self.con_axis, self.con_col,

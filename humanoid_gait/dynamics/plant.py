@@ -105,7 +105,6 @@ class Plant:
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
         self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics)
-        self._prepared = None                    # (tick, phase, q, qd, plant_prepare's factors)
         self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
         self.tick = 0
@@ -254,36 +253,14 @@ class Plant:
                 return out
         return self._reference_step(chain, T)
 
-    def prepare(self) -> None:
-        """The torque-independent part of this tick's step, ahead of the torques
-        (kernels.plant_prepare: the Newton-Euler system assembled and factorised at the current
-        state). The plant node runs it while the controller and the computed torque work; step()
-        uses it when the tick, phase and state arrays are still those it was prepared at, and
-        prepares itself otherwise, so the numbers are the same either way."""
-        if self.compiled:
-            self._prepared = (self.tick, self.phase, self.q, self.qd, self._factors(self.model.chain(self.phase)))
-
-    def _factors(self, chain) -> tuple:
-        geo, ne, _, _, _, origin = stage_kernel_args(self.model, chain)
-        act = chain.active
-        return kernels.plant_prepare(geo, ne, self.q[act], self.qd[act], origin, self.model.params.gravity,
-                                     self.rtol)
-
     def _compiled_step(self, chain, T) -> StepOutput | None:
-        """The tick in two kernel calls (kernels.plant_prepare, held from prepare() if it still
-        applies, and kernels.plant_finish); None when it hands the tick to the reference path (a
-        rank-deficient double-support system or a non-finite result)."""
+        """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
+        reference path (a rank-deficient double-support system or a non-finite result)."""
         model = self.model
         geo, ne, moments_args, ground_args, sides, origin = stage_kernel_args(model, chain)
         act = chain.active
-        held, self._prepared = self._prepared, None
-        if (held is not None and held[0] == self.tick and held[1] == self.phase and held[2] is self.q
-                and held[3] is self.qd):
-            factors = held[4]
-        else:
-            factors = self._factors(chain)
-        ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_finish(
-            geo, ne, moments_args, ground_args, *factors, self.q[act], self.qd[act], origin, self.root_origin,
+        ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_step(
+            geo, ne, moments_args, ground_args, self.q[act], self.qd[act], origin, self.root_origin,
             self.toe_anchor, model.params.gravity, T, self.dt, self.substeps,
             self.integrator == "rk4", self.loop_tol, self.rtol, 20)
         if not ok:
@@ -381,18 +358,16 @@ class Plant:
 
 
 def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, rtol: float = 1e-9):
-    """The plant's own direct dynamics (kernels.plant_prepare + plant_finish without integrating):
-    (ok, qdd over the chain, [qdd; every reaction], rcond, joint moments, ground rows). The
-    benchmark's figure."""
+    """The plant's own direct dynamics (kernels.plant_step without integrating): (ok, qdd over the
+    chain, [qdd; every reaction], rcond, joint moments, ground rows). The benchmark's figure."""
     chain = model.chain(phase)
     geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
     act = chain.active
-    q = np.asarray(q, dtype=float)[act]
-    qd = np.asarray(qd, dtype=float)[act]
-    factors = kernels.plant_prepare(geo, ne, q, qd, origin, model.params.gravity, rtol)
-    out = kernels.plant_finish(geo, ne, moments_args, ground_args, *factors, q, qd, origin, origin,
-                               origin, model.params.gravity, np.asarray(torques, dtype=float),
-                               0.01, 0, False, 1e-12, rtol, 20)
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    out = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
+                             origin, model.params.gravity, np.asarray(torques, dtype=float),
+                             0.01, 0, False, 1e-12, rtol, 20)
     return out[:6]
 
 

@@ -90,7 +90,7 @@ def _ground_spec(model: WalkerModel, chain) -> tuple:
 
 
 def ground_kernel_args(model: WalkerModel, chain, gravity: float) -> tuple:
-    """The `ground_args` of kernels.plant_finish / kernels.ground_wrenches for a chain."""
+    """The `ground_args` of kernels.plant_step / kernels.ground_wrenches for a chain."""
     _, i, mass, com, _, k = _ground_spec(model, chain)
     return (i, chain.body_index[chain.joints[i].point_body], com, mass * gravity, k)
 
@@ -103,7 +103,7 @@ def ground_sides(model: WalkerModel, chain) -> tuple:
 
 def stage_kernel_args(model: WalkerModel, chain) -> tuple:
     """(geo, ne, moments_args, ground_args, ground sides, dynamics origin): the per-chain
-    arguments of the stage kernels (kernels.plant_prepare, plant_finish, computed_torque_map), kept on the chain."""
+    arguments of the stage kernels (kernels.plant_step, kernels.computed_torque), kept on the chain."""
     args = chain.__dict__.get("_plant_kernel_args")
     if args is None:
         lay = _layout(model, chain)

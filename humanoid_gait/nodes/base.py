@@ -169,10 +169,6 @@ class TickInputs:
         self.next_tick += 1
         return slot
 
-    def held(self, tick: int) -> dict[str, Any]:
-        """The inputs of `tick` in so far (not yet handed over)."""
-        return self._pending.get(tick, {})
-
 
 def wall_clock() -> Clock:
     """Timers on this clock run before /clock exists and regardless of use_sim_time."""
@@ -507,13 +503,9 @@ class StageNode(GraphNode):
 
     # --- lockstep inputs: a subclass sets self.inputs = TickInputs([...]) and defines on_tick ----
     inputs: "TickInputs | None" = None
-    # the inputs from which on_prepare can start the tick's work before the last input is in (the
-    # stage's output is affine in that one); empty: no early start
-    prepare_with: frozenset = frozenset()
 
     def offer(self, tick: int, name: str, value) -> None:
-        """Hold one input of `tick`; once every input of the tick is in, act on it exactly once.
-        Once the `prepare_with` inputs are in (and the tick still waits for another), on_prepare."""
+        """Hold one input of `tick`; once every input of the tick is in, act on it exactly once."""
         try:
             ready = self.inputs.put(tick, name, value)
         except LockstepError as error:
@@ -521,16 +513,9 @@ class StageNode(GraphNode):
             return
         if ready is not None:
             self.on_tick(tick, ready)
-        elif name in self.prepare_with:
-            held = self.inputs.held(tick)
-            if self.prepare_with <= held.keys():
-                self.on_prepare(tick, held)
 
     def on_tick(self, tick: int, ready: dict) -> None:
         raise NotImplementedError
-
-    def on_prepare(self, tick: int, held: dict) -> None:
-        """Hook: the `prepare_with` inputs of `tick` are in; on_tick follows with all of them."""
 
     # the inputs several stages share (each a subscription callback; checked: BadMessage is rejected)
     def on_phase_input(self, msg) -> None:

@@ -13,15 +13,10 @@ from .base import StageNode, TickInputs, run_node
 
 
 class ComputedTorqueNode(StageNode):
-    # the torques are affine in the command: the map is built from phase and joint state while the
-    # controller works (ComputedTorque.prepare), and applied when the command arrives
-    prepare_with = frozenset(("phase", "joints"))
-
     def __init__(self, parameters=None):
         super().__init__(c.TORQUE, parameters)
         from humanoid_gait.sim import build_stage
         self.torque = build_stage(self.core_config(), "torque")
-        self.prepared = None                  # (tick, TorqueMap)
         self.inputs = TickInputs(["phase", "joints", "accel"])
         self.joints_in = codec.JointStateCodec(self.tick_clock)
         self.torque_out = codec.joint_vector_codec()
@@ -36,15 +31,10 @@ class ComputedTorqueNode(StageNode):
         tick, t, u = codec.decode_joint_vector(msg)          # checked: BadMessage is rejected
         self.offer(tick, "accel", (t, u.reshape(-1)))
 
-    def on_prepare(self, tick, held) -> None:
-        self.prepared = (tick, self.torque.prepare(held["phase"], *held["joints"]))
-
     def on_tick(self, tick, ready) -> None:
-        held, self.prepared = self.prepared, None
+        q, qd = ready["joints"]
         t, u = ready["accel"]
-        torque_map = held[1] if held is not None and held[0] == tick else self.torque.prepare(
-            ready["phase"], *ready["joints"])
-        torques = torque_map.torques(u)
+        torques = self.torque.compute(ready["phase"], q, qd, u)
         self.publish_cdr("/control/torques", self.torque_out.cdr(tick, t, torques))
 
 

@@ -15,13 +15,6 @@ theta2..theta13), ref the core's Reference rebuilt from /gait/reference (p_des, 
 t_k + ref.dt, labels, phase, dt) and points the (6, 3) key-point positions of /plant/key_points
 (O1, G1, A10, A11, O12, O13; m), and publishes u. The ROS node name stays "opc_controller" (the
 handshake key of the contract) whatever the law; its report names the law (`controller`).
-
-A law may also offer `prepare(phase, q, qd, points)` returning an object whose `command(ref)` gives
-the same u (the OPC does: u is affine in the references). The node then calls prepare as soon as
-phase, joints and key points of tick k are in, while the reference generator still works, and
-only `command(ref)` once the reference arrives; a subclass that overrides `command` only is always
-asked `command` (control.registry.prepares).
-
 Executables: `controller` and, for compatibility, `opc_controller`.
 """
 from __future__ import annotations
@@ -44,10 +37,6 @@ class ControllerNode(StageNode):
         self.controller = build_stage(cfg, "controller", controller=self.controller_spec)
         self.get_logger().info(f"control law: {self.controller.name} (spec {self.controller_spec!r})")
         self.inputs = TickInputs(["phase", "joints", "key_points", "reference"])
-        from humanoid_gait.control.registry import prepares
-        if prepares(self.controller):
-            self.prepare_with = frozenset(("phase", "joints", "key_points"))
-        self.prepared = None                  # (tick, the law's prepared command)
         self.joints_in = codec.JointStateCodec(self.tick_clock)
         self.accel_out = codec.joint_vector_codec()
         for topic in c.outputs_of(c.CONTROLLER):
@@ -66,18 +55,10 @@ class ControllerNode(StageNode):
         tick, t, ref = codec.ReferenceCodec.decode(msg)
         self.offer(tick, "reference", (t, ref))
 
-    def on_prepare(self, tick, held) -> None:
-        self.prepared = (tick, self.controller.prepare(held["phase"], *held["joints"], held["key_points"]))
-
     def on_tick(self, tick, ready) -> None:
-        held, self.prepared = self.prepared, None
+        q, qd = ready["joints"]
         t, ref = ready["reference"]
-        if held is not None and held[0] == tick:
-            u = held[1].command(ref)
-        else:
-            q, qd = ready["joints"]
-            u = self.controller.command(ready["phase"], q, qd, ref, ready["key_points"])
-        u = np.asarray(u, dtype=float)
+        u = np.asarray(self.controller.command(ready["phase"], q, qd, ref, ready["key_points"]), dtype=float)
         self.publish_cdr("/control/command_accel", self.accel_out.cdr(tick, t, u))
 
     def report(self, **extra) -> dict:

@@ -103,7 +103,6 @@ class PlantNode(GraphNode):
         self.waiting_for = set(c.STAGE_NODES) | ({c.RECORDER} if self.param("expect_recorder") else set()) \
             | ({c.VISUALIZER} if self.expect_visualizer else set())
         self.state = IDLE
-        self.unswitched = None        # (tick, messages of the state before a phase switch)
         self.started = False
         self.stop_reason = ""
         self.cycles_done = 0
@@ -233,15 +232,6 @@ class PlantNode(GraphNode):
         self.publish_cdr("/plant/pre_switch/phase", self.phase_out.cdr(tick, t, [self.plant.phase]))
         self.publish_cdr("/plant/pre_switch/key_points", self.points_out.cdr(tick, t, self.plant.key_points()))
         self.state = WAIT_PHASE
-        # while the phase selector works: tick k's joint state and key points as they are unless the
-        # phase switches (in ~96 % of the ticks it does not)
-        self.unswitched = (tick, self._state_messages(tick, t))
-
-    def _state_messages(self, tick: int, t: float) -> tuple:
-        """(/joint_states, /plant/key_points) of the current state, encoded."""
-        point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
-        return (self.joint_out.cdr(tick, self.plant.q, self.plant.qd),
-                self.point_states_out.cdr(tick, t, point_states))
 
     def _expect(self, state: str, tick: int, what: str) -> bool:
         if self.state == state and tick == self.plant.tick:
@@ -255,7 +245,7 @@ class PlantNode(GraphNode):
         if not self._expect(WAIT_PHASE, tick, "phase"):
             return
         try:
-            switched = self.plant.set_phase(phase)
+            self.plant.set_phase(phase)
         except self.plant_error as error:                  # e.g. IK re-initialisation failed
             self._fail_run(error)
             return
@@ -271,13 +261,11 @@ class PlantNode(GraphNode):
                 self._finish()
                 return
         self.previous_phase = int(phase)
-        held, self.unswitched = self.unswitched, None
-        joints, points = (held[1] if held is not None and held[0] == tick and not switched
-                          else self._state_messages(tick, self.plant.t))
-        self.publish_cdr("/joint_states", joints)
-        self.publish_cdr("/plant/key_points", points)
+        t = self.plant.t
+        self.publish_cdr("/joint_states", self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
+        point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
+        self.publish_cdr("/plant/key_points", self.point_states_out.cdr(tick, t, point_states))
         self.state = WAIT_TORQUES
-        self.plant.prepare()          # the torque-independent part of the step, while the loop works
 
     def _on_torques(self, msg) -> None:
         # checked (12 finite values of tick k): a rejected message leaves the plant waiting for a valid
