@@ -778,6 +778,55 @@ class RosBench:
         return f"{self.counter:02d}-{label}"
 
     # --- the graph -------------------------------------------------------------------------------
+    def _start_probe(self, name: str, env: dict, probe_path: Path, budget: float):
+        """The /clock probe process, once it subscribes: (Popen, "") or (None, why not)."""
+        probe_log = self.work / f"{name}.probe.log"
+        with open(probe_log, "wb") as log:
+            pp = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-probe", str(probe_path),
+                                   "--probe-timeout", f"{budget:g}"], env=env, stdin=subprocess.DEVNULL,
+                                  stdout=log, stderr=subprocess.STDOUT)
+        limit = time.monotonic() + 60.0
+        while b"probe ready" not in (probe_log.read_bytes() if probe_log.exists() else b""):
+            if pp.poll() is not None or time.monotonic() > limit:
+                _end([pp], ProcessTree([pp.pid]))
+                return None, f"the /clock probe did not start: {_tail(probe_log)}"
+            try:
+                pp.wait(timeout=0.05)
+            except subprocess.TimeoutExpired:
+                pass
+        return pp, ""
+
+    def run_delivery_floor(self, label: str, seconds: float) -> dict:
+        """The real-time floor at a subscriber: one process publishes /clock at 100 Hz the way the
+        plant paces its ticks, nothing else runs; the same probe measures the jitter."""
+        name = self._name(label)
+        domain = pick_domain_id()
+        env = ros_environment(domain, self.opts.executor)
+        probe_path = self.work / f"{name}.probe.json"
+        out = self.work / f"{name}.publisher.json"
+        budget = self.opts.startup_timeout + seconds * 1.5 + 40.0
+        result = {"label": label, "run": name, "domain_id": domain, "sim_s_requested": seconds, "status": "failed"}
+        pp, why = self._start_probe(name, env, probe_path, budget)
+        if pp is None:
+            result["message"] = why
+            return result
+        log_path = self.work / f"{name}.publisher.log"
+        with open(log_path, "wb") as log:
+            launch = time.monotonic()
+            pub = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-publisher", f"{seconds:g}",
+                                    "--result", str(out)],
+                                   env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
+        tree = ProcessTree([pub.pid, pp.pid])
+        finished = _wait_all([pub, pp], tree, launch + budget)
+        result["leftovers_killed"] = [] if finished else _end([pub, pp], tree)
+        if finished and pub.returncode == 0 and probe_path.exists() and out.exists():
+            result.update(_probe_figures(json.loads(probe_path.read_text()), launch))
+            result["start_lateness_s"] = json.loads(out.read_text()).get("start_lateness_s")
+            result["status"] = "ok" if "jitter_s" in result else "failed"
+        if result["status"] != "ok":
+            result.setdefault("message", f"publisher exit {pub.returncode}: {_tail(log_path, 400)}")
+        return result
+
     def run_graph(self, label: str, *, composed: bool, seconds: float, real_time: bool = False,
                   probe: bool = False, viz: bool = False) -> dict:
         """One bringup run. `viz` False: without the visualizer node (the six nodes of the empty
@@ -807,22 +856,11 @@ class RosBench:
         ticks = seconds / TICK_PERIOD
         budget = self.opts.startup_timeout + (seconds * 1.5 if real_time else ticks / 20.0) + 40.0
         if probe:
-            probe_log = self.work / f"{name}.probe.log"
-            with open(probe_log, "wb") as log:
-                pp = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-probe", str(probe_path),
-                                       "--probe-timeout", f"{budget:g}"], env=env, stdin=subprocess.DEVNULL,
-                                      stdout=log, stderr=subprocess.STDOUT)
+            pp, why = self._start_probe(name, env, probe_path, budget)
+            if pp is None:
+                result["message"] = why
+                return result
             procs.append(pp)
-            limit = time.monotonic() + 60.0
-            while b"probe ready" not in (probe_log.read_bytes() if probe_log.exists() else b""):
-                if pp.poll() is not None or time.monotonic() > limit:
-                    result["message"] = f"the /clock probe did not start: {_tail(probe_log)}"
-                    _end(procs, ProcessTree([pp.pid]))
-                    return result
-                try:
-                    pp.wait(timeout=0.05)
-                except subprocess.TimeoutExpired:
-                    pass
         with open(log_path, "wb") as log:
             launch = time.monotonic()
             proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
@@ -924,6 +962,52 @@ class RosBench:
         else:
             result["status"] = "ok"
         return result
+
+
+def clock_publisher_main(seconds: float, result_path: str | None) -> int:
+    """/clock at 100 Hz for `seconds`, paced as the plant paces its ticks in real time (sleep, then
+    spin the last REAL_TIME_SPIN_S), once the probe subscribes; then the plant's end report."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from std_msgs.msg import String
+    from humanoid_gait.nodes import contract as c
+    from humanoid_gait.nodes.plant import REAL_TIME_SPIN_S
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("bench_clock_publisher", start_parameter_services=False, enable_rosout=False,
+                             parameter_overrides=[Parameter("start_type_description_service", value=False)])
+    clock_pub = node.create_publisher(ClockMsg, "/clock", QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE))
+    report_pub = node.create_publisher(String, c.REPORT, QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    limit = time.monotonic() + 60.0
+    while clock_pub.get_subscription_count() < 1 and time.monotonic() < limit:
+        time.sleep(0.01)
+    msg = ClockMsg()
+    period_ns = int(round(TICK_PERIOD * NS_PER_S))
+    lateness = []
+    start = time.perf_counter()
+    for k in range(int(round(seconds / TICK_PERIOD))):
+        due = start + k * TICK_PERIOD
+        rest = due - time.perf_counter() - REAL_TIME_SPIN_S
+        if rest > 0:
+            time.sleep(rest)
+        while time.perf_counter() < due:
+            pass
+        lateness.append(time.perf_counter() - due)
+        msg.clock.sec, msg.clock.nanosec = divmod(k * period_ns, NS_PER_S)
+        clock_pub.publish(msg)
+    report_pub.publish(String(data=json.dumps({"node": "plant"})))
+    if result_path:
+        Path(result_path).write_text(json.dumps({"start_lateness_s": _stats(lateness)}))
+    time.sleep(1.0)                     # the latched report reaches the probe before this process goes
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
 
 
 def _probe_figures(probe: dict, launch: float) -> dict:
@@ -1609,6 +1693,21 @@ def build_table(res: dict) -> Table:
     for key, title in (("realtime", "4. real-time mode (100 Hz)"),
                        ("realtime_composed", "4b. real-time mode (100 Hz), --composed")):
         _realtime_rows(t, res.get(key), title)
+    floor = res.get("realtime_delivery_floor")
+    if floor:
+        sec = "4c. real-time delivery floor: one /clock publisher at 100 Hz and the probe, nothing else"
+        if floor.get("status") != "ok":
+            t.note(sec, f"run {floor.get('status')}: {floor.get('message')}")
+        else:
+            j = floor.get("jitter_s") or {}
+            t.add(sec, "jitter at the probe p50 / p99 / max", j.get("p99"),
+                  f"{_ms(j.get('median'))} / {_ms(j.get('p99'))} / {_ms(j.get('max'))}", unit="s")
+            late = floor.get("start_lateness_s") or {}
+            t.add(sec, "publisher's own lateness p50 / p99 / max", late.get("p99"),
+                  f"{_ms(late.get('median'))} / {_ms(late.get('p99'))} / {_ms(late.get('max'))}", unit="s")
+            t.note(sec, "what this machine and rclpy give a subscriber of a 100 Hz topic with nothing else "
+                        "running (its own run: the VM's noise moves it from run to run; an idle vCPU also "
+                        "wakes more slowly than a busy one)")
     fp = res.get("footprint")
     if fp:
         sec = "5. footprint"
@@ -1714,6 +1813,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--empty-typed", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--result", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--clock-probe", default=None, metavar="JSON", help=argparse.SUPPRESS)
+    parser.add_argument("--clock-publisher", type=float, default=None, metavar="SECONDS", help=argparse.SUPPRESS)
     parser.add_argument("--probe-timeout", type=float, default=120.0, help=argparse.SUPPRESS)
     return parser
 
@@ -1740,6 +1840,8 @@ def run(opts) -> int:
                                opts.empty_typed)
     if opts.clock_probe:
         return clock_probe_main(opts.clock_probe, opts.probe_timeout)
+    if opts.clock_publisher is not None:
+        return clock_publisher_main(opts.clock_publisher, opts.result)
     _resolve(opts)
     sections = [s.strip() for s in opts.sections.split(",") if s.strip()]
     unknown = [s for s in sections if s not in SECTIONS + ("footprint",)]
@@ -1881,6 +1983,11 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
             if rtc["status"] != "ok":
                 _say(f"  realtime composed run failed: {rtc.get('message', '')[:300]}")
             res["realtime_composed"] = rtc
+        _say(f"realtime: the delivery floor, one /clock publisher and the probe, {opts.rt_seconds:g} s")
+        floor = rb.run_delivery_floor("delivery-floor", opts.rt_seconds)
+        if floor["status"] != "ok":
+            _say(f"  delivery floor run failed: {floor.get('message', '')[:300]}")
+        res["realtime_delivery_floor"] = floor
     # footprint, from every run
     fp: dict = {"peak_rss_bytes": {}, "composed_peak_rss_bytes": {}, "notes": []}
     all_runs = runs + [r for r in (rt, res.get("realtime_composed")) if r]

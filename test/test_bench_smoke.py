@@ -22,7 +22,8 @@ ROS_KEYS = tuple(f"ros.{kind}.{mode}.ticks_per_s" for kind in ("graph", "empty",
     f"ros.{ratio}.{mode}" for ratio in ("ratio", "ratio_typed") for mode in ("processes", "composed"))
 REALTIME_KEYS = ("realtime.ticks", "realtime.deadline_misses", "realtime.jitter_s.median", "realtime.jitter_s.p99",
                  "realtime.jitter_s.max", "realtime.startup_to_first_tick_s", "realtime.first_tick_s",
-                 "realtime.start_lateness_s.median", "realtime.start_lateness_s.p99", "realtime.start_lateness_s.max")
+                 "realtime.start_lateness_s.median", "realtime.start_lateness_s.p99", "realtime.start_lateness_s.max",
+                 "realtime_delivery_floor.jitter_s.p99", "realtime_delivery_floor.start_lateness_s.p99")
 FOOTPRINT_KEYS = ("footprint.bag_bytes_per_sim_s", "footprint.startup_to_first_tick_s",
                   "footprint.empty_node_peak_rss_bytes")
 GRAPH_NODES = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque", "recorder")
@@ -82,6 +83,8 @@ def test_quick_ros_sections(tmp_path):
     _assert_finite(data, ROS_KEYS)
     assert data["realtime"]["status"] == "ok", data["realtime"].get("message")
     _assert_finite(data, REALTIME_KEYS)
+    floor = data["realtime_delivery_floor"]          # the probe saw every /clock of the floor's run
+    assert floor["status"] == "ok" and floor["probe_ticks"] == round(data["settings"]["rt_seconds"] / 0.01), floor
     # every tick after the first (unpaced: the schedule starts after it) is started on the schedule
     assert 0 < data["realtime"]["start_lateness_s"]["n"] < data["realtime"]["ticks"]
     _assert_finite(data, FOOTPRINT_KEYS)
