@@ -778,13 +778,14 @@ class RosBench:
         return f"{self.counter:02d}-{label}"
 
     # --- the graph -------------------------------------------------------------------------------
-    def _start_probe(self, name: str, env: dict, probe_path: Path, budget: float):
-        """The /clock probe process, once it subscribes: (Popen, "") or (None, why not)."""
+    def _start_probe(self, name: str, env: dict, probe_path: Path, budget: float, fifo: int = 0):
+        """The /clock probe process, once it subscribes: (Popen, "") or (None, why not). `fifo`: its
+        SCHED_FIFO priority (0: normal), as the graph's stages get in real time."""
         probe_log = self.work / f"{name}.probe.log"
         with open(probe_log, "wb") as log:
             pp = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-probe", str(probe_path),
                                    "--probe-timeout", f"{budget:g}"], env=env, stdin=subprocess.DEVNULL,
-                                  stdout=log, stderr=subprocess.STDOUT)
+                                  stdout=log, stderr=subprocess.STDOUT, preexec_fn=_fifo_setup(fifo))
         limit = time.monotonic() + 60.0
         while b"probe ready" not in (probe_log.read_bytes() if probe_log.exists() else b""):
             if pp.poll() is not None or time.monotonic() > limit:
@@ -805,20 +806,28 @@ class RosBench:
         probe_path = self.work / f"{name}.probe.json"
         out = self.work / f"{name}.publisher.json"
         budget = self.opts.startup_timeout + seconds * 1.5 + 40.0
-        result = {"label": label, "run": name, "domain_id": domain, "sim_s_requested": seconds, "status": "failed"}
-        pp, why = self._start_probe(name, env, probe_path, budget)
-        if pp is None:
-            result["message"] = why
-            return result
-        log_path = self.work / f"{name}.publisher.log"
-        with open(log_path, "wb") as log:
-            launch = time.monotonic()
-            pub = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-publisher", f"{seconds:g}",
-                                    "--result", str(out)],
-                                   env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
-        tree = ProcessTree([pub.pid, pp.pid])
-        finished = _wait_all([pub, pp], tree, launch + budget)
-        result["leftovers_killed"] = [] if finished else _end([pub, pp], tree)
+        fifo, tuning = rt_tuning_of_a_graph_run()
+        result = {"label": label, "run": name, "domain_id": domain, "sim_s_requested": seconds, "status": "failed",
+                  "rt_tuning": tuning}
+        from humanoid_gait.realtime import hold_wakeup_latency
+        latency_fd = hold_wakeup_latency(0)[0] if tuning["wakeup_latency_us"] == 0 else None
+        try:
+            pp, why = self._start_probe(name, env, probe_path, budget, fifo + 1 if fifo else 0)
+            if pp is None:
+                result["message"] = why
+                return result
+            log_path = self.work / f"{name}.publisher.log"
+            with open(log_path, "wb") as log:
+                launch = time.monotonic()
+                pub = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-publisher",
+                                        f"{seconds:g}", "--result", str(out)], env=env, stdin=subprocess.DEVNULL,
+                                       stdout=log, stderr=subprocess.STDOUT, preexec_fn=_fifo_setup(fifo))
+            tree = ProcessTree([pub.pid, pp.pid])
+            finished = _wait_all([pub, pp], tree, launch + budget)
+            result["leftovers_killed"] = [] if finished else _end([pub, pp], tree)
+        finally:
+            if latency_fd is not None:
+                os.close(latency_fd)
         if finished and pub.returncode == 0 and probe_path.exists() and out.exists():
             result.update(_probe_figures(json.loads(probe_path.read_text()), launch))
             result["start_lateness_s"] = json.loads(out.read_text()).get("start_lateness_s")
@@ -855,12 +864,22 @@ class RosBench:
         probe_path = self.work / f"{name}.probe.json"
         ticks = seconds / TICK_PERIOD
         budget = self.opts.startup_timeout + (seconds * 1.5 if real_time else ticks / 20.0) + 40.0
+        loop_probe_path = self.work / f"{name}.probe_loop.json"
+        fifo = 0
         if probe:
-            pp, why = self._start_probe(name, env, probe_path, budget)
-            if pp is None:
-                result["message"] = why
-                return result
-            procs.append(pp)
+            # the probe runs one SCHED_FIFO priority above the loop's processes (it measures delivery, not
+            # the loop's own work queued ahead of it); a second one at the loop's priority measures that too
+            fifo, result["probe_rt_tuning"] = rt_tuning_of_a_graph_run() if real_time else (0, None)
+            probes = [(probe_path, fifo + 1 if fifo else 0)] + ([(loop_probe_path, fifo)] if fifo else [])
+            for path, priority in probes:
+                pp, why = self._start_probe(f"{name}.{path.stem.rsplit('.', 1)[-1]}", env, path, budget, priority)
+                if pp is None:
+                    _end(procs, ProcessTree([q.pid for q in procs]))
+                    result["message"] = why
+                    return result
+                procs.append(pp)
+            if fifo:
+                result["probe_rt_tuning"] = dict(result["probe_rt_tuning"], fifo_priority=fifo + 1)
         with open(log_path, "wb") as log:
             launch = time.monotonic()
             proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
@@ -900,6 +919,7 @@ class RosBench:
             result["peak_rss_bytes"] = tree.peak_rss_bytes()
         for key in ("ok", "failure", "stop_reason", "ticks", "t_end", "cycles", "ticks_per_s", "loop_wall_s",
                     "real_time_factor", "deadline_misses", "start_lateness_s", "first_tick_s", "bag_bytes", "recorded", "missing", "compression",
+                    "rt_tuning", "sched",
                     "lockstep_errors", "exit_codes"):
             result[key] = summary.get(key)
         if summary.get("ready_s"):
@@ -908,6 +928,10 @@ class RosBench:
             result["bag_bytes_per_sim_s"] = summary["bag_bytes"] / summary["t_end"]
         if probe and probe_path.exists():
             result.update(_probe_figures(json.loads(probe_path.read_text()), launch))
+        if probe and fifo and loop_probe_path.exists():
+            loop = _probe_figures(json.loads(loop_probe_path.read_text()), launch)
+            result["loop_priority_jitter_s"] = loop.get("jitter_s")
+            result["loop_priority_probe_fifo"] = fifo
         ok = bool(summary.get("ok")) and proc.returncode == 0
         result["status"] = "ok" if ok else "failed"
         if not ok:
@@ -962,6 +986,38 @@ class RosBench:
         else:
             result["status"] = "ok"
         return result
+
+
+def rt_tuning_of_a_graph_run() -> tuple[int, dict]:
+    """What a default `bringup --real-time` here applies (humanoid_gait.realtime): the SCHED_FIFO
+    priority its stages get (0: none) and {"wakeup_latency_us", "fifo_priority", "notes"}. The
+    probe and the delivery floor mirror it, so they measure what a stage would see."""
+    from humanoid_gait import realtime
+    from humanoid_gait.bringup import DEFAULT_RT_PRIORITY
+    tuning = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}
+    fd, why = realtime.hold_wakeup_latency(0)
+    if fd is not None:
+        os.close(fd)
+        tuning["wakeup_latency_us"] = 0
+    else:
+        tuning["notes"].append(f"wake-up latency not held ({why})")
+    ok, why = realtime.fifo_permitted(DEFAULT_RT_PRIORITY)
+    if ok:
+        tuning["fifo_priority"] = DEFAULT_RT_PRIORITY
+    else:
+        tuning["notes"].append(why)
+    return tuning["fifo_priority"], tuning
+
+
+def _fifo_setup(priority: int):
+    """preexec_fn: the child process at SCHED_FIFO `priority` (None: nothing to do)."""
+    if not priority:
+        return None
+
+    def setup() -> None:
+        from humanoid_gait.realtime import set_fifo
+        set_fifo(priority)
+    return setup
 
 
 def clock_publisher_main(seconds: float, result_path: str | None) -> int:
@@ -1512,7 +1568,7 @@ def clock_probe_main(path: str, timeout: float) -> int:
     except Exception:
         ready_topic, report_topic = "/humanoid_gait/ready", "/humanoid_gait/report"
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("bench_clock_probe", start_parameter_services=False, enable_rosout=False,
+    node = rclpy.create_node(f"bench_clock_probe_{os.getpid()}", start_parameter_services=False, enable_rosout=False,
                              parameter_overrides=[Parameter("start_type_description_service", value=False)])
     data_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
@@ -1696,6 +1752,7 @@ def build_table(res: dict) -> Table:
     floor = res.get("realtime_delivery_floor")
     if floor:
         sec = "4c. real-time delivery floor: one /clock publisher at 100 Hz and the probe, nothing else"
+        t.note(sec, "real-time tuning as the graph's runs: " + _tuning_text(floor.get("rt_tuning")))
         if floor.get("status") != "ok":
             t.note(sec, f"run {floor.get('status')}: {floor.get('message')}")
         else:
@@ -1734,6 +1791,16 @@ def build_table(res: dict) -> Table:
     return t
 
 
+def _tuning_text(tuning: dict | None, fifo_only: bool = False) -> str:
+    if not tuning:
+        return "none"
+    parts = [] if fifo_only else ["wake-up latency " + (f"{tuning['wakeup_latency_us']} µs"
+                                                         if tuning.get("wakeup_latency_us") is not None
+                                                         else "not held")]
+    parts.append(f"SCHED_FIFO {tuning['fifo_priority']}" if tuning.get("fifo_priority") else "normal scheduling")
+    return ", ".join(parts) + (f" ({'; '.join(tuning['notes'])})" if tuning.get("notes") else "")
+
+
 def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
     if not rt:
         return
@@ -1751,6 +1818,11 @@ def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
         t.add(sec, "tick jitter p99", j.get("p99"), _ms(j.get("p99")), "< 1 ms", TARGET_RT_P99_JITTER_S,
               better="lt", unit="s")
         t.add(sec, "tick jitter max", j.get("max"), _ms(j.get("max")), unit="s")
+        lj = rt.get("loop_priority_jitter_s")
+        if lj:
+            t.add(sec, "same, probe at the loop's own priority: p50 / p99 / max", lj.get("p99"),
+                  f"{_ms(lj.get('median'))} / {_ms(lj.get('p99'))} / {_ms(lj.get('max'))}", "< 1 ms",
+                  TARGET_RT_P99_JITTER_S, better="lt", unit="s")
         lag = rt.get("final_lag_s")
         t.add(sec, "lag behind the 100 Hz grid at the end", lag, _ms(lag), unit="s")
         rate = rt.get("ticks_per_s")
@@ -1761,10 +1833,13 @@ def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
         late = rt.get("start_lateness_s") or {}
         if late:
             t.add(sec, "tick start at the plant, lateness p50 / p99 / max", late.get("p99"),
-                  f"{_ms(late.get('median'))} / {_ms(late.get('p99'))} / {_ms(late.get('max'))}", unit="s")
+                  f"{_ms(late.get('median'))} / {_ms(late.get('p99'))} / {_ms(late.get('max'))}", "< 1 ms",
+                  TARGET_RT_P99_JITTER_S, better="lt", unit="s")
         t.note(sec, "tick jitter = |interval between consecutive tick starts - 10 ms|, from the arrival of "
                     "/clock at a subscriber in its own process (so it includes delivery); the plant's own "
                     "start lateness is how late it began each tick against its 100 Hz schedule")
+        t.note(sec, "real-time tuning: " + _tuning_text(rt.get("rt_tuning"))
+               + "; the probe: " + _tuning_text(rt.get("probe_rt_tuning"), fifo_only=True))
 
 
 def _tps_list(values) -> str:

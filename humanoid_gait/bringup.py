@@ -41,6 +41,7 @@ VISUALIZER_NODE = "visualizer"
 LIVE_DEFAULT_PORT = 8765
 LIVE_DEFAULT_HOST = "127.0.0.1"
 REPORT_GRACE = 10.0        # s to wait for the other nodes' reports after the plant's (no recorder)
+DEFAULT_RT_PRIORITY = 10   # real time: SCHED_FIFO priority of the loop's processes (humanoid_gait.realtime)
 # --- end issue 4/7 -------------------------------------------------------------------------------
 
 
@@ -148,6 +149,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live-host", default=LIVE_DEFAULT_HOST,
                    help=f"interface of the live server (default {LIVE_DEFAULT_HOST}, loopback only)")
     p.add_argument("--no-real-time", action="store_true", help="with --live: run flat out, not at 100 Hz")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="P",
+                   help="real time: SCHED_FIFO priority of the loop's processes (plant and stages; default "
+                        "10 where permitted; 0 = normal scheduling); see humanoid_gait.realtime")
+    p.add_argument("--no-low-latency", action="store_true",
+                   help="real time: do not hold the CPUs' wake-up latency at 0 µs (/dev/cpu_dma_latency)")
     # --- end issue 4/7 ---
     p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
     return p
@@ -199,6 +205,10 @@ class RunPlan:
         if getattr(args, "controller", None):
             common["controller"] = args.controller
         # --- end issue 4/7 ---
+        # real-time tuning (humanoid_gait.realtime): what is asked for; Supervisor.start decides
+        self.rt_priority = 0 if not self.real_time else (
+            DEFAULT_RT_PRIORITY if args.rt_priority is None else int(args.rt_priority))
+        self.low_latency = self.real_time and not getattr(args, "no_low_latency", False)
         common["expect_recorder"] = self.record
         common["bag_path"] = str(self.bag_path)
         self.node_names = list(NODE_MODULES) + ([VISUALIZER_NODE] if self.visualize else []) \
@@ -264,6 +274,8 @@ class Supervisor:
         # --- faults: node death, hangs, failures (humanoid_gait.supervision) ---
         from humanoid_gait.supervision import FaultMonitor
         self.faults = FaultMonitor(self)
+        self.rt_tuning: dict[str, Any] = {}      # real time: what humanoid_gait.realtime could apply
+        self._latency_fd = None
         self.live = None               # issue 7: FoxgloveLive server and its LiveNode (--live)
         self.live_node = None
         self.plant_report_at = None    # wall time of the plant's report (grace for the others' reports)
@@ -284,8 +296,14 @@ class Supervisor:
                            if k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")})
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
+        self._tune_real_time()
         if not self.plan.composed:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
+        elif self.rt_tuning.get("fifo_priority"):
+            # composed, every node runs in this thread; rclpy's and the middleware's threads, started
+            # from here on, take the same policy
+            from humanoid_gait.realtime import set_fifo
+            set_fifo(self.rt_tuning["fifo_priority"])
         rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.c = c
         from rclpy.parameter import Parameter
@@ -355,6 +373,33 @@ class Supervisor:
             self.nodes.append(node)
             self.executor.add_node(node)
 
+    def _tune_real_time(self) -> None:
+        """Real time: hold the CPUs' wake-up latency at 0 µs and run the loop's processes at
+        SCHED_FIFO, each where permitted (humanoid_gait.realtime); say what was applied."""
+        if not self.plan.real_time:
+            return
+        from humanoid_gait import realtime
+        tuning: dict[str, Any] = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}
+        if self.plan.low_latency:
+            self._latency_fd, why = realtime.hold_wakeup_latency(0)
+            if self._latency_fd is not None:
+                tuning["wakeup_latency_us"] = 0
+            else:
+                tuning["notes"].append(f"wake-up latency not held ({why})")
+        if self.plan.rt_priority:
+            ok, why = realtime.fifo_permitted(self.plan.rt_priority)
+            if ok:
+                tuning["fifo_priority"] = self.plan.rt_priority
+            else:
+                tuning["notes"].append(why)
+        self.rt_tuning = tuning
+        held = "CPU wake-up latency held at 0 µs" if tuning["wakeup_latency_us"] == 0 else ""
+        fifo = (f"SCHED_FIFO {tuning['fifo_priority']} for the plant and the stages"
+                if tuning["fifo_priority"] else "")
+        applied = "; ".join(x for x in (held, fifo) if x) or "none"
+        self._say(f"real-time tuning: {applied}"
+                  + (f" (not applied: {'; '.join(tuning['notes'])})" if tuning["notes"] else ""))
+
     def _spawn(self) -> None:
         env = self.plan.environment()
         # with JIT kernels (no AOT build), compile (first run on a machine) or load them once here,
@@ -364,13 +409,14 @@ class Supervisor:
         backend = compiled.warm()
         self._say(f"core kernels: {backend}, ready in {time.perf_counter() - t0:.1f} s")
         group = None
+        fifo = self.rt_tuning.get("fifo_priority", 0)
         for name in reversed(self.plan.node_names):
             params = self.plan.write_parameter_file(name)
             log = open(self.plan.log_dir / f"{name}.log", "wb")
             cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params)]
             proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                                     process_group=0 if group is None else group,
-                                    preexec_fn=_die_with_parent)
+                                    preexec_fn=_child_setup(fifo if name in NODE_MODULES else 0))
             log.close()
             group = proc.pid if group is None else group
             self.children[name] = proc
@@ -453,6 +499,9 @@ class Supervisor:
             self.executor.remove_node(node)
             node.destroy_node()
         self._stop_live()
+        if self._latency_fd is not None:
+            os.close(self._latency_fd)          # releases the wake-up latency request
+            self._latency_fd = None
         import rclpy
         self.executor.shutdown()
         self.node.destroy_node()
@@ -469,6 +518,17 @@ try:
 except OSError:
     _LIBC = None
 PR_SET_PDEATHSIG = 1
+
+
+def _child_setup(fifo_priority: int):
+    """The set-up of a child process between fork and exec: _die_with_parent, and SCHED_FIFO at
+    `fifo_priority` (0: normal scheduling) for the whole process."""
+    def setup() -> None:
+        _die_with_parent()
+        if fifo_priority:
+            from humanoid_gait.realtime import set_fifo
+            set_fifo(fifo_priority)
+    return setup
 
 
 def _die_with_parent() -> None:
@@ -501,6 +561,8 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
         "wall_s": wall, "published": published,
         "ready_s": sup.ready_s,
         "nice": {n: r.get("nice") for n, r in sup.reports.items()},     # each node's process niceness
+        "sched": {n: r.get("sched") for n, r in sup.reports.items()},   # and scheduling policy
+        "rt_tuning": sup.rt_tuning or None,
         "pids": {name: proc.pid for name, proc in sup.children.items()},
         "exit_codes": {name: proc.returncode for name, proc in sup.children.items()},
         "lockstep_errors": {n: r.get("lockstep_errors", []) for n, r in sup.reports.items() if r.get("lockstep_errors")},
@@ -554,6 +616,17 @@ def print_summary(s: dict) -> None:
     lines.append(f"  wall {s['wall_s']:.2f} s (loop {s['loop_wall_s']:.2f} s), {s['ticks_per_s']:.0f} ticks/s, "
                  f"real-time factor {s['real_time_factor']:.2f}"
                  + (f", deadline misses {s['deadline_misses']}" if s["real_time"] else ""))
+    late = s.get("start_lateness_s") or {}
+    if s["real_time"] and late.get("n"):
+        lines.append(f"  tick start lateness at the plant: p50 {1e3 * late['median']:.3f} ms, "
+                     f"p99 {1e3 * late['p99']:.3f} ms, max {1e3 * late['max']:.3f} ms")
+    tuning = s.get("rt_tuning")
+    if tuning:
+        lines.append("  real-time tuning: "
+                     + (f"wake-up latency {tuning['wakeup_latency_us']} µs" if tuning["wakeup_latency_us"] is not None
+                        else "wake-up latency not held")
+                     + (f", SCHED_FIFO {tuning['fifo_priority']}" if tuning["fifo_priority"] else ", normal scheduling")
+                     + (f" ({'; '.join(tuning['notes'])})" if tuning["notes"] else ""))
     if s.get("rejected"):           # faults
         lines.append("  rejected input messages: " + "; ".join(
             f"{node} {sum(by_topic.values())} ({', '.join(f'{t} {n}' for t, n in by_topic.items())})"

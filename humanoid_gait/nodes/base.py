@@ -170,6 +170,12 @@ class TickInputs:
         return slot
 
 
+def scheduling_policy() -> str:
+    """The calling thread's policy as humanoid_gait.realtime names it ("fifo:10", "other", ...)."""
+    from humanoid_gait.realtime import policy
+    return policy()
+
+
 def wall_clock() -> Clock:
     """Timers on this clock run before /clock exists and regardless of use_sim_time."""
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -469,7 +475,8 @@ class GraphNode(Node):
         body = {"node": self.get_name(), "pid": os.getpid(), "published": dict(self.published),
                 "lockstep_errors": self.lockstep_errors,
                 "rejected": dict(self.rejected), "rejections": self.rejections,    # faults
-                "failure": self.failure, "nice": os.getpriority(os.PRIO_PROCESS, 0), **extra}
+                "failure": self.failure, "nice": os.getpriority(os.PRIO_PROCESS, 0),
+                "sched": scheduling_policy(), **extra}
         self._report_pub.publish(c.CONTROL_TYPE(data=json.dumps(body)))
         self.reported = True
         return body

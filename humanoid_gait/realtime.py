@@ -1,0 +1,70 @@
+"""Real-time tuning of a paced run (bringup --real-time), the way real-time Linux tools do it.
+
+Two measures, each taken only where the process is permitted to (root, or CAP_SYS_NICE and write
+access to /dev/cpu_dma_latency); otherwise the run goes on without it and says why:
+
+- a PM QoS request of 0 µs CPU wake-up latency (/dev/cpu_dma_latency, held open for the run, as
+  cyclictest does): idle CPUs poll instead of halting. On this project's 2-core VM a halted vCPU
+  took up to 6-12 ms to wake, so a subscriber of a 100 Hz topic saw p99 jitter of 1.4-2.4 ms with
+  nothing else running; with the request, 0.44 ms. The price: idle CPUs stay busy for the run.
+- SCHED_FIFO for the loop's processes (the plant and the four stages; not the recorder or the
+  visualizer): a woken stage preempts any normal process at once. With both measures the same
+  subscriber saw p99 0.28 ms, max 0.56 ms.
+
+A SCHED_FIFO process that never blocks would starve its CPU; the kernel's real-time throttling
+(kernel.sched_rt_runtime_us, 95 % by default) still leaves the rest 5 % of every second.
+"""
+from __future__ import annotations
+
+import os
+import struct
+
+PM_QOS_DEVICE = "/dev/cpu_dma_latency"
+DEFAULT_PRIORITY = 10          # SCHED_FIFO priority of the loop's processes (1..99)
+
+
+def hold_wakeup_latency(microseconds: int = 0):
+    """Ask the kernel for at most `microseconds` of CPU wake-up latency for as long as the returned
+    file descriptor stays open (closing it, or the process ending, releases the request).
+    Returns (fd, "") or (None, why not)."""
+    try:
+        fd = os.open(PM_QOS_DEVICE, os.O_WRONLY)
+    except OSError as error:
+        return None, f"{PM_QOS_DEVICE}: {error.strerror}"
+    try:
+        os.write(fd, struct.pack("i", int(microseconds)))
+    except OSError as error:
+        os.close(fd)
+        return None, f"{PM_QOS_DEVICE}: {error.strerror}"
+    return fd, ""
+
+
+def fifo_permitted(priority: int) -> tuple[bool, str]:
+    """Can this process give itself (and so its children) SCHED_FIFO `priority`? Tried on the
+    calling thread and undone at once."""
+    if not 1 <= priority <= 99:
+        return False, f"SCHED_FIFO priority {priority} is outside 1..99"
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        return False, "SCHED_FIFO not permitted (needs root or CAP_SYS_NICE with an rtprio limit)"
+    except OSError as error:
+        return False, f"SCHED_FIFO: {error.strerror}"
+    os.sched_setscheduler(0, before[0], before[1])
+    return True, ""
+
+
+def set_fifo(priority: int) -> None:
+    """SCHED_FIFO `priority` for the calling thread and every thread it starts from now on (also
+    usable between fork and exec, so a whole child process runs at it)."""
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+
+def policy() -> str:
+    """This thread's scheduling policy, e.g. "fifo:10" or "other"."""
+    kind = os.sched_getscheduler(0)
+    if kind == os.SCHED_FIFO:
+        return f"fifo:{os.sched_getparam(0).sched_priority}"
+    return {os.SCHED_OTHER: "other", os.SCHED_RR: "rr", os.SCHED_BATCH: "batch",
+            os.SCHED_IDLE: "idle"}.get(kind, str(kind))

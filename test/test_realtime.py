@@ -1,0 +1,69 @@
+"""Real-time tuning (humanoid_gait.realtime): the PM QoS wake-up latency request, SCHED_FIFO for a
+whole child process, and a paced bringup that applies both to the loop's processes only."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from humanoid_gait import realtime
+
+
+def test_the_wakeup_latency_request_is_held_or_refused_with_a_reason():
+    fd, why = realtime.hold_wakeup_latency(0)
+    if fd is None:
+        assert realtime.PM_QOS_DEVICE in why
+        pytest.skip(f"not permitted here: {why}")
+    try:
+        assert why == "" and os.fstat(fd)       # an open request
+    finally:
+        os.close(fd)
+
+
+def test_fifo_priorities_are_checked_and_the_test_leaves_this_thread_as_it_was():
+    assert realtime.fifo_permitted(0) == (False, "SCHED_FIFO priority 0 is outside 1..99")
+    assert realtime.fifo_permitted(100)[0] is False
+    before = realtime.policy()
+    ok, why = realtime.fifo_permitted(10)
+    assert realtime.policy() == before                # tried and undone
+    assert ok or "not permitted" in why
+
+
+def test_a_child_process_runs_entirely_at_the_fifo_priority_it_was_given():
+    if not realtime.fifo_permitted(10)[0]:
+        pytest.skip("SCHED_FIFO not permitted here")
+    code = ("import os, threading; from humanoid_gait.realtime import policy; out = []; "
+            "t = threading.Thread(target=lambda: out.append(policy())); t.start(); t.join(); "
+            "print(policy(), out[0])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         preexec_fn=lambda: realtime.set_fifo(10))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["fifo:10", "fifo:10"]          # the main thread and a later one
+    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert plain.stdout.split() == ["other", "other"]
+
+
+def test_a_paced_run_tunes_the_loop_and_leaves_the_observers_alone(tmp_path):
+    """bringup --real-time: every stage process at SCHED_FIFO 10, the recorder (and visualizer) at
+    normal scheduling, the wake-up latency held; the summary says what was applied."""
+    from ros_support import run_bringup
+    fifo = realtime.fifo_permitted(10)[0]
+    summary, output = run_bringup(tmp_path, "paced", "--real-time", "--seconds", "0.5")
+    assert summary["ok"], output
+    stages = ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque")
+    sched = summary["sched"]
+    assert {sched[s] for s in stages} == ({"fifo:10"} if fifo else {"other"}), sched
+    assert sched["recorder"] == "other" and sched.get("visualizer", "other") == "other"
+    tuning = summary["rt_tuning"]
+    assert tuning["fifo_priority"] == (10 if fifo else 0)
+    held = realtime.hold_wakeup_latency(0)
+    if held[0] is not None:
+        os.close(held[0])
+        assert tuning["wakeup_latency_us"] == 0
+    assert "real-time tuning:" in output
+    # without --real-time nothing is tuned
+    summary, output = run_bringup(tmp_path, "flat", "--seconds", "0.2")
+    assert summary["ok"], output
+    assert set(summary["sched"].values()) == {"other"} and summary["rt_tuning"] is None
