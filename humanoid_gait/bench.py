@@ -1235,31 +1235,16 @@ class EmptyNode:
     # an array, the header stamp otherwise) and reads it back. The typed kind (--empty-typed) patches
     # the tick into one message object per topic and lets rclpy serialise and deserialise it.
     def _message(self, kind: str, payload):
+        """(template, where the tick sits): the message object (typed) or its CDR bytes and the byte
+        offset of its tick (float64 data[0] of an array, the header stamp otherwise)."""
+        msg = self._template(kind, payload)
         if self.pipe.typed:
-            return self._template(kind, payload), None
+            return msg, None
         from rclpy.serialization import serialize_message
+        data = serialize_message(msg)
         if kind == "array":
-            from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-            msg = Float64MultiArray()
-            msg.layout.dim = [MultiArrayDimension(label=",".join(f"v{i}" for i in range(payload)),
-                                                  size=payload, stride=payload)]
-            msg.layout.data_offset = 2
-            msg.data = array.array("d", bytes(8 * (2 + payload)))
-            data = serialize_message(msg)
             return data, len(data) - 8 * (2 + payload)          # where data[0] sits
-        if kind == "joint_state":
-            from sensor_msgs.msg import JointState
-            msg = JointState()
-            msg.name = [f"theta{k}" for k in range(2, 14)]
-            for field in payload:
-                setattr(msg, field, array.array("d", bytes(8 * 12)))
-        elif kind == "wrench":
-            from geometry_msgs.msg import WrenchStamped
-            msg = WrenchStamped()
-        else:
-            from rosgraph_msgs.msg import Clock as ClockMsg
-            msg = ClockMsg()
-        return serialize_message(msg), 4                          # the stamp after the encapsulation
+        return data, 4                                           # the stamp after the encapsulation
 
     @staticmethod
     def _template(kind: str, payload):
