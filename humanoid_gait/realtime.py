@@ -12,7 +12,7 @@ access to /dev/cpu_dma_latency); otherwise the run goes on without it and says w
   subscriber saw p99 0.28 ms, max 0.56 ms.
 
 A SCHED_FIFO process that never blocks would starve its CPU; the kernel's real-time throttling
-(kernel.sched_rt_runtime_us, 95 % by default) still leaves the rest 5 % of every second.
+(kernel.sched_rt_runtime_us, 95 % by default) still leaves the other processes 5 % of every second.
 """
 from __future__ import annotations
 
