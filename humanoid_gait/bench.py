@@ -837,7 +837,7 @@ class RosBench:
         return result
 
     def run_graph(self, label: str, *, composed: bool, seconds: float, real_time: bool = False,
-                  probe: bool = False, viz: bool = False) -> dict:
+                  probe: bool = False, viz: bool = False, tuned: bool = False) -> dict:
         """One bringup run. `viz` False: without the visualizer node (the six nodes of the empty
         pipeline), if this bringup has one."""
         name = self._name(label)
@@ -852,6 +852,8 @@ class RosBench:
             cmd.append("--composed")
         if real_time:
             cmd.append("--real-time")
+        elif tuned:
+            cmd.append("--rt-tuning")
         if not viz and "--no-viz" in BRINGUP_OPTIONS:
             cmd.append("--no-viz")
         if self.opts.walker_config:
@@ -939,7 +941,10 @@ class RosBench:
         return result
 
     # --- the empty pipeline ------------------------------------------------------------------
-    def run_empty(self, label: str, *, composed: bool, ticks: int, typed: bool = False) -> dict:
+    def run_empty(self, label: str, *, composed: bool, ticks: int, typed: bool = False,
+                  tuned: bool = False) -> dict:
+        """One empty-pipeline run. `tuned`: as `bringup --rt-tuning` (the CPUs' wake-up latency held
+        at 0 µs for the run, the stage processes at SCHED_FIFO, the recorder not), where permitted."""
         name = self._name(label)
         domain = pick_domain_id()
         env = ros_environment(domain, self.opts.executor)
@@ -947,6 +952,11 @@ class RosBench:
         result = {"label": label, "run": name, "mode": "composed" if composed else "processes",
                   "domain_id": domain, "ticks_requested": ticks, "executor": self.opts.executor,
                   "status": "failed"}
+        fifo, latency_fd = 0, None
+        if tuned:
+            from humanoid_gait.realtime import hold_wakeup_latency
+            fifo, result["rt_tuning"] = rt_tuning_of_a_graph_run()
+            latency_fd = hold_wakeup_latency(0)[0] if result["rt_tuning"]["wakeup_latency_us"] == 0 else None
         procs, paths = [], {}
         launch = time.monotonic()
         for role in reversed(roles):                   # recorder first, plant last (as bringup)
@@ -956,10 +966,15 @@ class RosBench:
                     [sys.executable, "-m", "humanoid_gait.bench", "--empty-node", role, "--empty-ticks", str(ticks),
                      "--result", str(paths[role]), "--startup-timeout", f"{self.opts.startup_timeout:g}"]
                     + (["--empty-typed"] if typed else []),
-                    env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT))
+                    env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                    preexec_fn=_fifo_setup(fifo if role != "recorder" else 0)))
         tree = ProcessTree([p.pid for p in procs])
         budget = self.opts.startup_timeout + ticks / 20.0 + 30.0
-        finished = _wait_all(procs, tree, launch + budget)
+        try:
+            finished = _wait_all(procs, tree, launch + budget)
+        finally:
+            if latency_fd is not None:
+                os.close(latency_fd)
         result["wall_s"] = time.monotonic() - launch
         result["leftovers_killed"] = [] if finished else _end(procs, tree)
         result["peak_rss_bytes"] = tree.peak_rss_bytes()
@@ -1719,6 +1734,19 @@ def build_table(res: dict) -> Table:
                 r = (ros.get("ratio_typed") or {}).get(mode)
                 t.add(sec, f"{mode}: tick time ours/empty (message-object floor)", r,
                       f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x", TARGET_LOCKSTEP_RATIO)
+            tuned = ros.get("tuned")
+            if tuned:
+                t.note(sec, "tuned: as bringup --rt-tuning (" + _tuning_text(tuned.get("rt_tuning"))
+                       + "), the empty pipelines likewise")
+                for mode in ("processes", "composed"):
+                    g, e, et = (tuned[k].get(mode, {}) for k in ("graph", "empty", "empty_typed"))
+                    t.add(sec, f"tuned, {mode}: graph; empty CDR / objects", g.get("ticks_per_s"),
+                          f"{_tps(g.get('ticks_per_s'))}; {_tps(e.get('ticks_per_s'))} / {_tps(et.get('ticks_per_s'))}",
+                          unit="1/s")
+                    for key, floor in (("ratio", "CDR floor"), ("ratio_typed", "message-object floor")):
+                        r = tuned[key].get(mode)
+                        t.add(sec, f"tuned, {mode}: tick time ours/empty ({floor})", r,
+                              f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x", TARGET_LOCKSTEP_RATIO)
             v = ros.get("graph_with_visualizer_ticks_per_s")
             if v is not None:
                 t.add(sec, "graph as bringup's default (+ visualizer), processes", v, _tps(v), unit="1/s")
@@ -1968,6 +1996,8 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
     ticks = int(round(opts.ros_seconds / TICK_PERIOD))
     problems: list[str] = []
     if "ros" in sections:
+        _, tuning = rt_tuning_of_a_graph_run()
+        can_tune = bool(tuning["fifo_priority"] or tuning["wakeup_latency_us"] == 0)
         for rep in range(opts.repeats):
             for composed in (False, True):
                 mode = "composed" if composed else "processes"
@@ -1975,10 +2005,16 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                 empty = (lambda c=composed, m=mode: rb.run_empty(f"empty-{m}", composed=c, ticks=ticks))
                 typed = (lambda c=composed, m=mode: rb.run_empty(f"empty_typed-{m}", composed=c, ticks=ticks,
                                                                  typed=True))
+                tuned = [] if not can_tune else [
+                    lambda c=composed, m=mode: rb.run_empty(f"empty_tuned-{m}", composed=c, ticks=ticks, tuned=True),
+                    lambda c=composed, m=mode: rb.run_empty(f"empty_typed_tuned-{m}", composed=c, ticks=ticks,
+                                                            typed=True, tuned=True),
+                    lambda c=composed, m=mode: rb.run_graph(f"graph_tuned-{m}", composed=c, seconds=opts.ros_seconds,
+                                                            viz=opts.viz, tuned=True)]
                 _say(f"ros: graph, {mode}, {opts.ros_seconds:g} s (run {rep + 1}/{opts.repeats})")
                 graph = (lambda c=composed, m=mode: rb.run_graph(f"graph-{m}", composed=c,
                                                                  seconds=opts.ros_seconds, viz=opts.viz))
-                for measure in (empty, typed, graph):
+                for measure in (empty, typed, graph, *tuned):
                     # a failed run is recorded in `problems` and measured once more, so one stalled
                     # start-up (seen about once in four quick runs of the empty pipeline in separate
                     # processes on a loaded 2-core machine) does not leave a figure out
@@ -1999,7 +2035,8 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                 problems.append(f"{r['run']}: {r.get('message', 'failed')}"[:600])
             else:
                 _say(f"  {r['run']}: {r.get('ticks_per_s', 0):.0f} ticks/s")
-        best = {"graph": {}, "empty": {}, "empty_typed": {}}
+        best = {"graph": {}, "empty": {}, "empty_typed": {}, "graph_tuned": {}, "empty_tuned": {},
+                "empty_typed_tuned": {}}
         for kind in best:
             for mode in ("processes", "composed"):
                 ok = [r for r in runs if r["label"] == f"{kind}-{mode}" and r["status"] == "ok"
@@ -2008,11 +2045,16 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                     b = max(ok, key=lambda r: r["ticks_per_s"])
                     best[kind][mode] = {"ticks_per_s": b["ticks_per_s"], "run": b["run"],
                                         "all_ticks_per_s": [r["ticks_per_s"] for r in ok]}
-        ratio, ratio_typed = {}, {}
-        for mode in ("processes", "composed"):
-            g, e, et = (best[k].get(mode, {}) for k in ("graph", "empty", "empty_typed"))
-            ratio[mode] = (e["ticks_per_s"] / g["ticks_per_s"]) if g and e else None
-            ratio_typed[mode] = (et["ticks_per_s"] / g["ticks_per_s"]) if g and et else None
+        def ratios(graph: str, floor: str) -> dict:
+            out = {}
+            for mode in ("processes", "composed"):
+                g, e = best[graph].get(mode, {}), best[floor].get(mode, {})
+                out[mode] = (e["ticks_per_s"] / g["ticks_per_s"]) if g and e else None
+            return out
+        ratio, ratio_typed = ratios("graph", "empty"), ratios("graph", "empty_typed")
+        tuned_ratios = {"ratio": ratios("graph_tuned", "empty_tuned"),
+                        "ratio_typed": ratios("graph_tuned", "empty_typed_tuned"),
+                        "rt_tuning": tuning} if can_tune else None
         contract = next((r.get("topology_matches_contract") for r in runs if "topology_matches_contract" in r), None)
         if contract is False:
             note = next(r.get("topology_note") for r in runs if r.get("topology_matches_contract") is False)
@@ -2024,6 +2066,8 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
                       "sim_s": opts.ros_seconds, "repeats": opts.repeats, "graph": best["graph"],
                       "empty": best["empty"], "ratio": ratio, "empty_typed": best["empty_typed"],
                       "ratio_typed": ratio_typed, "topology_matches_contract": contract,
+                      "tuned": dict(tuned_ratios, graph=best["graph_tuned"], empty=best["empty_tuned"],
+                                    empty_typed=best["empty_typed_tuned"]) if tuned_ratios else None,
                       "ratio_note": "tick time ours / empty = empty ticks/s / graph ticks/s; empty: the stages "
                                     "publish and read serialized CDR (as ours do); empty_typed: rclpy message "
                                     "objects (rclpy serialises and deserialises)", "problems": problems,

@@ -149,11 +149,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live-host", default=LIVE_DEFAULT_HOST,
                    help=f"interface of the live server (default {LIVE_DEFAULT_HOST}, loopback only)")
     p.add_argument("--no-real-time", action="store_true", help="with --live: run flat out, not at 100 Hz")
+    p.add_argument("--rt-tuning", action=argparse.BooleanOptionalAction, default=None,
+                   help="hold the CPUs' wake-up latency at 0 µs and run the plant and the stages at SCHED_FIFO, "
+                        "where permitted (default: on with --real-time, off otherwise; also speeds up a "
+                        "lockstep run); see humanoid_gait.realtime")
     p.add_argument("--rt-priority", type=int, default=None, metavar="P",
-                   help="real time: SCHED_FIFO priority of the loop's processes (plant and stages; default "
-                        "10 where permitted; 0 = normal scheduling); see humanoid_gait.realtime")
+                   help="with the tuning: SCHED_FIFO priority of the loop's processes (default 10; 0 = normal "
+                        "scheduling)")
     p.add_argument("--no-low-latency", action="store_true",
-                   help="real time: do not hold the CPUs' wake-up latency at 0 µs (/dev/cpu_dma_latency)")
+                   help="with the tuning: do not hold the CPUs' wake-up latency at 0 µs (/dev/cpu_dma_latency)")
     # --- end issue 4/7 ---
     p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
     return p
@@ -206,9 +210,11 @@ class RunPlan:
             common["controller"] = args.controller
         # --- end issue 4/7 ---
         # real-time tuning (humanoid_gait.realtime): what is asked for; Supervisor.start decides
-        self.rt_priority = 0 if not self.real_time else (
+        tuning = getattr(args, "rt_tuning", None)
+        self.tuned = self.real_time if tuning is None else bool(tuning)
+        self.rt_priority = 0 if not self.tuned else (
             DEFAULT_RT_PRIORITY if args.rt_priority is None else int(args.rt_priority))
-        self.low_latency = self.real_time and not getattr(args, "no_low_latency", False)
+        self.low_latency = self.tuned and not getattr(args, "no_low_latency", False)
         common["expect_recorder"] = self.record
         common["bag_path"] = str(self.bag_path)
         self.node_names = list(NODE_MODULES) + ([VISUALIZER_NODE] if self.visualize else []) \
@@ -376,7 +382,7 @@ class Supervisor:
     def _tune_real_time(self) -> None:
         """Real time: hold the CPUs' wake-up latency at 0 µs and run the loop's processes at
         SCHED_FIFO, each where permitted (humanoid_gait.realtime); say what was applied."""
-        if not self.plan.real_time:
+        if not self.plan.tuned:
             return
         from humanoid_gait import realtime
         tuning: dict[str, Any] = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}

@@ -88,13 +88,14 @@ def validate_plan(plan) -> None:
     from humanoid_gait.nodes.base import split_parameters
     from humanoid_gait.sim import build_stages
     rt_priority = getattr(plan.args, "rt_priority", None)
-    if rt_priority is not None and not plan.real_time:
-        raise config_error(f"--rt-priority {rt_priority}: applies to real-time runs only (add --real-time)")
+    if rt_priority is not None and not plan.tuned:
+        raise config_error(f"--rt-priority {rt_priority}: applies with the real-time tuning only "
+                           f"(--real-time or --rt-tuning)")
     if rt_priority is not None and not 0 <= rt_priority <= 99:
         raise config_error(f"--rt-priority {rt_priority}: expected 0 (normal scheduling) or a SCHED_FIFO "
                            f"priority 1..99")
-    if getattr(plan.args, "no_low_latency", False) and not plan.real_time:
-        raise config_error("--no-low-latency: applies to real-time runs only (add --real-time)")
+    if getattr(plan.args, "no_low_latency", False) and not plan.tuned:
+        raise config_error("--no-low-latency: applies with the real-time tuning only (--real-time or --rt-tuning)")
     checked: dict[str, dict] = {}
     for node in plan.node_names:
         params = plan.parameters[node]

@@ -37,9 +37,10 @@ def run_main(tmp_path, capsys, *args):
     (["--params-file", "/no/such.yaml"], "parameter file /no/such.yaml: does not exist"),
     (["mass60"], "command-line parameter 'mass60': expected key:=value"),
     (["controller:=no_such_law"], "unknown controller 'no_such_law'"),
-    (["--rt-priority", "20"], "--rt-priority 20: applies to real-time runs only (add --real-time)"),
+    (["--rt-priority", "20"], "--rt-priority 20: applies with the real-time tuning only (--real-time or --rt-tuning)"),
+    (["--real-time", "--no-rt-tuning", "--rt-priority", "5"], "--rt-priority 5: applies with the real-time tuning only"),
     (["--real-time", "--rt-priority", "100"], "--rt-priority 100: expected 0 (normal scheduling) or a SCHED_FIFO"),
-    (["--no-low-latency"], "--no-low-latency: applies to real-time runs only (add --real-time)"),
+    (["--no-low-latency"], "--no-low-latency: applies with the real-time tuning only (--real-time or --rt-tuning)"),
     (["nice:=-5"], "nice = -5: expected a whole number >= 0"),
 ])
 def test_a_bad_parameter_stops_the_run_before_anything_starts(tmp_path, capsys, args, message):

@@ -63,7 +63,11 @@ def test_a_paced_run_tunes_the_loop_and_leaves_the_observers_alone(tmp_path):
         os.close(held[0])
         assert tuning["wakeup_latency_us"] == 0
     assert "real-time tuning:" in output
-    # without --real-time nothing is tuned
+    # without --real-time nothing is tuned, unless asked for (--rt-tuning: a faster lockstep run)
     summary, output = run_bringup(tmp_path, "flat", "--seconds", "0.2")
     assert summary["ok"], output
     assert set(summary["sched"].values()) == {"other"} and summary["rt_tuning"] is None
+    summary, output = run_bringup(tmp_path, "flat_tuned", "--seconds", "0.2", "--rt-tuning", "--rt-priority", "7")
+    assert summary["ok"] and not summary["real_time"], output
+    assert {summary["sched"][s] for s in stages} == ({"fifo:7"} if fifo else {"other"})
+    assert summary["sched"]["recorder"] == "other"
