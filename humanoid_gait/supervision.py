@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-STALL_GRACE = 1.0          # wall s after the first stall claim to collect the others before deciding
+STALL_GRACE = 1.0          # wall s without a new stall claim before deciding who holds up the loop
 ABORT_DEADLINE = 15.0      # wall s for the reports and the bag after an abort, then children are ended
 END_GRACE = 10.0           # wall s beyond twice the drain_timeout for the end reports
 LOCK_DIR = Path(tempfile.gettempdir())
@@ -203,7 +203,7 @@ class FaultMonitor:
         self.faults: list[dict] = []         # every fault message (bounded), for the summary
         self.failures: dict[str, str] = {}   # node -> why it could not go on
         self.stalls: dict[str, dict] = {}
-        self.first_stall = None
+        self.last_claim = None             # when the latest stall claim came in
         self.aborted = ""
         self.abort_deadline = None
         self.plant_report_at = None
@@ -216,13 +216,15 @@ class FaultMonitor:
             self.faults.append(body)
         if kind == "stalled":
             self.stalls[node] = body
-            self.first_stall = self.first_stall or time.monotonic()
+            # the decision waits until no new claim has come in for STALL_GRACE: a waiting node whose
+            # watchdog fires late must not look like the one that holds up the loop
+            self.last_claim = time.monotonic()
             self.sup._say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
                           f"(from {', '.join(body.get('publishers', []))}) for {body.get('waited_s')} s")
         elif kind == "resumed":
             self.stalls.pop(node, None)
             if not self.stalls:
-                self.first_stall = None
+                self.last_claim = None
         elif kind == "failed":
             self.fail(node, body.get("message", "failed"))
             self.abort(f"{node} failed")
@@ -253,7 +255,7 @@ class FaultMonitor:
                 self.fail(name, f"process (pid {proc.pid}) {describe_exit(proc.returncode)} during the run "
                                 f"(log {log})")
                 self.abort(f"{name} died")
-        if self.stalls and not self.aborted and now - self.first_stall >= STALL_GRACE:
+        if self.stalls and not self.aborted and now - self.last_claim >= STALL_GRACE:
             self._decide_stall()
         if self.aborted and self.finished():
             sup._finish()
