@@ -784,8 +784,8 @@ class RosBench:
         probe_log = self.work / f"{name}.probe.log"
         with open(probe_log, "wb") as log:
             pp = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-probe", str(probe_path),
-                                   "--probe-timeout", f"{budget:g}"], env=env, stdin=subprocess.DEVNULL,
-                                  stdout=log, stderr=subprocess.STDOUT, preexec_fn=_fifo_setup(fifo))
+                                   "--probe-timeout", f"{budget:g}"], env=_fifo_env(env, fifo),
+                                  stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
         limit = time.monotonic() + 60.0
         while b"probe ready" not in (probe_log.read_bytes() if probe_log.exists() else b""):
             if pp.poll() is not None or time.monotonic() > limit:
@@ -820,8 +820,8 @@ class RosBench:
             with open(log_path, "wb") as log:
                 launch = time.monotonic()
                 pub = subprocess.Popen([sys.executable, "-m", "humanoid_gait.bench", "--clock-publisher",
-                                        f"{seconds:g}", "--result", str(out)], env=env, stdin=subprocess.DEVNULL,
-                                       stdout=log, stderr=subprocess.STDOUT, preexec_fn=_fifo_setup(fifo))
+                                        f"{seconds:g}", "--result", str(out)], env=_fifo_env(env, fifo),
+                                       stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
             tree = ProcessTree([pub.pid, pp.pid])
             finished = _wait_all([pub, pp], tree, launch + budget)
             result["leftovers_killed"] = [] if finished else _end([pub, pp], tree)
@@ -966,8 +966,8 @@ class RosBench:
                     [sys.executable, "-m", "humanoid_gait.bench", "--empty-node", role, "--empty-ticks", str(ticks),
                      "--result", str(paths[role]), "--startup-timeout", f"{self.opts.startup_timeout:g}"]
                     + (["--empty-typed"] if typed else []),
-                    env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                    preexec_fn=_fifo_setup(fifo if role != "recorder" else 0)))
+                    env=_fifo_env(env, fifo if role != "recorder" else 0), stdin=subprocess.DEVNULL, stdout=log,
+                    stderr=subprocess.STDOUT))
         tree = ProcessTree([p.pid for p in procs])
         budget = self.opts.startup_timeout + ticks / 20.0 + 30.0
         try:
@@ -1024,15 +1024,19 @@ def rt_tuning_of_a_graph_run() -> tuple[int, dict]:
     return tuning["fifo_priority"], tuning
 
 
-def _fifo_setup(priority: int):
-    """preexec_fn: the child process at SCHED_FIFO `priority` (None: nothing to do)."""
-    if not priority:
-        return None
+def _fifo_env(env: dict, priority: int) -> dict:
+    """A child's environment asking it to take SCHED_FIFO `priority` once set up (as bringup's loop
+    nodes do; humanoid_gait.realtime.ENV_PRIORITY); `env` itself for 0."""
+    from humanoid_gait.realtime import ENV_PRIORITY
+    return dict(env, **{ENV_PRIORITY: str(priority)}) if priority else env
 
-    def setup() -> None:
-        from humanoid_gait.realtime import set_fifo
-        set_fifo(priority)
-    return setup
+
+def _take_priority() -> None:
+    """This bench child (probe, publisher, empty node): SCHED_FIFO as asked, now that it is set up."""
+    from humanoid_gait.realtime import ENV_PRIORITY, set_process_fifo
+    priority = int(os.environ.get(ENV_PRIORITY, "0") or 0)
+    if priority:
+        set_process_fifo(priority)
 
 
 def clock_publisher_main(seconds: float, result_path: str | None) -> int:
@@ -1061,6 +1065,7 @@ def clock_publisher_main(seconds: float, result_path: str | None) -> int:
     msg = ClockMsg()
     period_ns = int(round(TICK_PERIOD * NS_PER_S))
     lateness = []
+    _take_priority()
     start = time.perf_counter()
     for k in range(int(round(seconds / TICK_PERIOD))):
         due = start + k * TICK_PERIOD
@@ -1531,6 +1536,7 @@ def empty_node_main(role: str, ticks: int, result_path: str | None, startup_time
     executor = _make_executor(os.environ.get("HUMANOID_GAIT_EXECUTOR", "events"))
     for n in pipe.nodes:
         executor.add_node(n.node)
+    _take_priority()
     try:
         # a finite timeout: this rclpy's EventsExecutor fires no timers in spin() or in
         # spin_until_future_complete() without one
@@ -1592,6 +1598,7 @@ def clock_probe_main(path: str, timeout: float) -> int:
     node.create_subscription(String, report_topic, on_report, latched)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    _take_priority()
     print("probe ready", flush=True)
     limit = time.monotonic() + timeout
     try:

@@ -305,11 +305,6 @@ class Supervisor:
         self._tune_real_time()
         if not self.plan.composed:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
-        elif self.rt_tuning.get("fifo_priority"):
-            # composed, every node runs in this thread; rclpy's and the middleware's threads, started
-            # from here on, take the same policy
-            from humanoid_gait.realtime import set_fifo
-            set_fifo(self.rt_tuning["fifo_priority"])
         rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.c = c
         from rclpy.parameter import Parameter
@@ -331,6 +326,10 @@ class Supervisor:
             self._compose()
         from humanoid_gait.nodes.base import freeze_heap
         freeze_heap()
+        if self.plan.composed and self.rt_tuning.get("fifo_priority"):
+            # composed, every node runs in this process: it takes the loop's priority once set up
+            from humanoid_gait.realtime import set_process_fifo
+            set_process_fifo(self.rt_tuning["fifo_priority"])
 
     # --- issue 7: live view -------------------------------------------------------------------------
     def _start_live(self) -> None:
@@ -416,13 +415,16 @@ class Supervisor:
         self._say(f"core kernels: {backend}, ready in {time.perf_counter() - t0:.1f} s")
         group = None
         fifo = self.rt_tuning.get("fifo_priority", 0)
+        from humanoid_gait.realtime import ENV_PRIORITY
         for name in reversed(self.plan.node_names):
             params = self.plan.write_parameter_file(name)
             log = open(self.plan.log_dir / f"{name}.log", "wb")
             cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params)]
-            proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                    process_group=0 if group is None else group,
-                                    preexec_fn=_child_setup(fifo if name in NODE_MODULES else 0))
+            # the loop's processes take SCHED_FIFO themselves, once set up (nodes.base.run_node)
+            child_env = dict(env, **{ENV_PRIORITY: str(fifo)}) if fifo and name in NODE_MODULES else env
+            proc = subprocess.Popen(cmd, env=child_env, stdin=subprocess.DEVNULL, stdout=log,
+                                    stderr=subprocess.STDOUT, process_group=0 if group is None else group,
+                                    preexec_fn=_die_with_parent)
             log.close()
             group = proc.pid if group is None else group
             self.children[name] = proc
@@ -524,17 +526,6 @@ try:
 except OSError:
     _LIBC = None
 PR_SET_PDEATHSIG = 1
-
-
-def _child_setup(fifo_priority: int):
-    """The set-up of a child process between fork and exec: _die_with_parent, and SCHED_FIFO at
-    `fifo_priority` (0: normal scheduling) for the whole process."""
-    def setup() -> None:
-        _die_with_parent()
-        if fifo_priority:
-            from humanoid_gait.realtime import set_fifo
-            set_fifo(fifo_priority)
-    return setup
 
 
 def _die_with_parent() -> None:

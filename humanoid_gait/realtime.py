@@ -56,9 +56,23 @@ def fifo_permitted(priority: int) -> tuple[bool, str]:
 
 
 def set_fifo(priority: int) -> None:
-    """SCHED_FIFO `priority` for the calling thread and every thread it starts from now on (also
-    usable between fork and exec, so a whole child process runs at it)."""
+    """SCHED_FIFO `priority` for the calling thread and every thread it starts from now on."""
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+
+def set_process_fifo(priority: int) -> None:
+    """SCHED_FIFO `priority` for every thread of this process (the middleware's too) and, through
+    the main thread, every thread started later. Called once a node is set up, not at fork: a
+    process importing numpy, scipy and rclpy at real-time priority would hold a CPU for a second
+    and starve the rest of the start-up (bringup, the other nodes)."""
+    for tid in sorted(int(t) for t in os.listdir("/proc/self/task")):
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        except ProcessLookupError:       # a thread that has ended meanwhile
+            pass
+
+
+ENV_PRIORITY = "HUMANOID_GAIT_RT_PRIORITY"     # bringup -> a loop node process: its SCHED_FIFO priority
 
 
 def policy() -> str:

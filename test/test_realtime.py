@@ -31,18 +31,18 @@ def test_fifo_priorities_are_checked_and_the_test_leaves_this_thread_as_it_was()
     assert ok or "not permitted" in why
 
 
-def test_a_child_process_runs_entirely_at_the_fifo_priority_it_was_given():
+def test_a_process_takes_the_fifo_priority_for_all_its_threads_once_set_up():
+    """set_process_fifo: the threads running already (the middleware's) and the ones started later."""
     if not realtime.fifo_permitted(10)[0]:
         pytest.skip("SCHED_FIFO not permitted here")
-    code = ("import os, threading; from humanoid_gait.realtime import policy; out = []; "
-            "t = threading.Thread(target=lambda: out.append(policy())); t.start(); t.join(); "
-            "print(policy(), out[0])")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                         preexec_fn=lambda: realtime.set_fifo(10))
+    code = ("import os, threading, time; from humanoid_gait import realtime as r; seen = {}; go = threading.Event(); "
+            "t = threading.Thread(target=lambda: (go.wait(), seen.update(early=r.policy()))); t.start(); "
+            "print(r.policy()); r.set_process_fifo(10); go.set(); t.join(); later = []; "
+            "u = threading.Thread(target=lambda: later.append(r.policy())); u.start(); u.join(); "
+            "print(r.policy(), seen['early'], later[0])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["fifo:10", "fifo:10"]          # the main thread and a later one
-    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert plain.stdout.split() == ["other", "other"]
+    assert out.stdout.split() == ["other", "fifo:10", "fifo:10", "fifo:10"]
 
 
 def test_a_paced_run_tunes_the_loop_and_leaves_the_observers_alone(tmp_path):
