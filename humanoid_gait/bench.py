@@ -52,6 +52,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .realtime import describe as describe_tuning, take_priority_from_env
+
 PACKAGE_DIR = Path(__file__).resolve().parent
 SCHEMA = "humanoid_gait.bench/1"
 SECTIONS = ("core", "pinocchio", "ros", "realtime")
@@ -806,11 +808,9 @@ class RosBench:
         probe_path = self.work / f"{name}.probe.json"
         out = self.work / f"{name}.publisher.json"
         budget = self.opts.startup_timeout + seconds * 1.5 + 40.0
-        fifo, tuning = rt_tuning_of_a_graph_run()
+        latency_fd, fifo, tuning = graph_run_tuning(keep_latency=True)       # held for the run
         result = {"label": label, "run": name, "domain_id": domain, "sim_s_requested": seconds, "status": "failed",
                   "rt_tuning": tuning}
-        from humanoid_gait.realtime import hold_wakeup_latency
-        latency_fd = hold_wakeup_latency(0)[0] if tuning["wakeup_latency_us"] == 0 else None
         try:
             pp, why = self._start_probe(name, env, probe_path, budget, fifo + 1 if fifo else 0)
             if pp is None:
@@ -871,7 +871,7 @@ class RosBench:
         if probe:
             # the probe runs one SCHED_FIFO priority above the loop's processes (it measures delivery, not
             # the loop's own work queued ahead of it); a second one at the loop's priority measures that too
-            fifo, result["probe_rt_tuning"] = rt_tuning_of_a_graph_run() if real_time else (0, None)
+            _, fifo, result["probe_rt_tuning"] = graph_run_tuning() if real_time else (None, 0, None)
             probes = [(probe_path, fifo + 1 if fifo else 0)] + ([(loop_probe_path, fifo)] if fifo else [])
             for path, priority in probes:
                 pp, why = self._start_probe(f"{name}.{path.stem.rsplit('.', 1)[-1]}", env, path, budget, priority)
@@ -952,11 +952,9 @@ class RosBench:
         result = {"label": label, "run": name, "mode": "composed" if composed else "processes",
                   "domain_id": domain, "ticks_requested": ticks, "executor": self.opts.executor,
                   "status": "failed"}
-        fifo, latency_fd = 0, None
-        if tuned:
-            from humanoid_gait.realtime import hold_wakeup_latency
-            fifo, result["rt_tuning"] = rt_tuning_of_a_graph_run()
-            latency_fd = hold_wakeup_latency(0)[0] if result["rt_tuning"]["wakeup_latency_us"] == 0 else None
+        latency_fd, fifo = None, 0
+        if tuned:                                                   # the latency request held for the run
+            latency_fd, fifo, result["rt_tuning"] = graph_run_tuning(keep_latency=True)
         procs, paths = [], {}
         launch = time.monotonic()
         for role in reversed(roles):                   # recorder first, plant last (as bringup)
@@ -1003,25 +1001,18 @@ class RosBench:
         return result
 
 
-def rt_tuning_of_a_graph_run() -> tuple[int, dict]:
-    """What a default `bringup --real-time` here applies (humanoid_gait.realtime): the SCHED_FIFO
-    priority its stages get (0: none) and {"wakeup_latency_us", "fifo_priority", "notes"}. The
-    probe and the delivery floor mirror it, so they measure what a stage would see."""
+def graph_run_tuning(keep_latency: bool = False):
+    """What a default `bringup --real-time` here applies (humanoid_gait.realtime.tune at the
+    default priority), so the probes, the delivery floor and the tuned empty pipelines mirror it:
+    (the wake-up latency request's fd if `keep_latency` and held, else None, SCHED_FIFO priority or
+    0, the tuning dict)."""
     from humanoid_gait import realtime
     from humanoid_gait.bringup import DEFAULT_RT_PRIORITY
-    tuning = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}
-    fd, why = realtime.hold_wakeup_latency(0)
-    if fd is not None:
+    fd, tuning = realtime.tune(DEFAULT_RT_PRIORITY)
+    if fd is not None and not keep_latency:
         os.close(fd)
-        tuning["wakeup_latency_us"] = 0
-    else:
-        tuning["notes"].append(f"wake-up latency not held ({why})")
-    ok, why = realtime.fifo_permitted(DEFAULT_RT_PRIORITY)
-    if ok:
-        tuning["fifo_priority"] = DEFAULT_RT_PRIORITY
-    else:
-        tuning["notes"].append(why)
-    return tuning["fifo_priority"], tuning
+        fd = None
+    return fd, tuning["fifo_priority"], tuning
 
 
 def _fifo_env(env: dict, priority: int) -> dict:
@@ -1031,17 +1022,9 @@ def _fifo_env(env: dict, priority: int) -> dict:
     return dict(env, **{ENV_PRIORITY: str(priority)}) if priority else env
 
 
-def _take_priority() -> None:
-    """This bench child (probe, publisher, empty node): SCHED_FIFO as asked, now that it is set up."""
-    from humanoid_gait.realtime import ENV_PRIORITY, set_process_fifo
-    priority = int(os.environ.get(ENV_PRIORITY, "0") or 0)
-    if priority:
-        set_process_fifo(priority)
-
-
 def clock_publisher_main(seconds: float, result_path: str | None) -> int:
     """/clock at 100 Hz for `seconds`, paced as the plant paces its ticks in real time (sleep, then
-    spin the last REAL_TIME_SPIN_S), once the probe subscribes; then the plant's end report."""
+    spin the last realtime.SPIN_S), once the probe subscribes; then the plant's end report."""
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -1049,7 +1032,7 @@ def clock_publisher_main(seconds: float, result_path: str | None) -> int:
     from rosgraph_msgs.msg import Clock as ClockMsg
     from std_msgs.msg import String
     from humanoid_gait.nodes import contract as c
-    from humanoid_gait.nodes.plant import REAL_TIME_SPIN_S
+    from humanoid_gait.realtime import wait_until
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_clock_publisher", start_parameter_services=False, enable_rosout=False,
                              parameter_overrides=[Parameter("start_type_description_service", value=False)])
@@ -1065,15 +1048,11 @@ def clock_publisher_main(seconds: float, result_path: str | None) -> int:
     msg = ClockMsg()
     period_ns = int(round(TICK_PERIOD * NS_PER_S))
     lateness = []
-    _take_priority()
+    take_priority_from_env()
     start = time.perf_counter()
     for k in range(int(round(seconds / TICK_PERIOD))):
         due = start + k * TICK_PERIOD
-        rest = due - time.perf_counter() - REAL_TIME_SPIN_S
-        if rest > 0:
-            time.sleep(rest)
-        while time.perf_counter() < due:
-            pass
+        wait_until(due)
         lateness.append(time.perf_counter() - due)
         msg.clock.sec, msg.clock.nanosec = divmod(k * period_ns, NS_PER_S)
         clock_pub.publish(msg)
@@ -1536,7 +1515,7 @@ def empty_node_main(role: str, ticks: int, result_path: str | None, startup_time
     executor = _make_executor(os.environ.get("HUMANOID_GAIT_EXECUTOR", "events"))
     for n in pipe.nodes:
         executor.add_node(n.node)
-    _take_priority()
+    take_priority_from_env()
     try:
         # a finite timeout: this rclpy's EventsExecutor fires no timers in spin() or in
         # spin_until_future_complete() without one
@@ -1598,7 +1577,7 @@ def clock_probe_main(path: str, timeout: float) -> int:
     node.create_subscription(String, report_topic, on_report, latched)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    _take_priority()
+    take_priority_from_env()
     print("probe ready", flush=True)
     limit = time.monotonic() + timeout
     try:
@@ -1743,7 +1722,7 @@ def build_table(res: dict) -> Table:
                       f"{r:.2f} x" if _finite(r) else "—", "≤ 1.5 x", TARGET_LOCKSTEP_RATIO)
             tuned = ros.get("tuned")
             if tuned:
-                t.note(sec, "tuned: as bringup --rt-tuning (" + _tuning_text(tuned.get("rt_tuning"))
+                t.note(sec, "tuned: as bringup --rt-tuning (" + describe_tuning(tuned.get("rt_tuning"))
                        + "), the empty pipelines likewise")
                 for mode in ("processes", "composed"):
                     g, e, et = (tuned[k].get(mode, {}) for k in ("graph", "empty", "empty_typed"))
@@ -1772,7 +1751,7 @@ def build_table(res: dict) -> Table:
     floor = res.get("realtime_delivery_floor")
     if floor:
         sec = "4c. real-time delivery floor: one /clock publisher at 100 Hz and the probe, nothing else"
-        t.note(sec, "real-time tuning as the graph's runs: " + _tuning_text(floor.get("rt_tuning")))
+        t.note(sec, "real-time tuning as the graph's runs: " + describe_tuning(floor.get("rt_tuning")))
         if floor.get("status") != "ok":
             t.note(sec, f"run {floor.get('status')}: {floor.get('message')}")
         else:
@@ -1809,16 +1788,6 @@ def build_table(res: dict) -> Table:
         for msg in fp.get("notes", []):
             t.note(sec, msg)
     return t
-
-
-def _tuning_text(tuning: dict | None, fifo_only: bool = False) -> str:
-    if not tuning:
-        return "none"
-    parts = [] if fifo_only else ["wake-up latency " + (f"{tuning['wakeup_latency_us']} µs"
-                                                         if tuning.get("wakeup_latency_us") is not None
-                                                         else "not held")]
-    parts.append(f"SCHED_FIFO {tuning['fifo_priority']}" if tuning.get("fifo_priority") else "normal scheduling")
-    return ", ".join(parts) + (f" ({'; '.join(tuning['notes'])})" if tuning.get("notes") else "")
 
 
 def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
@@ -1858,8 +1827,8 @@ def _realtime_rows(t: Table, rt: dict | None, sec: str) -> None:
         t.note(sec, "tick jitter = |interval between consecutive tick starts - 10 ms|, from the arrival of "
                     "/clock at a subscriber in its own process (so it includes delivery); the plant's own "
                     "start lateness is how late it began each tick against its 100 Hz schedule")
-        t.note(sec, "real-time tuning: " + _tuning_text(rt.get("rt_tuning"))
-               + "; the probe: " + _tuning_text(rt.get("probe_rt_tuning"), fifo_only=True))
+        t.note(sec, "real-time tuning: " + describe_tuning(rt.get("rt_tuning"))
+               + "; the probe: " + describe_tuning(rt.get("probe_rt_tuning"), fifo_only=True))
 
 
 def _tps_list(values) -> str:
@@ -2003,7 +1972,7 @@ def _run_ros_sections(opts, sections, work: Path, res: dict) -> None:
     ticks = int(round(opts.ros_seconds / TICK_PERIOD))
     problems: list[str] = []
     if "ros" in sections:
-        _, tuning = rt_tuning_of_a_graph_run()
+        _, _, tuning = graph_run_tuning()
         can_tune = bool(tuning["fifo_priority"] or tuning["wakeup_latency_us"] == 0)
         for rep in range(opts.repeats):
             for composed in (False, True):

@@ -384,26 +384,9 @@ class Supervisor:
         if not self.plan.tuned:
             return
         from humanoid_gait import realtime
-        tuning: dict[str, Any] = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}
-        if self.plan.low_latency:
-            self._latency_fd, why = realtime.hold_wakeup_latency(0)
-            if self._latency_fd is not None:
-                tuning["wakeup_latency_us"] = 0
-            else:
-                tuning["notes"].append(f"wake-up latency not held ({why})")
-        if self.plan.rt_priority:
-            ok, why = realtime.fifo_permitted(self.plan.rt_priority)
-            if ok:
-                tuning["fifo_priority"] = self.plan.rt_priority
-            else:
-                tuning["notes"].append(why)
-        self.rt_tuning = tuning
-        held = "CPU wake-up latency held at 0 µs" if tuning["wakeup_latency_us"] == 0 else ""
-        fifo = (f"SCHED_FIFO {tuning['fifo_priority']} for the plant and the stages"
-                if tuning["fifo_priority"] else "")
-        applied = "; ".join(x for x in (held, fifo) if x) or "none"
-        self._say(f"real-time tuning: {applied}"
-                  + (f" (not applied: {'; '.join(tuning['notes'])})" if tuning["notes"] else ""))
+        self._latency_fd, self.rt_tuning = realtime.tune(self.plan.rt_priority, self.plan.low_latency)
+        self._say(f"real-time tuning: {realtime.describe(self.rt_tuning)}"
+                  + (" for the plant and the stages" if self.rt_tuning["fifo_priority"] else ""))
 
     def _spawn(self) -> None:
         env = self.plan.environment()
@@ -617,13 +600,9 @@ def print_summary(s: dict) -> None:
     if s["real_time"] and late.get("n"):
         lines.append(f"  tick start lateness at the plant: p50 {1e3 * late['median']:.3f} ms, "
                      f"p99 {1e3 * late['p99']:.3f} ms, max {1e3 * late['max']:.3f} ms")
-    tuning = s.get("rt_tuning")
-    if tuning:
-        lines.append("  real-time tuning: "
-                     + (f"wake-up latency {tuning['wakeup_latency_us']} µs" if tuning["wakeup_latency_us"] is not None
-                        else "wake-up latency not held")
-                     + (f", SCHED_FIFO {tuning['fifo_priority']}" if tuning["fifo_priority"] else ", normal scheduling")
-                     + (f" ({'; '.join(tuning['notes'])})" if tuning["notes"] else ""))
+    if s.get("rt_tuning"):
+        from humanoid_gait.realtime import describe
+        lines.append(f"  real-time tuning: {describe(s['rt_tuning'])}")
     if s.get("rejected"):           # faults
         lines.append("  rejected input messages: " + "; ".join(
             f"{node} {sum(by_topic.values())} ({', '.join(f'{t} {n}' for t, n in by_topic.items())})"

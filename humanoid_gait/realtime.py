@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import os
 import struct
+import time
 
 PM_QOS_DEVICE = "/dev/cpu_dma_latency"
 DEFAULT_PRIORITY = 10          # SCHED_FIFO priority of the loop's processes (1..99)
+SPIN_S = 5e-4                  # paced waits spin the last 0.5 ms instead of sleeping (wait_until)
 
 
 def hold_wakeup_latency(microseconds: int = 0):
@@ -73,6 +75,57 @@ def set_process_fifo(priority: int) -> None:
 
 
 ENV_PRIORITY = "HUMANOID_GAIT_RT_PRIORITY"     # bringup -> a loop node process: its SCHED_FIFO priority
+
+
+def tune(priority: int, low_latency: bool = True):
+    """What of the tuning this process may apply: holds the wake-up latency request (if
+    `low_latency`) and checks SCHED_FIFO `priority` (if > 0). Returns (the request's fd or None,
+    {"wakeup_latency_us": 0 or None, "fifo_priority": priority or 0, "notes": [why not, ...]});
+    closing the fd releases the request."""
+    tuning = {"wakeup_latency_us": None, "fifo_priority": 0, "notes": []}
+    fd = None
+    if low_latency:
+        fd, why = hold_wakeup_latency(0)
+        if fd is not None:
+            tuning["wakeup_latency_us"] = 0
+        else:
+            tuning["notes"].append(f"wake-up latency not held ({why})")
+    if priority:
+        ok, why = fifo_permitted(priority)
+        if ok:
+            tuning["fifo_priority"] = priority
+        else:
+            tuning["notes"].append(why)
+    return fd, tuning
+
+
+def describe(tuning: dict | None, fifo_only: bool = False) -> str:
+    """One line for a tune() result, e.g. "wake-up latency 0 µs, SCHED_FIFO 10"."""
+    if not tuning:
+        return "none"
+    parts = [] if fifo_only else ["wake-up latency " + (f"{tuning['wakeup_latency_us']} µs"
+                                                         if tuning.get("wakeup_latency_us") is not None
+                                                         else "not held")]
+    parts.append(f"SCHED_FIFO {tuning['fifo_priority']}" if tuning.get("fifo_priority") else "normal scheduling")
+    return ", ".join(parts) + (f" ({'; '.join(tuning['notes'])})" if tuning.get("notes") else "")
+
+
+def take_priority_from_env() -> None:
+    """A process started with ENV_PRIORITY (a loop node of a tuned bringup, a bench probe): take
+    SCHED_FIFO for all its threads, now that it is set up."""
+    priority = int(os.environ.get(ENV_PRIORITY, "0") or 0)
+    if priority:
+        set_process_fifo(priority)
+
+
+def wait_until(due: float, spin_s: float = SPIN_S) -> None:
+    """Block until time.perf_counter() reaches `due`: sleep to `spin_s` before it (the kernel's
+    timer wakes a sleeper a little late, more so on a busy machine), then spin."""
+    rest = due - time.perf_counter() - spin_s
+    if rest > 0:
+        time.sleep(rest)
+    while time.perf_counter() < due:
+        pass
 
 
 def policy() -> str:

@@ -564,15 +564,6 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
-def take_loop_priority() -> None:
-    """A loop node's process started by a tuned bringup (humanoid_gait.realtime.ENV_PRIORITY): take
-    SCHED_FIFO for all its threads now that it is set up."""
-    from humanoid_gait.realtime import ENV_PRIORITY, set_process_fifo
-    priority = int(os.environ.get(ENV_PRIORITY, "0") or 0)
-    if priority:
-        set_process_fifo(priority)
-
-
 def spin_until(executor, future=None) -> None:
     """Spin until `future` is done or the context shuts down (Ctrl-C, SIGTERM: rclpy's handlers).
 
@@ -604,7 +595,8 @@ def run_node(node_factory: Callable[[], GraphNode], argv: list[str] | None = Non
         executor = make_executor()
         executor.add_node(node)
         freeze_heap()
-        take_loop_priority()
+        from humanoid_gait.realtime import take_priority_from_env
+        take_priority_from_env()          # a loop node of a tuned bringup: SCHED_FIFO, now it is set up
         spin_until(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -32,11 +32,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from . import cdr, codec
 from . import contract as c
 from .base import GraphNode, LockstepError, run_node
+from ..realtime import wait_until
 
 FEET = ("left", "right")
 _NAN3 = np.full(3, np.nan)
 IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
-REAL_TIME_SPIN_S = 5e-4     # real time: the last 0.5 ms before a tick is due are spun, not slept
 REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
 
 
@@ -193,16 +193,6 @@ class PlantNode(GraphNode):
         start, first = self._schedule
         return start + (tick - first) * self._period_s
 
-    def _wait_until(self, due: float) -> None:
-        """Block until perf_counter() reaches `due`: sleep to REAL_TIME_SPIN_S before it (the
-        kernel's timer wakes us a little late, more so on a busy machine), then spin. Called only
-        when a tick is complete and the next one is not due yet, so nothing of this node waits."""
-        rest = due - time.perf_counter() - REAL_TIME_SPIN_S
-        if rest > 0:
-            time.sleep(rest)
-        while time.perf_counter() < due:
-            pass
-
     def _end_reason(self) -> str:
         if self.stop_reason:
             return self.stop_reason
@@ -299,7 +289,8 @@ class PlantNode(GraphNode):
         if lateness > 1e-3:            # the next tick is overdue: a missed deadline, start it now
             self.deadline_misses += 1
         elif lateness < 0.0:           # on time: start it on the beat
-            self._wait_until(due)
+            # only once tick k is complete and k + 1 is not due yet: nothing of this node waits
+            wait_until(due)
         self.start_lateness.append(time.perf_counter() - due)
         self._start_tick()
 
