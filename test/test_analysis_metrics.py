@@ -112,12 +112,30 @@ def test_tracking_compares_at_t_plus_dt():
     assert m["single_support"]["heel.x"]["n"] == np.count_nonzero(comparable & ~ds)
 
 
-def test_tracking_agrees_with_the_runners_comparison_at_t(metrics):
-    for lab in REF_LABELS:
-        a = metrics["tracking_m"]["all"][lab]["rms"]
-        b = metrics["recorded_tracking_rms_m"][lab]
-        assert a is not None and np.isfinite(b)
-        assert abs(a - b) <= 0.5 * max(a, b) + 2e-4, (lab, a, b)
+def test_tracking_agrees_with_the_runners_comparison_at_t(run, metrics):
+    """The reference of tick k is meant for t_k + dt_k. The prediction ranges are whole ticks, so
+    that instant is tick k + n of the same phase run, where the runner compared the actual point
+    with the reference at t itself: both comparisons must give the same error, tick by tick."""
+    err = tracking_errors(run.rows)
+    t, dt, phase = run["t"], run["ref_dt"], run["phase"]
+    n = np.rint(dt / (t[1] - t[0])).astype(int)
+    np.testing.assert_allclose(n * (t[1] - t[0]), dt, rtol=1e-12)
+    ds = np.isin(phase, (0, 2))
+    compared = 0
+    for _, a, b in phase_runs(phase):
+        for k in range(a, b):
+            untracked = ds[k] & np.isin(np.arange(9), (3, 4))           # DS: pivot heel z only
+            if k + n[k] >= b:
+                assert np.all(np.isnan(err[k])), k                     # target past the run
+                continue
+            np.testing.assert_allclose(err[k][~untracked], run["tracking_error"][k + n[k]][~untracked],
+                                       rtol=0, atol=1e-12, err_msg=f"tick {k}")
+            assert np.all(np.isnan(err[k][untracked])), k
+            compared += 1
+    assert compared > 0.8 * len(t)
+    for j, lab in enumerate(REF_LABELS):
+        e = err[:, j][np.isfinite(err[:, j])]
+        assert metrics["tracking_m"]["all"][lab]["rms"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-12)
 
 
 def test_json_and_csv(run, metrics, tmp_path):

@@ -3,6 +3,7 @@ whole child process, and a paced bringup that applies both to the loop's process
 from __future__ import annotations
 
 import os
+import struct
 import subprocess
 import sys
 
@@ -11,13 +12,26 @@ import pytest
 from humanoid_gait import realtime
 
 
+def effective_wakeup_latency_us() -> int:
+    """The kernel's current CPU wake-up latency limit: reading the PM QoS device gives the strictest
+    request any process holds."""
+    fd = os.open(realtime.PM_QOS_DEVICE, os.O_RDONLY)
+    try:
+        return struct.unpack("i", os.read(fd, 4))[0]
+    finally:
+        os.close(fd)
+
+
 def test_the_wakeup_latency_request_is_held_or_refused_with_a_reason():
     fd, why = realtime.hold_wakeup_latency(0)
     if fd is None:
         assert realtime.PM_QOS_DEVICE in why
         pytest.skip(f"not permitted here: {why}")
     try:
-        assert why == "" and os.fstat(fd)       # an open request
+        assert why == ""
+        device = os.stat(realtime.PM_QOS_DEVICE)
+        assert os.fstat(fd).st_rdev == device.st_rdev          # the request is open on the device
+        assert effective_wakeup_latency_us() == 0               # and the kernel applies it
     finally:
         os.close(fd)
 
@@ -25,10 +39,20 @@ def test_the_wakeup_latency_request_is_held_or_refused_with_a_reason():
 def test_fifo_priorities_are_checked_and_the_test_leaves_this_thread_as_it_was():
     assert realtime.fifo_permitted(0) == (False, "SCHED_FIFO priority 0 is outside 1..99")
     assert realtime.fifo_permitted(100)[0] is False
-    before = realtime.policy()
-    ok, why = realtime.fifo_permitted(10)
-    assert realtime.policy() == before                # tried and undone
-    assert ok or "not permitted" in why
+    # in a child on SCHED_BATCH: the verdict must match what the kernel allows, and the check must
+    # restore the policy it found (not merely the default one)
+    code = ("import os; from humanoid_gait import realtime as r; "
+            "os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0)); "
+            "ok, why = r.fifo_permitted(10); after = r.policy()\n"
+            "try:\n    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10)); allowed = True\n"
+            "except PermissionError:\n    allowed = False\n"
+            "print(ok, allowed, after, repr(why))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    ok, allowed, after, why = out.stdout.strip().split(maxsplit=3)
+    assert ok == allowed, out.stdout                  # permitted exactly when the kernel permits it
+    assert after == "batch", out.stdout               # tried and undone
+    assert (why == "''") if ok == "True" else ("not permitted" in why), out.stdout
 
 
 def test_a_process_takes_the_fifo_priority_for_all_its_threads_once_set_up():
@@ -45,6 +69,8 @@ def test_a_process_takes_the_fifo_priority_for_all_its_threads_once_set_up():
     assert out.stdout.split() == ["other", "fifo:10", "fifo:10", "fifo:10"]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_a_paced_run_tunes_the_loop_and_leaves_the_observers_alone(tmp_path):
     """bringup --real-time: every stage process at SCHED_FIFO 10, the recorder (and visualizer) at
     normal scheduling, the wake-up latency held; the summary says what was applied."""
