@@ -1,5 +1,6 @@
 # make run  : set up .venv (if needed) and run the ROS 2 graph for two gait cycles, recording bags/<run>.mcap
 # make test : set up .venv (if needed) and run the test suite
+# make test-fast : the same without the ROS tests and the slow ones (pytest -m "not ros and not slow")
 PYTHON ?= python3
 VENV   := .venv
 VPY    := $(VENV)/bin/python
@@ -13,7 +14,7 @@ ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 AOT_SRC   := humanoid_gait/dynamics/jit_kernels.py humanoid_gait/control/jit_kernels.py
 AOT_STAMP := humanoid_gait/_aot_kernels.sha256
 
-.PHONY: run test venv kernels clean-venv
+.PHONY: run test test-fast venv kernels clean-venv
 
 venv: $(STAMP)
 
@@ -35,6 +36,9 @@ run: $(STAMP) $(AOT_STAMP)
 
 test: $(STAMP) $(AOT_STAMP)
 	$(ROS_ENV) $(VPY) -m pytest -q test
+
+test-fast: $(STAMP) $(AOT_STAMP)
+	$(ROS_ENV) $(VPY) -m pytest -q -m "not ros and not slow" test
 
 clean-venv:
 	rm -rf $(VENV)

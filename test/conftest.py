@@ -9,13 +9,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from humanoid_gait import compiled  # noqa: E402
 from humanoid_gait.config import load_config  # noqa: E402
 from humanoid_gait.sim import build_model  # noqa: E402
+from ros_support import private_domain_id, run_bringup  # noqa: E402
 
 
 def pytest_configure(config):
+    config.addinivalue_line("markers", "ros: starts ROS 2 (an rclpy context, nodes, DDS) or a ROS process "
+                                       "(bringup, replay, a colcon build); message classes alone are not ROS")
+    config.addinivalue_line("markers", "slow: takes more than about 5 s (measured with --durations=0)")
     # compile the core's kernels once, before any test starts node processes that load them
-    from humanoid_gait import compiled
     compiled.warm()
 
 
@@ -34,11 +38,10 @@ def rng():
     return np.random.default_rng(20051)
 
 
-# --- bags of short composed runs, shared by the bag-analysis, replay and controller tests --------------
+# Bags of short composed runs, shared by the bag-analysis, replay and controller tests.
 @pytest.fixture(scope="session")
 def opc_bag(tmp_path_factory):
     """Two gait cycles, composed, OPC (the default law), visualizer on: (summary, bag path)."""
-    from ros_support import run_bringup
     out = tmp_path_factory.mktemp("opc-bag")
     summary, output = run_bringup(out, "opc", "--composed", "--cycles", "2")
     assert summary["ok"], output
@@ -48,7 +51,6 @@ def opc_bag(tmp_path_factory):
 @pytest.fixture(scope="session")
 def ra_bag(tmp_path_factory):
     """Two gait cycles, composed, controller:=resolved_acceleration: (summary, bag path)."""
-    from ros_support import run_bringup
     out = tmp_path_factory.mktemp("ra-bag")
     summary, output = run_bringup(out, "ra", "--composed", "--cycles", "2", "controller:=resolved_acceleration")
     assert summary["ok"], output
@@ -58,9 +60,7 @@ def ra_bag(tmp_path_factory):
 @pytest.fixture(scope="module")
 def ros():
     """rclpy initialised for the module, on loopback, in a private ROS domain (nodes fed directly)."""
-    import os
-    import rclpy
-    from ros_support import private_domain_id
+    import rclpy                   # here, so a session without ROS tests never loads it
     saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     rclpy.init(domain_id=private_domain_id())

@@ -3,12 +3,17 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import random
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
+
+from humanoid_gait.bringup import domain_in_use
 
 REPO = Path(__file__).resolve().parents[1]
 _used_domains: set[int] = set()
@@ -16,7 +21,6 @@ _used_domains: set[int] = set()
 
 def private_domain_id() -> int:
     """A ROS domain id for one run (102..230: above the usual 0..101, below the Linux port limit)."""
-    from humanoid_gait.bringup import domain_in_use
     rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
     while True:
         domain = rng.randint(102, 230)
@@ -81,14 +85,12 @@ def pid_alive(pid: int) -> bool:
         return False
 
 
-# --- faults: reading bringup's output against deadlines, its children, clean-up -------------------------
+# Reading bringup's output against deadlines, its children, clean-up.
 class OutputReader:
     """Collects a process's output lines on a thread, so a test can wait for a line with a deadline
     (a plain readline() would block past it)."""
 
     def __init__(self, proc: subprocess.Popen):
-        import queue
-        import threading
         self.proc, self.lines, self._queue = proc, [], queue.Queue()
         self._thread = threading.Thread(target=self._pump, daemon=True)
         self._thread.start()
@@ -99,7 +101,6 @@ class OutputReader:
         self._queue.put(None)
 
     def _drain(self, timeout: float) -> bool:
-        import queue
         try:
             line = self._queue.get(timeout=timeout)
         except queue.Empty:
@@ -111,7 +112,6 @@ class OutputReader:
         return True
 
     def wait_for(self, pattern: str, deadline_s: float) -> str:
-        import re
         deadline = time.monotonic() + deadline_s
         seen = 0
         while time.monotonic() < deadline:
@@ -139,7 +139,6 @@ class OutputReader:
         return "".join(self.lines)
 
     def pids(self) -> dict[str, int]:
-        import re
         return {m.group(1): int(m.group(2)) for m in
                 (re.search(r"started (\w+) \(pid (\d+)\)", line) for line in self.lines) if m}
 

@@ -21,6 +21,7 @@ def run(cfg):
     return rec
 
 
+@pytest.mark.slow
 def test_all_figures_written_and_not_blank(run, model, tmp_path):
     calls = []
     paths = write_figures(run.rows, model, tmp_path, progress=lambda d, n: calls.append((d, n)))
@@ -55,6 +56,7 @@ def test_skeleton_lengths_and_key_points(run, model, tick):
     np.testing.assert_allclose(seg["hat"][0], pts[KEY_POINTS.index("O1")], atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fps,ticks_per_frame", [(20, 5), (10, 3)])
 def test_gif_frame_count(run, model, tmp_path, fps, ticks_per_frame):
     rows = {k: v[:60] for k, v in run.rows.items()}      # 0.6 s keeps the test quick

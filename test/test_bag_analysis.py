@@ -14,6 +14,8 @@ from ros_support import run_bringup
 
 from humanoid_gait.bag.reader import array_payload, read_messages
 
+pytestmark = pytest.mark.ros
+
 PNG = b"\x89PNG\r\n\x1a\n"
 ROW_KEYS = ("t", "phase", "q", "qd", "qdd", "u", "torques", "reactions", "ground", "points",
             "point_velocities", "ref_p", "ref_v", "ref_dt", "loop_error")
@@ -53,6 +55,7 @@ def test_rows_from_the_bag_equal_the_in_process_run(opc_bag):
     assert np.isnan(run.rows["ref_p"][ds][:, 3:5]).all() and np.isfinite(run.rows["ref_p"][ds][:, 5]).all()
 
 
+@pytest.mark.slow
 def test_metrics_equal_values_computed_from_the_raw_bag(opc_bag, opc_analysis):
     _, bag = opc_bag
     paths, out = opc_analysis
@@ -111,6 +114,7 @@ def heavy_bag(tmp_path_factory):
     return summary["bag"]
 
 
+@pytest.mark.slow
 def test_model_parameters_come_from_the_bag(heavy_bag, tmp_path, capsys):
     from humanoid_gait.cli import main
     assert main(["analyze", str(heavy_bag), "--out", str(tmp_path / "a"), "--gif", "--quiet"]) == 0

@@ -10,9 +10,12 @@ from ros_support import REPO, run_bringup
 sys.path.insert(0, str(REPO / "scripts"))
 from bag_digest import digests  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 DATA = Path(__file__).resolve().parent / "data"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cycles", [2, 10])
 def test_default_run_records_the_reference_data(tmp_path, cycles):
     summary, output = run_bringup(tmp_path, f"digest{cycles}", "--composed", "--no-viz", "--cycles", str(cycles))

@@ -10,6 +10,8 @@ from ros_support import run_bringup
 
 from humanoid_gait.bag.reader import (BagError, BagWarning, open_bag, raw_messages, read_bag, read_messages)
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture(scope="module")
 def real_bag(tmp_path_factory):

@@ -25,6 +25,8 @@ import pytest
 
 from ros_support import REPO, end_process, private_domain_id, ros_env
 
+pytestmark = pytest.mark.ros
+
 JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle", "left_toe", "right_toe")
 FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}      # the welded (flat) foot of each phase
 OTHER = {"left": "right", "right": "left"}
@@ -92,6 +94,7 @@ def test_files_with_nothing_readable_are_one_line_and_exit_2(damaged, tmp_path, 
     assert not (tmp_path / "a" / "metrics.json").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["cut50", "corrupt"])
 def test_analyze_uses_the_readable_part_of_a_damaged_bag(damaged, tmp_path, capsys, kind):
     from humanoid_gait.cli import main

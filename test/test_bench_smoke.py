@@ -74,6 +74,8 @@ def test_quick_core_and_pinocchio(tmp_path):
     _assert_table(data)
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_quick_ros_sections(tmp_path):
     available, reason = bench.bringup_available()
     if not available:
@@ -97,6 +99,7 @@ def test_quick_ros_sections(tmp_path):
     _assert_table(data)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("typed", [False, True])
 def test_the_two_floors_publish_and_take_what_they_say(ros, typed):
     """The empty pipeline's stages take serialized CDR (the strict floor) or rclpy message objects

@@ -15,6 +15,8 @@ pytest.importorskip("foxglove")
 from foxglove_ws_client import BINARY, CLOSE, TEXT, WsClient, parse_message_data  # noqa: E402
 from ros_support import end_process, start_bringup  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 SUBPROTOCOL = "foxglove.sdk.v1"
 MARKERS = "/viz/walker"
 DEADLINE = 90.0

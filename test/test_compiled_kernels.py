@@ -53,6 +53,7 @@ print(json.dumps({"phases": sorted(phases), "kernels": sum(1 for v in before.val
 """
 
 
+@pytest.mark.slow
 def test_warm_covers_every_argument_type_of_a_run_and_of_the_node_decode_path():
     env = dict(os.environ, HUMANOID_GAIT_KERNELS="jit")
     out = subprocess.run([sys.executable, "-c", _SIGNATURE_PROBE], cwd=REPO, env=env,
@@ -141,6 +142,7 @@ def test_compiled_computed_torque_equals_inverse_dynamics(phase):
     assert np.all(T[np.setdiff1d(np.arange(12), chain.active)] == 0.0)
 
 
+@pytest.mark.slow
 def test_per_chain_caches_never_serve_another_model():
     """Models built and dropped one after another (CPython hands a new object the id of a freed
     one) each get their own kinematics: standing straight, O1 sits thigh + shank + ankle height

@@ -138,6 +138,7 @@ def feed(node, topic: str):
     return next(s.callback for s in node.subscriptions if s.topic_name == topic)
 
 
+@pytest.mark.ros
 def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
     from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
     plant = PlantNode(parameters={"tick_period": 0.01, "cycles": 0})
@@ -178,6 +179,7 @@ def stage_inputs(tick=0):
     return codec.phase_codec().encode(tick, tick * 0.01, [0]), joints
 
 
+@pytest.mark.ros
 def test_a_stage_never_passes_a_rejected_message_on(ros):
     from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={"tick_period": 0.01})
@@ -202,6 +204,7 @@ def test_a_stage_never_passes_a_rejected_message_on(ros):
         node.destroy_node()
 
 
+@pytest.mark.ros
 def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
     from humanoid_gait.errors import NumericalFailure
     from humanoid_gait.nodes.computed_torque import ComputedTorqueNode

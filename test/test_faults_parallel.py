@@ -9,10 +9,13 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from ros_support import REPO, OutputReader, end_process, kill_leftovers, private_domain_id, ros_env, start_bringup
 
 from humanoid_gait.bag.reader import joint_positions, read_bag
+
+pytestmark = pytest.mark.ros
 
 
 def _complete(out_dir, name) -> dict:
@@ -60,6 +63,7 @@ def test_two_composed_runs_at_once(tmp_path):
     assert n > 0 and np.max(np.abs(sa["q"][:n] - sb["q"][:n])) <= 1e-9     # same physics, no cross-talk
 
 
+@pytest.mark.slow
 def test_two_default_runs_at_once(tmp_path):
     runs = [start_bringup(tmp_path, name, "--no-viz", "--max-ticks", "60") for name in ("proc-a", "proc-b")]
     readers = [OutputReader(p) for p in runs]

@@ -9,10 +9,13 @@ import signal
 import time
 
 import numpy as np
+import pytest
 
 from ros_support import OutputReader, end_process, kill_leftovers, pid_alive, private_domain_id, start_bringup
 
 from humanoid_gait.bag.reader import joint_positions, read_bag
+
+pytestmark = pytest.mark.ros
 
 TICK_NS = 10_000_000
 STAGES = {"plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque", "recorder"}
@@ -141,6 +144,7 @@ def test_a_killed_recorder_leaves_a_readable_partial_bag(tmp_path):
     assert "the file ends early" in check.describe()
 
 
+@pytest.mark.slow
 def test_a_hung_node_is_named_within_the_tick_timeout(tmp_path):
     proc, out = _long_run(tmp_path, "hung", "tick_timeout:=2.0")
     pids = out.pids()

@@ -136,6 +136,7 @@ def test_stamps_of_serialized_messages(skeleton_cdr):
     assert isinstance(arr, Float64MultiArray)
 
 
+@pytest.mark.ros
 def test_live_node_forwards_ros_messages(live, skeleton_cdr, monkeypatch):
     import rclpy
     from rclpy.context import Context

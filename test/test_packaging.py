@@ -59,6 +59,8 @@ def _installed_env(install: Path) -> dict[str, str]:
     return env
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_colcon_install_layout(colcon_install):
     for name in EXECUTABLES:
         assert os.access(colcon_install / "lib" / "humanoid_gait" / name, os.X_OK), name
@@ -68,6 +70,8 @@ def test_colcon_install_layout(colcon_install):
     assert (colcon_install / "share" / "ament_index" / "resource_index" / "packages" / "humanoid_gait").is_file()
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_ament_index_finds_the_package_and_bringup_starts(colcon_install, tmp_path):
     env = _installed_env(colcon_install)
     code = ("from ament_index_python.packages import get_package_prefix; import humanoid_gait; "

@@ -13,6 +13,8 @@ import pytest
 
 from ros_support import REPO, end_process, private_domain_id, ros_env, run_bringup
 
+pytestmark = pytest.mark.ros
+
 DEADLINE = 120.0
 
 

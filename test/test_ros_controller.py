@@ -15,6 +15,8 @@ from ros_support import end_process, private_domain_id, ros_env, start_bringup
 
 from humanoid_gait.bag.reader import array_payload, joint_positions, read_messages
 
+pytestmark = pytest.mark.ros
+
 TICK_NS = 10_000_000
 
 
@@ -77,6 +79,7 @@ def plugin_path(tmp_path):
     return site
 
 
+@pytest.mark.slow
 def test_entry_point_controller_runs_in_separate_processes(plugin_path, tmp_path, monkeypatch):
     from humanoid_gait.config import load_config
     from humanoid_gait.control.registry import load_controller

@@ -11,6 +11,8 @@ from ros_support import run_bringup
 
 from humanoid_gait.bag.reader import array_payload, joint_positions, read_messages
 
+pytestmark = pytest.mark.ros
+
 CYCLES = 2
 TICK_NS = 10_000_000
 

@@ -6,9 +6,12 @@ import re
 import signal
 import time
 
+import pytest
 from ros_support import end_process, pid_alive, start_bringup
 
 from humanoid_gait.bag.reader import read_messages
+
+pytestmark = pytest.mark.ros
 
 
 def _wait_for_line(proc, pattern: str, deadline_s: float) -> list[str]:
@@ -24,6 +27,7 @@ def _wait_for_line(proc, pattern: str, deadline_s: float) -> list[str]:
     raise AssertionError(f"no line matching {pattern!r} within {deadline_s} s:\n{''.join(lines)}")
 
 
+@pytest.mark.slow
 def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
     # a long run, so that SIGTERM lands while the loop is running
     proc = start_bringup(tmp_path, "sigterm", "--cycles", "0", "--seconds", "600")
@@ -50,7 +54,7 @@ def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
     assert len(msgs["/joint_states"]) == summary["ticks"]
 
 
-# --- faults: a signal at other moments --------------------------------------------------------------------
+# A signal at other moments.
 def _stopped_run_is_complete(tmp_path, name: str, signame: str) -> dict:
     """Exit 0, stop reason = the signal, the bag finalised and holding exactly what the nodes report
     they published."""
@@ -67,6 +71,7 @@ def _stopped_run_is_complete(tmp_path, name: str, signame: str) -> dict:
     return summary
 
 
+@pytest.mark.slow
 def test_sigterm_during_start_up_before_tick_0(tmp_path):
     """SIGTERM as soon as the last node process is started (it is still importing): every node still
     comes up, sees the latched stop and ends; the bag holds exactly what was published. Usually that

@@ -9,6 +9,8 @@ import time
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.ros
+
 TICKS = 120          # LDS, LSS (tick ~18), RDS (~51), RSS (~74)
 DEADLINE = 120.0     # wall s for the whole run (it takes a few)
 
