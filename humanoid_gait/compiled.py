@@ -11,34 +11,35 @@ from __future__ import annotations
 
 import importlib
 
+from . import kernel_backend
+
 
 def _jit_modules():
-    from .kernel_backend import MODULES
-    return [importlib.import_module(name) for name in MODULES.values()]
+    return [importlib.import_module(name) for name in kernel_backend.MODULES.values()]
 
 
 def warm(force_jit: bool = False) -> str:
     """Returns the backend in use ("aot" or "jit")."""
-    from .kernel_backend import BACKEND
-    if BACKEND == "aot" and not force_jit:
-        return BACKEND
+    backend = kernel_backend.BACKEND
+    if backend == "aot" and not force_jit:
+        return backend
     for module in _jit_modules():
         module.warm()
-    if BACKEND == "jit":
+    if backend == "jit":
         # the stage kernels take the model's argument tuples: compile them on the real model, in
-        # single and double support, Euler and RK4 with substeps
+        # single and double support, Euler and RK4 with substeps (imported here: only the JIT
+        # warm-up needs the whole runner, so the AOT path costs no import)
         from .config import load_config
         from .sim import Simulation
         for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
             Simulation(load_config(None, overrides)).run(duration=0.7)
-    return BACKEND
+    return backend
 
 
 def jit_signatures() -> dict:
     """(module, kernel) -> the argument types the JIT kernel is compiled for."""
-    from .kernel_backend import kernel_names
     out = {}
     for module in _jit_modules():
-        for name in kernel_names(module):
+        for name in kernel_backend.kernel_names(module):
             out[(module.__name__, name)] = list(getattr(module, name).signatures)
     return out

@@ -32,7 +32,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 from ..control.opc import root_origin_from_points  # noqa: E402
 from ..dynamics.kinematics import ChainKinematics  # noqa: E402
 from ..model.names import JOINT_LABELS, JOINT_NAMES, KEY_POINTS, PHASES  # noqa: E402
-from .metrics import phase_runs  # noqa: E402
+from .metrics import phase_runs, reference_mask  # noqa: E402
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}
 PHASE_COLOURS = {0: "#d9e8f5", 1: "#ffffff", 2: "#f8dede", 3: "#ffffff"}
@@ -133,7 +133,6 @@ def _save(fig, path: Path) -> Path:
 
 def reference_at_target(rows, j):
     """(times, values) of reference column j, placed at t + Delta t; NaN where not prescribed."""
-    from .metrics import reference_mask
     t = np.asarray(rows["t"], float)
     ref = np.asarray(rows["ref_p"], float)[:, j].copy()
     ref[~reference_mask(rows["phase"], rows["ref_p"])[:, j]] = np.nan

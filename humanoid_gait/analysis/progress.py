@@ -4,6 +4,8 @@ from __future__ import annotations
 import sys
 import time
 
+from ..model.names import PHASES
+
 
 class ProgressLine:
     """Callable progress(done, total): rewrites one stderr line, at most every `min_interval` s.
@@ -40,8 +42,6 @@ class ProgressLine:
 
     def for_simulation(self, duration: float | None = None):
         """progress(t, phase, completed) for Simulation.run; shows simulated seconds."""
-        from ..model.names import PHASES
-
         def report(t, phase, completed):
             now = time.perf_counter()
             if now - self._last < self.min_interval:

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..gait.reference import HEEL
+from ..model.names import JOINT_NAMES, KEY_POINTS, PHASES
 from .reader import array_payload, read_messages
 
 
@@ -14,7 +16,6 @@ def _tracked_point(label: str, phase: int, key_points: tuple[str, ...]) -> tuple
     if axis not in ("x", "y", "z"):
         return None
     if name == "heel":
-        from humanoid_gait.gait.reference import HEEL
         index = HEEL[phase]
     elif name in key_points:
         index = key_points.index(name)
@@ -24,8 +25,6 @@ def _tracked_point(label: str, phase: int, key_points: tuple[str, ...]) -> tuple
 
 
 def analyze_bag(path: str | Path, tick_period: float = 0.01) -> dict:
-    from humanoid_gait.model.names import JOINT_NAMES, KEY_POINTS, PHASES
-
     topics = ["/gait/phase", "/plant/key_points", "/control/torques", "/gait/reference"]
     msgs = read_messages(path, topics)
     out: dict = {"messages": {t: len(msgs.get(t, [])) for t in topics}}
