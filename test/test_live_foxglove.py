@@ -17,7 +17,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from foxglove_ws_client import BINARY, CLOSE, TEXT, WsClient, parse_message_data  # noqa: E402
 from humanoid_gait.bag.schema import schema_text  # noqa: E402
 from humanoid_gait.live.foxglove_server import FoxgloveLive, advertise_bag, forward_bag  # noqa: E402
-from humanoid_gait.live.stamps import marker_array_time_ns, stamp_reader  # noqa: E402
+from humanoid_gait.bag.cdr import marker_array_time_ns, stamp_reader  # noqa: E402
 from humanoid_gait.sim import build_stages, tick_once  # noqa: E402
 from humanoid_gait.viz.markers import MarkerBuilder  # noqa: E402
 from humanoid_gait.viz.scene import SceneBuilder  # noqa: E402

@@ -29,7 +29,7 @@ from humanoid_gait.bag.schema import ros_type_name, schema_text
 from humanoid_gait.nodes import contract as c
 
 from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
-from .stamps import stamp_reader
+from humanoid_gait.bag.cdr import stamp_reader
 
 NODE_NAME = "foxglove_live"
 

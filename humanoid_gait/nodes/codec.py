@@ -7,10 +7,12 @@ import math
 import struct
 
 import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from . import cdr
+from ..bag import cdr
 from . import contract as c
 
 
@@ -22,6 +24,25 @@ def joint_names() -> tuple[str, ...]:
 def key_point_names() -> tuple[str, ...]:
     from humanoid_gait.model.names import KEY_POINTS
     return KEY_POINTS
+
+
+def verify_round_trip(data: bytes, msg_type, check) -> None:
+    """Deserialize `data` with rclpy and assert `check(msg)`: the hand-built layout is what rclpy
+    reads (run once per layout, when it is built)."""
+    msg = deserialize_message(data, msg_type)
+    if not check(msg):
+        raise AssertionError(f"hand-built CDR of {msg_type.__name__} does not read back as expected")
+
+
+def wrench_layout(frame_id: str, tick_clock: c.TickClock) -> cdr.WrenchLayout:
+    """The serialized form of a WrenchStamped with this frame_id, checked against rclpy's reader."""
+    layout = cdr.WrenchLayout(frame_id)
+    data = layout.encode(7, tick_clock.period_ns, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    verify_round_trip(data, WrenchStamped, lambda m: (
+        m.header.frame_id == frame_id and tick_clock.tick_of(m.header.stamp) == 7
+        and (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y,
+             m.wrench.torque.z) == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)))
+    return layout
 
 
 def phase_codec() -> c.ArrayCodec:
@@ -62,7 +83,7 @@ class JointStateCodec:
         if layout is None:
             layout = self._layouts[fields] = cdr.JointStateLayout(self._msg.name, fields)
             probe = [np.arange(len(self._msg.name), dtype=float) + i for i in range(len(fields))]
-            cdr.verify_round_trip(layout.encode(7, self.tick_clock.period_ns, *probe), JointState, lambda m: (
+            verify_round_trip(layout.encode(7, self.tick_clock.period_ns, *probe), JointState, lambda m: (
                 list(m.name) == list(self._msg.name) and m.header.frame_id == ""
                 and self.tick_clock.tick_of(m.header.stamp) == 7
                 and all(list(getattr(m, f)) == (probe[fields.index(f)].tolist() if f in fields else [])
@@ -79,7 +100,6 @@ class JointStateCodec:
         n = len(self._msg.name)
         if any(v.size != n for v in values):
             # not the one-value-per-joint layout: serialize the message as it is
-            from rclpy.serialization import serialize_message
             return serialize_message(self.encode(tick, position, velocity, effort)), values
         layout = self._layouts.get(tuple(fields)) or self.layout(tuple(fields))
         return layout.encode(tick, self.tick_clock.period_ns, *values), values
@@ -103,7 +123,6 @@ class JointStateCodec:
                 tick, rest = divmod(layout.stamp_ns(msg), self.tick_clock.period_ns)
                 if not rest and math.isfinite(sum(q.data) + sum(qd.data)):
                     return tick, q, qd
-            from rclpy.serialization import deserialize_message
             msg = deserialize_message(msg, JointState)          # the full check says what is wrong
         check_joint_state(msg, tuple(self._msg.name))
         q = np.array(msg.position, dtype=np.float64)
@@ -256,7 +275,6 @@ def _all_finite(values) -> bool:
 
 
 def _deserialize_array(data: bytes):
-    from rclpy.serialization import deserialize_message
     return deserialize_message(data, Float64MultiArray)
 
 

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from visualization_msgs.msg import MarkerArray
 
-from . import cdr
+from ..bag import cdr
 
 HEADER_LEN = 2                 # (tick, t) in the padding of every Float64MultiArray
 NS_PER_S = 1_000_000_000

@@ -29,7 +29,8 @@ import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from . import cdr, codec
+from ..bag import cdr
+from . import codec
 from . import contract as c
 from .base import GraphNode, LockstepError, run_node
 from ..realtime import wait_until
@@ -80,8 +81,8 @@ class PlantNode(GraphNode):
             msg.header.frame_id = joint
         self.joint_points_out = c.ArrayCodec([c.WRENCH_JOINTS, ("x", "y", "z")])
         # serialized forms (humanoid_gait.nodes.cdr), checked against rclpy's reader once
-        self.wrench_layouts = {foot: self._wrench_layout(self.wrench_msgs[foot]) for foot in FEET}
-        self.joint_wrench_layouts = {j: self._wrench_layout(m) for j, m in self.joint_wrench_msgs.items()}
+        self.wrench_layouts = {foot: codec.wrench_layout(self.wrench_msgs[foot].header.frame_id, self.tick_clock) for foot in FEET}
+        self.joint_wrench_layouts = {j: codec.wrench_layout(m.header.frame_id, self.tick_clock) for j, m in self.joint_wrench_msgs.items()}
         self._ground_topics = [(foot, f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot]) for foot in FEET]
         self._joint_topics = [(j, f"/plant/joint_wrench/{j}", self.joint_wrench_layouts[j]) for j in c.WRENCH_JOINTS]
 
@@ -116,15 +117,6 @@ class PlantNode(GraphNode):
         self._yield_after_clock = False
         self.wall_start = self.wall_end = 0.0
         self.start_link_check()
-
-    def _wrench_layout(self, template: WrenchStamped) -> cdr.WrenchLayout:
-        layout = cdr.WrenchLayout(template.header.frame_id)
-        period = self.tick_clock.period_ns
-        cdr.verify_round_trip(layout.encode(7, period, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0)), WrenchStamped, lambda m: (
-            m.header.frame_id == template.header.frame_id and self.tick_clock.tick_of(m.header.stamp) == 7
-            and (m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y,
-                 m.wrench.torque.z) == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)))
-        return layout
 
     # --- start-up ---------------------------------------------------------------------------------
     def _on_ready(self, msg) -> None:

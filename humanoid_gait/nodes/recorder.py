@@ -1,7 +1,7 @@
 """recorder node: every data topic of the run, as serialized CDR, into one MCAP file.
 
 Subscriptions are raw (the bytes are stored as they came, no re-encoding). Log and publish time of
-each message are its sim-time stamp (humanoid_gait.live.stamps: the tick in an array's padding, the
+each message are its sim-time stamp (humanoid_gait.bag.cdr: the tick in an array's padding, the
 first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time). With record_viz it
 also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
 the visualizer when recorded, has reported what it published), the recorder waits until it holds as
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from humanoid_gait.bag.schema import ros_type_name
 from humanoid_gait.bag.writer import RawMcapWriter
-from humanoid_gait.live.stamps import stamp_reader
+from humanoid_gait.bag.cdr import stamp_reader
 
 from . import contract as c
 from .base import GraphNode, run_node, wall_clock
@@ -85,7 +85,7 @@ class RecorderNode(GraphNode):
         })
 
     def _writer_for(self, topic: c.Topic):
-        """Callback storing one raw message at its sim time (humanoid_gait.live.stamps.stamp_reader:
+        """Callback storing one raw message at its sim time (humanoid_gait.bag.cdr.stamp_reader:
         the tick in an array's padding, the first marker's stamp of a MarkerArray, else the leading
         builtin_interfaces/Time of header.stamp or Clock.clock). A message without a stamp (an empty
         MarkerArray) or with one MCAP cannot hold (negative: a foreign message of tick -1) is logged at
