@@ -21,6 +21,7 @@ _SIGNATURE_PROBE = r"""
 import json, numpy as np
 from humanoid_gait import compiled
 from humanoid_gait.config import load_config
+from humanoid_gait import topics as T
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
 from humanoid_gait.sim import Simulation, build_stages
@@ -31,7 +32,7 @@ cfg = load_config(None, {"simulation.integrator": "rk4", "simulation.substeps": 
 Simulation(cfg, controller="resolved_acceleration").run(cycles=1)
 st = build_stages(load_config())
 clock = c.TickClock(0.01)
-joints, points_codec, refs = codec.JointStateCodec(clock), codec.key_point_states_codec(), codec.ReferenceCodec()
+joints, points_codec, refs = codec.JointStateCodec(clock), codec.ArrayCodec(T.KEY_POINT_STATES_LAYOUT), codec.ReferenceCodec()
 phases = set()
 for tick in range(60):                                   # LDS into LSS
     plant = st.plant

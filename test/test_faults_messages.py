@@ -8,17 +8,19 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
 
+from humanoid_gait import topics as T
 from humanoid_gait.config import ConfigError
+from humanoid_gait.model.names import JOINT_NAMES
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
 from humanoid_gait.nodes.base import LockstepError, TickInputs, check_node_parameter, split_parameters
 from humanoid_gait.nodes.codec import BadMessage
 
-JOINTS = codec.joint_names()
+JOINTS = JOINT_NAMES
 
 
 def vector_msg(tick, values, t=None, labels=JOINTS):
-    return c.ArrayCodec([labels]).encode(tick, tick * 0.01 if t is None else t, values)
+    return codec.ArrayCodec(T.ArrayLayout((tuple(labels),))).encode(tick, tick * 0.01 if t is None else t, values)
 
 
 def raw_array(data, dims, offset=2):
@@ -35,11 +37,11 @@ def raw_array(data, dims, offset=2):
 def test_good_messages_decode():
     tick, t, u = codec.decode_joint_vector(vector_msg(7, np.arange(12.0)))
     assert (tick, t) == (7, 0.07) and np.array_equal(u, np.arange(12.0))
-    assert codec.decode_phase(codec.phase_codec().encode(3, 0.03, [2])) == (3, 0.03, 2)
+    assert codec.decode_phase(codec.ArrayCodec(T.PHASE_LAYOUT).encode(3, 0.03, [2])) == (3, 0.03, 2)
     points = np.arange(18.0).reshape(6, 3)
-    assert np.array_equal(codec.decode_key_points(codec.key_points_codec().encode(1, 0.01, points))[2], points)
+    assert np.array_equal(codec.decode_key_points(codec.ArrayCodec(T.KEY_POINTS_LAYOUT).encode(1, 0.01, points))[2], points)
     states = np.arange(36.0).reshape(2, 6, 3)
-    assert np.array_equal(codec.decode_key_point_states(codec.key_point_states_codec().encode(1, 0.01, states))[2],
+    assert np.array_equal(codec.decode_key_point_states(codec.ArrayCodec(T.KEY_POINT_STATES_LAYOUT).encode(1, 0.01, states))[2],
                           states)
 
 
@@ -146,8 +148,8 @@ def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
         plant._start_tick()
         on_phase, on_torques = feed(plant, "/gait/phase"), feed(plant, "/control/torques")
         on_phase(raw_array([0, 0.0, 7], [("phase", 1)]))              # unknown phase
-        on_phase(codec.phase_codec().encode(3, 0.03, [0]))           # not this tick
-        on_phase(codec.phase_codec().encode(0, 0.0, [0]))            # the real one
+        on_phase(codec.ArrayCodec(T.PHASE_LAYOUT).encode(3, 0.03, [0]))           # not this tick
+        on_phase(codec.ArrayCodec(T.PHASE_LAYOUT).encode(0, 0.0, [0]))            # the real one
         assert plant.state == WAIT_TORQUES
         q = plant.plant.q.copy()
         on_torques(vector_msg(0, [0.0] * 5 + [math.nan] + [0.0] * 6))
@@ -175,7 +177,7 @@ def stage_inputs(tick=0):
     from humanoid_gait.sim import build_stages
     plant = build_stages(load_config()).plant
     joints = codec.JointStateCodec(c.TickClock(0.01)).encode(tick, plant.q, plant.qd)
-    return codec.phase_codec().encode(tick, tick * 0.01, [0]), joints
+    return codec.ArrayCodec(T.PHASE_LAYOUT).encode(tick, tick * 0.01, [0]), joints
 
 
 def test_a_stage_never_passes_a_rejected_message_on(ros):

@@ -174,7 +174,10 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
 
+    from humanoid_gait import topics as T
+    from humanoid_gait.model.names import JOINT_NAMES
     from humanoid_gait.nodes import codec
     from humanoid_gait.nodes import contract as c
 
@@ -195,8 +198,8 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
         def on_clock(msg):
             clock["tick"] = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // TICK_NS
         node.create_subscription(Clock, "/clock", on_clock, c.DATA_QOS)
-        torques = node.create_publisher(c.F64, "/control/torques", c.DATA_QOS)
-        phase = node.create_publisher(c.F64, "/gait/phase", c.DATA_QOS)
+        torques = node.create_publisher(Float64MultiArray, "/control/torques", c.DATA_QOS)
+        phase = node.create_publisher(Float64MultiArray, "/gait/phase", c.DATA_QOS)
 
         def spin_until(condition, what, deadline_s=60.0):
             deadline = time.monotonic() + deadline_s
@@ -207,13 +210,13 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
         # plant + recorder on the torques; plant, reference, controller, torque stage, recorder on the phase
         spin_until(lambda: torques.get_subscription_count() >= 2 and phase.get_subscription_count() >= 5
                    and clock["tick"] >= 0, "injector matched")
-        joints = codec.joint_names()
+        joints = JOINT_NAMES
         for _ in range(batches):
             k = clock["tick"]
-            torques.publish(c.ArrayCodec([joints]).encode(k, k * 0.01, [0.0] * 5 + [float("nan")] + [0.0] * 6))
-            torques.publish(c.ArrayCodec([joints[:11]]).encode(k, k * 0.01, np.zeros(11)))
-            phase.publish(codec.phase_codec().encode(k, k * 0.01, [7]))
-            phase.publish(codec.phase_codec().encode(k - 1, (k - 1) * 0.01, [0]))
+            torques.publish(codec.ArrayCodec(T.ArrayLayout((joints,))).encode(k, k * 0.01, [0.0] * 5 + [float("nan")] + [0.0] * 6))
+            torques.publish(codec.ArrayCodec(T.ArrayLayout((joints[:11],))).encode(k, k * 0.01, np.zeros(11)))
+            phase.publish(codec.ArrayCodec(T.PHASE_LAYOUT).encode(k, k * 0.01, [7]))
+            phase.publish(codec.ArrayCodec(T.PHASE_LAYOUT).encode(k - 1, (k - 1) * 0.01, [0]))
             injected_at.append(k)
             spin_until(lambda: clock["tick"] >= k + 5, "ticks go on")
         spin_until(lambda: clock["tick"] >= injected_at[-1] + 30, "ticks go on after the injection")

@@ -5,9 +5,9 @@ import re
 
 import numpy as np
 
+from humanoid_gait import topics as T
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
-from humanoid_gait.nodes.visualizer import TRACKING_TOPIC, VIZ_TOPICS, tracking_codec
 from humanoid_gait.viz import layout as fl
 
 _FIELD = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
@@ -20,8 +20,8 @@ def sample_messages():
     joints = codec.JointStateCodec(clock).encode(3, np.zeros(12), np.zeros(12))
     effort = codec.JointStateCodec(clock).encode(3, effort=np.arange(12.0))
     msgs = {"/joint_states": joints, "/plant/applied_effort": effort,
-            "/gait/phase": codec.phase_codec().encode(3, 0.03, [1]),
-            TRACKING_TOPIC: tracking_codec().encode(3, 0.03, np.arange(18.0)),
+            "/gait/phase": codec.ArrayCodec(T.PHASE_LAYOUT).encode(3, 0.03, [1]),
+            T.VIZ_TRACKING.name: codec.ArrayCodec(T.VIZ_TRACKING.layout).encode(3, 0.03, np.arange(18.0)),
             "/plant/ground_wrench/left": WrenchStamped(), "/plant/ground_wrench/right": WrenchStamped()}
     return {k: _copy(v) for k, v in msgs.items()}   # copies: the codecs reuse their message objects
 
@@ -54,7 +54,7 @@ def test_committed_layout_is_the_generated_one():
 
 def test_every_message_path_resolves_on_a_real_message():
     layout = json.loads(fl.LAYOUT_PATH.read_text())
-    known = {t.name for t in c.TOPICS} | {t.name for t in VIZ_TOPICS}
+    known = {t.name for t in c.TOPICS} | {t.name for t in T.VIZ_TOPICS}
     messages = sample_messages()
     paths = fl.message_paths(layout)
     assert len(paths) >= 12 + 12 + 4 + 6 + 6 + 1
@@ -65,7 +65,7 @@ def test_every_message_path_resolves_on_a_real_message():
 
 
 def test_tracking_paths_point_at_reference_and_actual():
-    msg = tracking_codec().encode(3, 0.03, np.arange(18.0).reshape(2, 3, 3))
+    msg = codec.ArrayCodec(T.VIZ_TRACKING.layout).encode(3, 0.03, np.arange(18.0).reshape(2, 3, 3))
     values = np.asarray(msg.data)
     for kind in ("reference", "actual"):
         for j, point in enumerate(("O1", "G1", "heel")):
@@ -80,7 +80,7 @@ def test_panels_and_tree():
     three_d = config["3D!walker"]
     assert three_d["topics"] == {"/viz/walker": {"visible": True}}
     assert three_d["followTf"] == "world"
-    marker_topic = next(t for t in VIZ_TOPICS if t.name == "/viz/walker")
+    marker_topic = next(t for t in T.VIZ_TOPICS if t.name == "/viz/walker")
     assert marker_topic.msg_type.__name__ == "MarkerArray"
 
     def leaves(node):

@@ -130,8 +130,9 @@ def test_stamps_of_serialized_messages(skeleton_cdr):
     assert marker_array_time_ns(cdr) == stamp
     assert marker_array_time_ns(serialize_message(MarkerArray())) is None
     from std_msgs.msg import Float64MultiArray
-    from humanoid_gait.nodes.contract import ArrayCodec
-    arr = ArrayCodec([("a",)]).encode(7, 0.07, [1.0])
+    from humanoid_gait.nodes.codec import ArrayCodec
+    from humanoid_gait.topics import ArrayLayout
+    arr = ArrayCodec(ArrayLayout((("a",),))).encode(7, 0.07, [1.0])
     assert stamp_reader("std_msgs/msg/Float64MultiArray", 10_000_000)(serialize_message(arr)) == 70_000_000
     assert isinstance(arr, Float64MultiArray)
 

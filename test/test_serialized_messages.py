@@ -1,4 +1,4 @@
-"""The stages' hand-built CDR (nodes/cdr.py, codec .cdr()) against rclpy's own serializer, and the
+"""The stages' hand-built CDR (bag/cdr.py, codec .cdr()) against rclpy's own serializer, and the
 recorder's fast MCAP message path (bag/writer.py) against mcap's own add_message, read back by rosbags."""
 import numpy as np
 import pytest
@@ -6,15 +6,17 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from humanoid_gait import topics as T
 from humanoid_gait.gait.reference import DS_LABELS, SS_LABELS, Reference
+from humanoid_gait.model.names import JOINT_NAMES
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
 
-ARRAYS = {  # decoder name -> (the graph's codec, payload shape)
-    "phase": (codec.phase_codec, (1,)),
-    "key_points": (codec.key_points_codec, (6, 3)),
-    "key_point_states": (codec.key_point_states_codec, (2, 6, 3)),
-    "joint_vector": (codec.joint_vector_codec, (12,)),
+ARRAYS = {  # layout name -> (the layout of the topic table, payload shape)
+    "phase": (T.PHASE_LAYOUT, (1,)),
+    "key_points": (T.KEY_POINTS_LAYOUT, (6, 3)),
+    "key_point_states": (T.KEY_POINT_STATES_LAYOUT, (2, 6, 3)),
+    "joint_vector": (T.JOINT_VECTOR_LAYOUT, (12,)),
 }
 
 
@@ -25,15 +27,15 @@ def _same_array_message(a: Float64MultiArray, b: Float64MultiArray) -> bool:
 
 @pytest.mark.parametrize("name", sorted(ARRAYS))
 def test_array_bytes_read_back_by_rclpy_and_decode_like_the_message(name, rng):
-    make, shape = ARRAYS[name]
-    enc = make()
+    layout, shape = ARRAYS[name]
+    enc = codec.ArrayCodec(layout)
     values = rng.integers(0, 4, shape).astype(float) if name == "phase" else rng.normal(size=shape)
     data, carried = enc.cdr(17, 0.17, values)
     assert _same_array_message(deserialize_message(data, Float64MultiArray), enc.encode(17, 0.17, values))
-    decoder = codec.array_decoder(name)
+    decoder = codec.array_decoder(layout)
     assert decoder.fast(data) is not None                 # our own bytes take the fast way
     foreign = serialize_message(enc.encode(17, 0.17, values))
-    for got in (decoder(data), decoder(foreign), codec._checked(enc.encode(17, 0.17, values), name)):
+    for got in (decoder(data), decoder(foreign), codec.checked(enc.encode(17, 0.17, values), layout)):
         tick, t, payload, _ = got
         assert tick == 17 and t == 0.17
         np.testing.assert_array_equal(payload, values)
@@ -41,16 +43,16 @@ def test_array_bytes_read_back_by_rclpy_and_decode_like_the_message(name, rng):
 
 
 def test_a_nan_takes_the_slow_way_and_is_rejected_with_the_same_message():
-    enc = codec.key_points_codec()
+    enc = codec.ArrayCodec(T.KEY_POINTS_LAYOUT)
     values = np.ones((6, 3))
     values[2, 1] = np.nan
     data = serialize_message(enc.encode(3, 0.03, values))
-    decoder = codec.array_decoder("key_points")
+    decoder = codec.array_decoder(T.KEY_POINTS_LAYOUT)
     assert decoder.fast(data) is None
     with pytest.raises(codec.BadMessage) as from_bytes:
         decoder(data)
     with pytest.raises(codec.BadMessage) as from_message:
-        codec._checked(enc.encode(3, 0.03, values), "key_points")
+        codec.checked(enc.encode(3, 0.03, values), T.KEY_POINTS_LAYOUT)
     assert str(from_bytes.value) == str(from_message.value)
 
 
@@ -73,7 +75,7 @@ def test_joint_state_bytes_round_trip(rng):
     q, qd = rng.normal(size=12), rng.normal(size=12)
     data, _ = joints.cdr(250, q, qd)
     msg = deserialize_message(data, JointState)
-    assert list(msg.name) == list(codec.joint_names()) and msg.header.stamp.sec == 2
+    assert list(msg.name) == list(JOINT_NAMES) and msg.header.stamp.sec == 2
     assert list(msg.position) == q.tolist() and list(msg.velocity) == qd.tolist() and list(msg.effort) == []
     for m in (data, serialize_message(joints.encode(250, q, qd)), joints.encode(250, q, qd)):
         tick, q2, qd2 = joints.decode(m)
@@ -87,7 +89,7 @@ def test_fast_mcap_messages_equal_mcaps_own_add_message(tmp_path):
     from rosbags.highlevel import AnyReader
 
     from humanoid_gait.bag.writer import RawMcapWriter
-    enc = codec.key_points_codec()
+    enc = codec.ArrayCodec(T.KEY_POINTS_LAYOUT)
     clock = codec.JointStateCodec(c.TickClock(0.01))
     rng = np.random.default_rng(1)
     written = []

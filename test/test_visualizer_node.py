@@ -26,7 +26,9 @@ def run():
     from humanoid_gait.nodes.phase_selector import PhaseSelectorNode
     from humanoid_gait.nodes.plant import PlantNode
     from humanoid_gait.nodes.reference_generator import ReferenceGeneratorNode
-    from humanoid_gait.nodes.visualizer import MARKERS_TOPIC, TRACKING_TOPIC, VisualizerNode
+    from humanoid_gait.nodes.visualizer import VisualizerNode
+    from humanoid_gait.topics import VIZ_TRACKING, VIZ_WALKER
+    MARKERS_TOPIC, TRACKING_TOPIC = VIZ_WALKER.name, VIZ_TRACKING.name
 
     saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -136,7 +138,7 @@ def test_swing_heel_path_accumulates_during_a_swing(run):
 
 
 def test_tracking_reference_and_actual(run):
-    from humanoid_gait.nodes.contract import decode_array
+    from humanoid_gait.nodes.codec import decode_array
     got, _ = run
     rows = [decode_array(m) for m in got["tracking"]]
     assert [r[0] for r in rows] == list(range(TICKS))

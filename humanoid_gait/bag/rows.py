@@ -31,14 +31,17 @@ from typing import Callable
 
 import numpy as np
 
-METADATA_NAME = "humanoid_gait"
-RUN_METADATA_NAME = "humanoid_gait.run"
-REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
-FEET = ("left", "right")
+from .. import topics as T
+from .writer import METADATA_NAME, RUN_METADATA_NAME
 
-TOPICS = ("/joint_states", "/gait/phase", "/plant/key_points", "/plant/joint_accel", "/control/command_accel",
-          "/plant/applied_effort", "/plant/reactions", "/plant/ground_wrench/left", "/plant/ground_wrench/right",
-          "/plant/ground_cop", "/gait/reference", "/plant/loop_error")
+REF_LABELS = T.REFERENCE_SS_LAYOUT.dims[1]      # the single-support labels hold every reference value
+JOINTS, PHASE, KEY_POINTS = T.JOINT_STATES.name, T.GAIT_PHASE.name, T.KEY_POINT_STATES.name
+GROUND_WRENCH = {foot: topic.name for foot, topic in T.GROUND_WRENCH.items()}
+COP = T.GROUND_COP.name
+STAMPED = {T.JOINT_STATES.name, T.APPLIED_EFFORT.name}        # JointState: (position, velocity, effort)
+# the topics the rows are read from
+TOPICS = (JOINTS, PHASE, KEY_POINTS, T.JOINT_ACCEL.name, T.COMMAND_ACCEL.name, T.APPLIED_EFFORT.name,
+          T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name)
 
 
 class BagConfigWarning(UserWarning):
@@ -74,7 +77,7 @@ class BagRun:
 
     @property
     def stop_reason(self) -> str:
-        return str(self.run.get("plant", {}).get("stop_reason", ""))
+        return str(self.run.get(T.PLANT, {}).get("stop_reason", ""))
 
     @property
     def last_run_complete(self) -> bool:
@@ -200,18 +203,18 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
         except Exception:
             undecodable += 1
             continue
-        if topic in ("/joint_states", "/plant/applied_effort"):
+        if topic in STAMPED:
             tick = _stamp_tick(msg.header.stamp, period_ns)
             value = (np.asarray(msg.position, float), np.asarray(msg.velocity, float),
                      np.asarray(msg.effort, float))
-        elif topic.startswith("/plant/ground_wrench/"):
+        elif topic in GROUND_WRENCH.values():
             tick = _stamp_tick(msg.header.stamp, period_ns)
             f, m = msg.wrench.force, msg.wrench.torque
             value = np.array([f.x, f.y, f.z, m.x, m.y, m.z])
         else:
             tick, t, payload, labels, header = _array(msg)
             value = (t, payload, labels, header)
-            if topic == "/plant/reactions" and not reaction_labels and labels:
+            if topic == T.REACTIONS.name and not reaction_labels and labels:
                 reaction_labels = labels[0]
         if tick in by[topic]:
             notes.append(f"{topic}: tick {tick} twice in the bag (the first kept)")
@@ -223,31 +226,31 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     if undecodable:
         notes.append(f"{undecodable} messages did not decode (left out)")
 
-    for required in ("/joint_states", "/gait/phase", "/plant/key_points"):
+    for required in (JOINTS, PHASE, KEY_POINTS):
         if not by[required]:
             raise ValueError(f"{path}: no {required} messages; not a humanoid_gait run bag")
-    ticks = sorted(set(by["/joint_states"]) & set(by["/gait/phase"]) & set(by["/plant/key_points"]))
+    ticks = sorted(set(by[JOINTS]) & set(by[PHASE]) & set(by[KEY_POINTS]))
     if damage:
         # a damaged bag: keep the ticks whose every per-tick message (and ground wrench in contact) was read
-        dense = [t for t in TOPICS if by[t] and not t.startswith("/plant/ground_wrench/")]
+        dense = [t for t in TOPICS if by[t] and t not in GROUND_WRENCH.values()]
         whole = [k for k in ticks if all(k in by[t] for t in dense) and all(
-            k in by[f"/plant/ground_wrench/{foot}"]
-            for j, foot in enumerate(FEET) if by["/plant/ground_cop"]
-            and np.isfinite(by["/plant/ground_cop"][k][1][j]).all())]
+            k in by[GROUND_WRENCH[foot]]
+            for j, foot in enumerate(T.FEET) if by[COP]
+            and np.isfinite(by[COP][k][1][j]).all())]
         if len(whole) < len(ticks):
             notes.append(f"{len(ticks) - len(whole)} ticks not wholly read were left out")
         ticks = whole
-    dropped = len(by["/joint_states"]) - len(ticks)
+    dropped = len(by[JOINTS]) - len(ticks)
     if dropped:
         notes.append(f"{dropped} ticks with a joint state but no phase or key points were left out")
     rows: dict[str, np.ndarray] = {}
     rows["tick"] = np.array(ticks, dtype=int)
-    rows["t"] = np.array([by["/plant/key_points"][k][0] for k in ticks])
-    rows["phase"] = np.array([int(by["/gait/phase"][k][1].reshape(-1)[0]) for k in ticks])
-    rows["q"] = np.array([by["/joint_states"][k][0] for k in ticks])
-    rows["qd"] = np.array([by["/joint_states"][k][1] for k in ticks])
-    rows["points"] = np.array([by["/plant/key_points"][k][1][0] for k in ticks])
-    rows["point_velocities"] = np.array([by["/plant/key_points"][k][1][1] for k in ticks])
+    rows["t"] = np.array([by[KEY_POINTS][k][0] for k in ticks])
+    rows["phase"] = np.array([int(by[PHASE][k][1].reshape(-1)[0]) for k in ticks])
+    rows["q"] = np.array([by[JOINTS][k][0] for k in ticks])
+    rows["qd"] = np.array([by[JOINTS][k][1] for k in ticks])
+    rows["points"] = np.array([by[KEY_POINTS][k][1][0] for k in ticks])
+    rows["point_velocities"] = np.array([by[KEY_POINTS][k][1][1] for k in ticks])
 
     def complete(topic: str) -> bool:
         have = by[topic]
@@ -263,35 +266,35 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     def vector(topic: str) -> np.ndarray:
         return np.array([np.asarray(by[topic][k][1], float).reshape(-1) for k in ticks])
 
-    if complete("/plant/joint_accel"):
-        rows["qdd"] = vector("/plant/joint_accel")
-    if complete("/control/command_accel"):
-        rows["u"] = vector("/control/command_accel")
-    if complete("/plant/applied_effort"):
-        rows["torques"] = np.array([by["/plant/applied_effort"][k][2] for k in ticks])
-    if complete("/plant/reactions"):
-        rows["reactions"] = vector("/plant/reactions")
-    if complete("/plant/loop_error"):
-        rows["loop_error"] = vector("/plant/loop_error")[:, 0]
-    if complete("/gait/reference"):
-        ref = [by["/gait/reference"][k] for k in ticks]
+    if complete(T.JOINT_ACCEL.name):
+        rows["qdd"] = vector(T.JOINT_ACCEL.name)
+    if complete(T.COMMAND_ACCEL.name):
+        rows["u"] = vector(T.COMMAND_ACCEL.name)
+    if complete(T.APPLIED_EFFORT.name):
+        rows["torques"] = np.array([by[T.APPLIED_EFFORT.name][k][2] for k in ticks])
+    if complete(T.REACTIONS.name):
+        rows["reactions"] = vector(T.REACTIONS.name)
+    if complete(T.LOOP_ERROR.name):
+        rows["loop_error"] = vector(T.LOOP_ERROR.name)[:, 0]
+    if complete(T.GAIT_REFERENCE.name):
+        ref = [by[T.GAIT_REFERENCE.name][k] for k in ticks]
         rows["ref_p"] = np.array([padded(r[2][1], r[1][0]) for r in ref])
         rows["ref_v"] = np.array([padded(r[2][1], r[1][1]) for r in ref])
         rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
-    if by["/plant/ground_cop"] and complete("/plant/ground_cop"):
+    if by[COP] and complete(COP):
         ground = np.zeros((len(ticks), 2, 10))
         for i, k in enumerate(ticks):
-            cop = by["/plant/ground_cop"][k][1]
-            for j, foot in enumerate(FEET):
-                wrench = by[f"/plant/ground_wrench/{foot}"].get(k)
+            cop = by[COP][k][1]
+            for j, foot in enumerate(T.FEET):
+                wrench = by[GROUND_WRENCH[foot]].get(k)
                 if wrench is not None:
                     ground[i, j, :6] = wrench
                     ground[i, j, 6:9] = cop[j]
                     ground[i, j, 9] = 1.0
         rows["ground"] = ground
 
-    controller = str(info.get("controller", "")) or str(run.get("opc_controller", {}).get("controller", ""))
-    reported = run.get("opc_controller", {}).get("controller")
+    controller = str(info.get("controller", "")) or str(run.get(T.CONTROLLER, {}).get("controller", ""))
+    reported = run.get(T.CONTROLLER, {}).get("controller")
     return BagRun(path=path, rows=rows, cfg=cfg, controller=str(reported or controller),
                   reaction_labels=tuple(reaction_labels), metadata=info, run=run, counts=counts,
                   notes=notes, config_from_bag="config" in info, damage=damage, read=check.messages)

@@ -15,6 +15,10 @@ from mcap.writer import CompressionType, Writer
 
 from .schema import schema_text
 
+# The MCAP metadata records of a run's bag (the recorder writes them, humanoid_gait.bag.rows reads them).
+METADATA_NAME = "humanoid_gait"          # resolved configuration of the run
+RUN_METADATA_NAME = "humanoid_gait.run"  # the run's end: plant and controller reports
+
 
 def best_compression() -> CompressionType:
     """zstd if its module is importable, else lz4, else none (what mcap can use here)."""

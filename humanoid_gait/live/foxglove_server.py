@@ -21,6 +21,12 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import foxglove
+from foxglove.websocket import Capability
+from mcap.reader import make_reader
+
+from humanoid_gait.bag.schema import schema_text as lookup_schema
+
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
@@ -34,8 +40,6 @@ class FoxgloveLive:
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, name: str = SERVER_NAME,
                  broadcast_time: bool = True, message_backlog_size: int | None = None):
-        import foxglove
-        from foxglove.websocket import Capability
         if host not in LOOPBACK:
             log.warning("Foxglove server on %s: reachable from other machines (the default is %s)", host, DEFAULT_HOST)
         self._foxglove = foxglove
@@ -69,8 +73,7 @@ class FoxgloveLive:
                 ch = self.channels.get(topic)
                 if ch is None:
                     if schema_text is None:
-                        from humanoid_gait.bag.schema import schema_text as lookup
-                        schema_text = lookup(type_name)
+                        schema_text = lookup_schema(type_name)
                     schema = self._foxglove.Schema(name=type_name, encoding="ros2msg",
                                                    data=schema_text.encode() if isinstance(schema_text, str) else bytes(schema_text))
                     ch = self._foxglove.Channel(topic, schema=schema, message_encoding="cdr", context=self.context)
@@ -128,7 +131,6 @@ def start_live(port: int = DEFAULT_PORT, host: str = DEFAULT_HOST, **kwargs) -> 
 def advertise_bag(live: FoxgloveLive, path: str | Path, topics=None) -> list[str]:
     """Create the server's channels for the bag's topics (with the bag's schemas) before any message
     is sent, so a client can subscribe first. Returns the topics."""
-    from mcap.reader import make_reader
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     if summary is None:
@@ -150,7 +152,6 @@ def forward_bag(live: FoxgloveLive, path: str | Path, rate: float = 1.0, topics=
 
     replay --live:  live = FoxgloveLive(port); advertise_bag(live, bag); forward_bag(live, bag, rate)
     """
-    from mcap.reader import make_reader
     advertise_bag(live, path, topics)
     sent = 0
     with open(path, "rb") as f:

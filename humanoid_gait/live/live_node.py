@@ -22,25 +22,25 @@ import argparse
 import sys
 from typing import Iterable, Optional
 
+import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from humanoid_gait import topics as T
+from humanoid_gait.bag.cdr import stamp_reader
 from humanoid_gait.bag.schema import ros_type_name, schema_text
 from humanoid_gait.nodes import contract as c
+from humanoid_gait.nodes.base import make_executor, spin_until
 
 from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
-from humanoid_gait.bag.cdr import stamp_reader
 
 NODE_NAME = "foxglove_live"
 
 
 def default_topics() -> list[tuple[str, type]]:
-    """Every data topic of the contract, plus the visualizer's topics."""
-    from humanoid_gait.nodes.visualizer import VIZ_TOPICS
-    topics = [(t.name, t.msg_type) for t in c.TOPICS]
-    names = {name for name, _ in topics}
-    topics += [(t.name, t.msg_type) for t in VIZ_TOPICS if t.name not in names]
-    return topics
+    """Every data topic of the table, plus the visualizer's topics."""
+    return [(t.name, t.msg_type) for t in T.TOPICS + T.VIZ_TOPICS]
 
 
 class LiveNode(Node):
@@ -91,11 +91,6 @@ class LiveNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    from humanoid_gait.nodes.base import make_executor, spin_until
-
     argv = sys.argv[1:] if argv is None else argv
     ros_args: list[str] = []
     if "--ros-args" in argv:

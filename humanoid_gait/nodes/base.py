@@ -22,7 +22,7 @@ import rclpy.serialization  # noqa: F401 - the codecs use it; imported at set-up
 from . import codec
 from . import contract as c
 from .codec import BadMessage, check_finite_output, check_finite_values
-from .codec import _all_finite as all_finite
+from .codec import all_finite
 
 # Parameters the nodes themselves use; every other parameter is a core config key (dotted) and is
 # handed to humanoid_gait.config.load_config as an override.

@@ -1,29 +1,30 @@
-"""Message <-> core value conversions shared by the stage nodes (pure data, no physics)."""
+"""Message <-> core value conversions of the stage nodes (pure data, no physics): the array codec of
+each layout of the topic table (humanoid_gait.topics), the joint-state, wrench and reference codecs,
+and the input checks. The byte-level forms are humanoid_gait.bag.cdr's; every layout is checked
+against rclpy's own deserializer when it is built.
+"""
 from __future__ import annotations
 
 import array
 import functools
 import math
 import struct
+from typing import Sequence
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from .. import topics as T
 from ..bag import cdr
+from ..errors import NumericalFailure
+from ..gait.reference import Reference
+from ..model.names import JOINT_NAMES
 from . import contract as c
 
-
-def joint_names() -> tuple[str, ...]:
-    from humanoid_gait.model.names import JOINT_NAMES
-    return JOINT_NAMES
-
-
-def key_point_names() -> tuple[str, ...]:
-    from humanoid_gait.model.names import KEY_POINTS
-    return KEY_POINTS
+REFERENCE_LAYOUTS = T.GAIT_REFERENCE.layouts           # single support, double support
 
 
 def verify_round_trip(data: bytes, msg_type, check) -> None:
@@ -32,6 +33,103 @@ def verify_round_trip(data: bytes, msg_type, check) -> None:
     msg = deserialize_message(data, msg_type)
     if not check(msg):
         raise AssertionError(f"hand-built CDR of {msg_type.__name__} does not read back as expected")
+
+
+# --- arrays ---------------------------------------------------------------------------------------
+def _f64(values) -> array.array:
+    out = array.array("d")
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
+
+
+class ArrayCodec:
+    """A Float64MultiArray of one layout of the topic table (fixed shape and labels), with the
+    (tick, t[, extra...]) header in its padding."""
+
+    def __init__(self, layout: T.ArrayLayout):
+        self.layout = layout
+        self.header_len = layout.header_len
+        self.shape = layout.shape
+        self.size = int(np.prod(self.shape))
+        dims, stride = [], self.size
+        for labels in layout.dims:
+            dims.append(MultiArrayDimension(label=",".join(labels), size=len(labels), stride=stride))
+            stride //= max(len(labels), 1)
+        self._msg = Float64MultiArray()
+        self._msg.layout.dim = dims
+        self._msg.layout.data_offset = self.header_len
+        # the serialized form (humanoid_gait.bag.cdr): constant prefix + header and values
+        n = self.header_len + self.size
+        self.prefix = cdr.multiarray_prefix([(d.label, d.size, d.stride) for d in dims], self.header_len, n)
+        self.nbytes = len(self.prefix) + 8 * n
+        self._buf = np.zeros(n)
+        if not _verified_layout(self):
+            raise AssertionError(f"hand-built CDR of a {self.shape} Float64MultiArray does not read back")
+
+    def encode(self, tick: int, t: float, values, extra: Sequence[float] = ()) -> Float64MultiArray:
+        """The (reused) message for tick k; publish it before encoding the next one."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.size != self.size:
+            raise ValueError(f"expected {self.size} values ({self.shape}), got {values.shape}")
+        if len(extra) != self.header_len - T.HEADER_LEN:
+            raise ValueError(f"expected {self.header_len - T.HEADER_LEN} extra header values")
+        header = [float(tick), float(t), *map(float, extra)]
+        self._msg.data = _f64(np.concatenate((header, values.ravel())))
+        return self._msg
+
+    def cdr(self, tick: int, t: float, values, extra: Sequence[float] = ()) -> tuple[bytes, np.ndarray]:
+        """The serialized message of tick k (what encode() would give, serialized) and the float64
+        values it carries (header and payload; for the caller's finiteness check)."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.size != self.size:
+            raise ValueError(f"expected {self.size} values ({self.shape}), got {values.shape}")
+        hl = self.header_len
+        if len(extra) != hl - T.HEADER_LEN:
+            raise ValueError(f"expected {hl - T.HEADER_LEN} extra header values")
+        buf = self._buf
+        buf[0] = tick
+        buf[1] = t
+        if extra:
+            buf[T.HEADER_LEN:hl] = extra
+        buf[hl:] = values.ravel()
+        return self.prefix + buf.tobytes(), buf
+
+    def values_of(self, data: bytes) -> np.ndarray | None:
+        """The float64 data (header and payload, read-only) of a serialized message with exactly this
+        layout as cdr() writes it, else None (another layout, or another writer's padding)."""
+        if len(data) == self.nbytes and data.startswith(self.prefix):
+            return np.frombuffer(data, dtype=np.float64, offset=len(self.prefix))
+        return None
+
+
+def _verified_layout(codec: ArrayCodec) -> bool:
+    """Whether rclpy reads the hand-built serialized form back as the codec's message."""
+    values = np.arange(codec.size, dtype=float)
+    data, _ = codec.cdr(3, 0.03, values, [0.5] * (codec.header_len - T.HEADER_LEN))
+    msg = deserialize_message(data, Float64MultiArray)
+    ref = codec._msg
+    return (msg.layout.data_offset == ref.layout.data_offset
+            and [(d.label, d.size, d.stride) for d in msg.layout.dim]
+            == [(d.label, d.size, d.stride) for d in ref.layout.dim]
+            and list(msg.data) == [3.0, 0.03] + [0.5] * (codec.header_len - T.HEADER_LEN) + values.tolist())
+
+
+def decode_array(msg: Float64MultiArray) -> tuple[int, float, np.ndarray, tuple[tuple[str, ...], ...]]:
+    """(tick, t, payload shaped by the layout, labels per dim), unchecked (NaN passes)."""
+    data = _values(msg)
+    offset = msg.layout.data_offset
+    if offset < T.HEADER_LEN:
+        raise ValueError("Float64MultiArray without the (tick, t) header")
+    shape = tuple(d.size for d in msg.layout.dim)
+    payload = data[offset:].reshape(shape) if shape else data[offset:]
+    labels = tuple(tuple(d.label.split(",")) if d.label else () for d in msg.layout.dim)
+    return int(data[0]), float(data[1]), payload.copy(), labels
+
+
+# The layouts the decoders expect, built once (their prefixes are what the fast path compares).
+@functools.lru_cache(maxsize=None)
+def expected_codec(layout: T.ArrayLayout) -> ArrayCodec:
+    return ArrayCodec(layout)
 
 
 def wrench_layout(frame_id: str, tick_clock: c.TickClock) -> cdr.WrenchLayout:
@@ -45,36 +143,13 @@ def wrench_layout(frame_id: str, tick_clock: c.TickClock) -> cdr.WrenchLayout:
     return layout
 
 
-def phase_codec() -> c.ArrayCodec:
-    return c.ArrayCodec([("phase",)])
-
-
-# The layouts the decoders expect, built once (their prefixes are what the fast path compares).
-@functools.lru_cache(maxsize=None)
-def expected_codec(labels_per_dim: tuple[tuple[str, ...], ...], extra_header: int = 0) -> c.ArrayCodec:
-    return c.ArrayCodec(labels_per_dim, extra_header=extra_header)
-
-
-def key_points_codec() -> c.ArrayCodec:
-    return c.ArrayCodec([key_point_names(), ("x", "y", "z")])
-
-
-def key_point_states_codec() -> c.ArrayCodec:
-    """Key points and their velocities: 2 x 6 x 3."""
-    return c.ArrayCodec([("position", "velocity"), key_point_names(), ("x", "y", "z")])
-
-
-def joint_vector_codec() -> c.ArrayCodec:
-    return c.ArrayCodec([joint_names()])
-
-
 class JointStateCodec:
     """JointState with the 12 joints theta2..theta13; one reused message object."""
 
     def __init__(self, tick_clock: c.TickClock):
         self.tick_clock = tick_clock
         self._msg = JointState()
-        self._msg.name = list(joint_names())
+        self._msg.name = list(JOINT_NAMES)
         self._layouts: dict[tuple[str, ...], cdr.JointStateLayout] = {}
 
     def layout(self, fields: tuple[str, ...]) -> cdr.JointStateLayout:
@@ -106,9 +181,9 @@ class JointStateCodec:
 
     def encode(self, tick: int, position=None, velocity=None, effort=None) -> JointState:
         self.tick_clock.fill(self._msg.header.stamp, tick)
-        self._msg.position = c._f64(position) if position is not None else c._f64([])
-        self._msg.velocity = c._f64(velocity) if velocity is not None else c._f64([])
-        self._msg.effort = c._f64(effort) if effort is not None else c._f64([])
+        self._msg.position = _f64(position) if position is not None else _f64([])
+        self._msg.velocity = _f64(velocity) if velocity is not None else _f64([])
+        self._msg.effort = _f64(effort) if effort is not None else _f64([])
         return self._msg
 
     def decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
@@ -139,14 +214,10 @@ class ReferenceCodec:
     phase: 9 in single, 6 in double support); header (tick, t, phase, dt = prediction range, s)."""
 
     def __init__(self):
-        self._codecs: dict[tuple[str, ...], c.ArrayCodec] = {}
+        self._codecs = {layout.dims[1]: ArrayCodec(layout) for layout in REFERENCE_LAYOUTS}
 
-    def _codec(self, labels) -> c.ArrayCodec:
-        labels = tuple(labels)
-        codec = self._codecs.get(labels)
-        if codec is None:
-            codec = self._codecs[labels] = c.ArrayCodec([("p_des", "v_des"), labels], extra_header=2)
-        return codec
+    def _codec(self, labels) -> ArrayCodec:
+        return self._codecs[tuple(labels)]
 
     def encode(self, tick: int, t: float, ref):
         values = np.vstack([np.asarray(ref.p_des, float).ravel(), np.asarray(ref.v_des, float).ravel()])
@@ -164,8 +235,8 @@ class ReferenceCodec:
         Float64MultiArray or its serialized form."""
         if isinstance(msg, (bytes, bytearray, memoryview)):
             msg = bytes(msg)
-            for name in ("reference_ss", "reference_ds"):
-                decoder = array_decoder(name)
+            for layout in REFERENCE_LAYOUTS:
+                decoder = array_decoder(layout)
                 got = decoder.fast(msg)
                 if got is None:
                     continue
@@ -179,10 +250,10 @@ class ReferenceCodec:
         if len(sizes) != 2 or sizes[0] != 2:
             raise BadMessage(f"layout {sizes}, expected (2, n): p_des, v_des x labels")
         labels = tuple(msg.layout.dim[1].label.split(","))
-        if labels not in reference_labels():
+        if labels not in tuple(layout.dims[1] for layout in REFERENCE_LAYOUTS):
             raise BadMessage(f"reference labels {msg.layout.dim[1].label[:80]!r} are neither the "
                              f"single- nor the double-support set")
-        tick, t, payload, header = checked_array(msg, sizes, header_len=c.HEADER_LEN + 2,
+        tick, t, payload, header = checked_array(msg, sizes, header_len=REFERENCE_LAYOUTS[0].header_len,
                                                  labels=(("p_des", "v_des"), labels))
         phase, dt = _phase_value(header[2]), header[3]
         if not dt > 0:
@@ -190,14 +261,8 @@ class ReferenceCodec:
         return tick, t, make_reference(phase, labels, payload[0].copy(), payload[1].copy(), dt)
 
 
-def reference_labels() -> tuple[tuple[str, ...], ...]:
-    from humanoid_gait.gait.reference import DS_LABELS, SS_LABELS
-    return (tuple(SS_LABELS), tuple(DS_LABELS))
-
-
 def make_reference(phase, labels, p_des, v_des, dt):
     """Rebuild the core's Reference value object."""
-    from humanoid_gait.gait.reference import Reference
     return Reference(phase=phase, labels=tuple(labels), p_des=p_des, v_des=v_des, dt=dt)
 
 
@@ -230,7 +295,7 @@ def _nonfinite(values: np.ndarray, labels=None) -> str:
     return f"{len(bad)} non-finite value(s) at {', '.join(names)}{more}"
 
 
-def checked_array(msg, shape: tuple[int, ...], *, header_len: int = c.HEADER_LEN,
+def checked_array(msg, shape: tuple[int, ...], *, header_len: int = T.HEADER_LEN,
                   labels: tuple[tuple[str, ...], ...] | None = None, finite: bool = True,
                   tick_period: float | None = None):
     """(tick, t, payload of `shape`, header) of a Float64MultiArray of the contract, or BadMessage:
@@ -264,7 +329,7 @@ def checked_array(msg, shape: tuple[int, ...], *, header_len: int = c.HEADER_LEN
     return tick, t, payload, tuple(float(v) for v in header)
 
 
-def _all_finite(values) -> bool:
+def all_finite(values) -> bool:
     """Whether every value is finite, in one pass: a sum of finite values is finite unless it
     overflows (then a full check follows anyway); NaN and +-Inf make it non-finite."""
     if isinstance(values, np.ndarray):
@@ -274,18 +339,18 @@ def _all_finite(values) -> bool:
     return math.isfinite(sum(values))
 
 
-def _deserialize_array(data: bytes):
+def _deserialize_array(data: bytes) -> Float64MultiArray:
     return deserialize_message(data, Float64MultiArray)
 
 
 class ArrayDecoder:
     """checked_array() of the serialized form of one Float64MultiArray layout: the fast way when the
-    bytes have exactly the layout the graph's own writers give it (humanoid_gait.nodes.cdr), else (or
+    bytes have exactly the layout the graph's own writers give it (humanoid_gait.bag.cdr), else (or
     when a check fails) deserialized and checked by checked_array(), which says what is wrong."""
 
-    def __init__(self, labels: tuple[tuple[str, ...], ...], extra_header: int = 0, finite: bool = True):
-        self.codec = expected_codec(labels, extra_header)
-        self.labels, self.finite = labels, finite
+    def __init__(self, layout: T.ArrayLayout, finite: bool = True):
+        self.codec = expected_codec(layout)
+        self.labels, self.finite = layout.dims, finite
         self.shape, self.header_len = self.codec.shape, self.codec.header_len
         self.prefix, self.nbytes = self.codec.prefix, self.codec.nbytes
         self.offset = len(self.prefix)
@@ -318,27 +383,19 @@ class ArrayDecoder:
 
 
 @functools.lru_cache(maxsize=None)
-def array_decoder(name: str) -> ArrayDecoder:
-    """The decoder of one kind of input (built on first use: the labels come from the core's names)."""
-    if name == "phase":
-        return ArrayDecoder((("phase",),), finite=False)
-    if name == "key_points":
-        return ArrayDecoder((key_point_names(), ("x", "y", "z")))
-    if name == "key_point_states":
-        return ArrayDecoder((("position", "velocity"), key_point_names(), ("x", "y", "z")))
-    if name == "joint_vector":
-        return ArrayDecoder((joint_names(),))
-    if name in ("reference_ss", "reference_ds"):
-        labels = reference_labels()[0 if name == "reference_ss" else 1]
-        return ArrayDecoder((("p_des", "v_des"), labels), extra_header=2)
-    raise KeyError(name)
+def array_decoder(layout: T.ArrayLayout) -> ArrayDecoder:
+    """The decoder of one layout of the topic table. A phase's payload is not checked for finiteness
+    here: decode_phase's check of the value says what is wrong."""
+    return ArrayDecoder(layout, finite=layout != T.PHASE_LAYOUT)
 
 
-def _checked(msg, name: str):
+def checked(msg, layout: T.ArrayLayout):
+    """(tick, t, payload, header) of a message of `layout` or its serialized form; BadMessage unless it
+    has the layout and finite values."""
+    d = array_decoder(layout)
     if isinstance(msg, (bytes, bytearray, memoryview)):
-        return array_decoder(name)(msg)
-    d = array_decoder(name)
-    return checked_array(msg, d.shape, labels=d.labels, finite=d.finite)
+        return d(msg)
+    return checked_array(msg, d.shape, header_len=d.header_len, labels=d.labels, finite=d.finite)
 
 
 def _phase_value(value) -> int:
@@ -350,25 +407,25 @@ def _phase_value(value) -> int:
 def decode_phase(msg) -> tuple[int, float, int]:
     """(tick, t, phase id) of a phase message (or its serialized form); BadMessage unless it is one
     known phase id."""
-    tick, t, payload, _ = _checked(msg, "phase")
+    tick, t, payload, _ = checked(msg, T.PHASE_LAYOUT)
     return tick, t, _phase_value(payload[0])
 
 
 def decode_key_points(msg) -> tuple[int, float, np.ndarray]:
     """(tick, t, 6 x 3 key-point positions) of /plant/pre_switch/key_points."""
-    tick, t, payload, _ = _checked(msg, "key_points")
+    tick, t, payload, _ = checked(msg, T.KEY_POINTS_LAYOUT)
     return tick, t, payload
 
 
 def decode_key_point_states(msg) -> tuple[int, float, np.ndarray]:
     """(tick, t, 2 x 6 x 3 positions and velocities) of /plant/key_points."""
-    tick, t, payload, _ = _checked(msg, "key_point_states")
+    tick, t, payload, _ = checked(msg, T.KEY_POINT_STATES_LAYOUT)
     return tick, t, payload
 
 
 def decode_joint_vector(msg) -> tuple[int, float, np.ndarray]:
     """(tick, t, 12-vector theta2..theta13) of /control/command_accel or /control/torques."""
-    tick, t, payload, _ = _checked(msg, "joint_vector")
+    tick, t, payload, _ = checked(msg, T.JOINT_VECTOR_LAYOUT)
     return tick, t, payload
 
 
@@ -385,8 +442,9 @@ def check_joint_state(msg, names: tuple[str, ...], fields=("position", "velocity
 
 
 def check_finite_output(topic: str, msg) -> None:
-    """A stage never publishes a non-finite value (the plant's CoP uses NaN for 'no contact', its joint points for 'not in the phase')."""
-    if topic in NAN_ALLOWED:
+    """A stage never publishes a non-finite value, but where the topic table allows NaN (the plant's CoP
+    for 'no contact', its joint points for 'not in the phase')."""
+    if topic in T.NAN_ALLOWED:
         return
     if hasattr(msg, "layout"):
         values = _values(msg)
@@ -396,22 +454,18 @@ def check_finite_output(topic: str, msg) -> None:
     else:
         return
     if not np.all(np.isfinite(values)):
-        from humanoid_gait.errors import NumericalFailure
         raise NumericalFailure(f"computed a non-finite {topic}: {_nonfinite(values)}")
 
 
 def check_finite_values(topic: str, values) -> None:
     """check_finite_output() of the values (header and payload, or a JointState's fields) of a
     message about to be published in serialized form."""
-    if topic in NAN_ALLOWED:
+    if topic in T.NAN_ALLOWED:
         return
     arrays = values if isinstance(values, list) else [values]
-    if all(_all_finite(v) for v in arrays):
+    if all(all_finite(v) for v in arrays):
         return
     flat = np.concatenate([np.asarray(v, float).ravel() for v in arrays]) if arrays else np.zeros(0)
     if not np.all(np.isfinite(flat)):
-        from humanoid_gait.errors import NumericalFailure
         raise NumericalFailure(f"computed a non-finite {topic}: {_nonfinite(flat)}")
 
-
-NAN_ALLOWED = frozenset({"/plant/ground_cop", "/plant/joint_points", "/viz/tracking"})

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import sys
 
+from .. import topics as T
+from ..sim import build_stage
 from . import codec
 from . import contract as c
 from .base import StageNode, TickInputs, run_node
@@ -15,16 +17,15 @@ from .base import StageNode, TickInputs, run_node
 class ComputedTorqueNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.TORQUE, parameters)
-        from humanoid_gait.sim import build_stage
         self.torque = build_stage(self.core_config(), "torque")
         self.inputs = TickInputs(["phase", "joints", "accel"])
         self.joints_in = codec.JointStateCodec(self.tick_clock)
-        self.torque_out = codec.joint_vector_codec()
+        self.torque_out = codec.ArrayCodec(T.TORQUES.layout)
         for topic in c.outputs_of(c.TORQUE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
-        self.add_input(c.TOPIC["/joint_states"], self.on_joints_input, serialized=True)
-        self.add_input(c.TOPIC["/control/command_accel"], self._on_accel, serialized=True)
+        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
+        self.add_input(T.JOINT_STATES, self.on_joints_input, serialized=True)
+        self.add_input(T.COMMAND_ACCEL, self._on_accel, serialized=True)
         self.start_link_check()
 
     def _on_accel(self, msg) -> None:
@@ -35,7 +36,7 @@ class ComputedTorqueNode(StageNode):
         q, qd = ready["joints"]
         t, u = ready["accel"]
         torques = self.torque.compute(ready["phase"], q, qd, u)
-        self.publish_cdr("/control/torques", self.torque_out.cdr(tick, t, torques))
+        self.publish_cdr(T.TORQUES.name, self.torque_out.cdr(tick, t, torques))
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,8 @@ import sys
 
 import numpy as np
 
+from .. import topics as T
+from ..sim import build_stage
 from . import codec
 from . import contract as c
 from .base import StageNode, TickInputs, run_node
@@ -31,20 +33,19 @@ from .base import StageNode, TickInputs, run_node
 class ControllerNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.CONTROLLER, parameters)
-        from humanoid_gait.sim import build_stage
         cfg = self.core_config()
         self.controller_spec = str(self.param("controller") or cfg["simulation"]["controller"] or "opc")
         self.controller = build_stage(cfg, "controller", controller=self.controller_spec)
         self.get_logger().info(f"control law: {self.controller.name} (spec {self.controller_spec!r})")
         self.inputs = TickInputs(["phase", "joints", "key_points", "reference"])
         self.joints_in = codec.JointStateCodec(self.tick_clock)
-        self.accel_out = codec.joint_vector_codec()
+        self.accel_out = codec.ArrayCodec(T.COMMAND_ACCEL.layout)
         for topic in c.outputs_of(c.CONTROLLER):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
-        self.add_input(c.TOPIC["/joint_states"], self.on_joints_input, serialized=True)
-        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
-        self.add_input(c.TOPIC["/gait/reference"], self._on_reference, serialized=True)
+        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
+        self.add_input(T.JOINT_STATES, self.on_joints_input, serialized=True)
+        self.add_input(T.KEY_POINT_STATES, self._on_key_points, serialized=True)
+        self.add_input(T.GAIT_REFERENCE, self._on_reference, serialized=True)
         self.start_link_check()
 
     def _on_key_points(self, msg) -> None:
@@ -59,7 +60,7 @@ class ControllerNode(StageNode):
         q, qd = ready["joints"]
         t, ref = ready["reference"]
         u = np.asarray(self.controller.command(ready["phase"], q, qd, ref, ready["key_points"]), dtype=float)
-        self.publish_cdr("/control/command_accel", self.accel_out.cdr(tick, t, u))
+        self.publish_cdr(T.COMMAND_ACCEL.name, self.accel_out.cdr(tick, t, u))
 
     def report(self, **extra) -> dict:
         extra.setdefault("controller", getattr(self.controller, "name", self.controller_spec))

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import sys
 
+from .. import topics as T
+from ..sim import build_stage
 from . import codec
 from . import contract as c
 from .base import StageNode, TickInputs, run_node
@@ -15,14 +17,13 @@ from .base import StageNode, TickInputs, run_node
 class PhaseSelectorNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.SELECTOR, parameters)
-        from humanoid_gait.sim import build_stage
         self.selector = build_stage(self.core_config(), "selector")
         self.inputs = TickInputs(["phase", "key_points"])
-        self.phase_out = codec.phase_codec()
+        self.phase_out = codec.ArrayCodec(T.GAIT_PHASE.layout)
         for topic in c.outputs_of(c.SELECTOR):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/plant/pre_switch/phase"], self._on_plant_phase, serialized=True)
-        self.add_input(c.TOPIC["/plant/pre_switch/key_points"], self._on_key_points, serialized=True)
+        self.add_input(T.PRE_SWITCH_PHASE, self._on_plant_phase, serialized=True)
+        self.add_input(T.PRE_SWITCH_KEY_POINTS, self._on_key_points, serialized=True)
         self.start_link_check()
 
     def _on_plant_phase(self, msg) -> None:
@@ -36,7 +37,7 @@ class PhaseSelectorNode(StageNode):
     def on_tick(self, tick, ready) -> None:
         t, plant_phase = ready["phase"]
         phase = self.selector.select(plant_phase, ready["key_points"])
-        self.publish_cdr("/gait/phase", self.phase_out.cdr(tick, t, [int(phase)]))
+        self.publish_cdr(T.GAIT_PHASE.name, self.phase_out.cdr(tick, t, [int(phase)]))
 
 
 def main(argv=None) -> int:

@@ -26,16 +26,14 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
-from rosgraph_msgs.msg import Clock as ClockMsg
 
+from .. import topics as T
 from ..bag import cdr
+from ..realtime import wait_until
 from . import codec
 from . import contract as c
 from .base import GraphNode, LockstepError, run_node
-from ..realtime import wait_until
 
-FEET = ("left", "right")
 _NAN3 = np.full(3, np.nan)
 IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "done"
 REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
@@ -63,40 +61,34 @@ class PlantNode(GraphNode):
         self.max_ticks = int(self.param("max_ticks"))
         self.status_every = max(int(self.param("status_every")), 1)
 
-        self.phase_out = codec.phase_codec()
-        self.points_out = codec.key_points_codec()
-        self.point_states_out = codec.key_point_states_codec()
+        self.phase_out = codec.ArrayCodec(T.PRE_SWITCH_PHASE.layout)
+        self.points_out = codec.ArrayCodec(T.PRE_SWITCH_KEY_POINTS.layout)
+        self.point_states_out = codec.ArrayCodec(T.KEY_POINT_STATES.layout)
         self.joint_out = codec.JointStateCodec(self.tick_clock)
         self.effort_out = codec.JointStateCodec(self.tick_clock)
-        self.accel_out = codec.joint_vector_codec()
-        self.loop_error_out = c.ArrayCodec([("loop_error",)])
-        self.cop_out = c.ArrayCodec([FEET, ("x", "y", "z")])
-        self.reactions_out = c.ArrayCodec([tuple(self.plant.reaction_labels)])
-        self.clock_msg = ClockMsg()
-        self.wrench_msgs = {foot: WrenchStamped() for foot in FEET}
-        for foot in FEET:
-            self.wrench_msgs[foot].header.frame_id = f"{foot}_foot_cop"
-        self.joint_wrench_msgs = {joint: WrenchStamped() for joint in c.WRENCH_JOINTS}
-        for joint, msg in self.joint_wrench_msgs.items():
-            msg.header.frame_id = joint
-        self.joint_points_out = c.ArrayCodec([c.WRENCH_JOINTS, ("x", "y", "z")])
-        # serialized forms (humanoid_gait.nodes.cdr), checked against rclpy's reader once
-        self.wrench_layouts = {foot: codec.wrench_layout(self.wrench_msgs[foot].header.frame_id, self.tick_clock) for foot in FEET}
-        self.joint_wrench_layouts = {j: codec.wrench_layout(m.header.frame_id, self.tick_clock) for j, m in self.joint_wrench_msgs.items()}
-        self._ground_topics = [(foot, f"/plant/ground_wrench/{foot}", self.wrench_layouts[foot]) for foot in FEET]
-        self._joint_topics = [(j, f"/plant/joint_wrench/{j}", self.joint_wrench_layouts[j]) for j in c.WRENCH_JOINTS]
+        self.accel_out = codec.ArrayCodec(T.JOINT_ACCEL.layout)
+        self.loop_error_out = codec.ArrayCodec(T.LOOP_ERROR.layout)
+        self.cop_out = codec.ArrayCodec(T.GROUND_COP.layout)
+        self.reactions_out = codec.ArrayCodec(T.ArrayLayout((tuple(self.plant.reaction_labels),)))
+        self.joint_points_out = codec.ArrayCodec(T.JOINT_POINTS.layout)
+        # (name in the core's output, topic, serialized form) of each wrench, in the order of the CoP
+        # and joint-point rows
+        self._ground_topics = [(foot, topic.name, codec.wrench_layout(topic.frame_id, self.tick_clock))
+                               for foot, topic in T.GROUND_WRENCH.items()]
+        self._joint_topics = [(joint, topic.name, codec.wrench_layout(topic.frame_id, self.tick_clock))
+                              for joint, topic in T.JOINT_WRENCH.items()]
 
         self.expect_visualizer = bool(self.param("expect_visualizer"))
         for topic in c.outputs_of(c.PLANT):
             pub = self.add_output(topic)
-            if self.expect_visualizer and topic.name in c.VIZ_INPUTS:
+            if self.expect_visualizer and c.VISUALIZER in topic.observers:
                 # the visualizer is no stage, but it should draw every tick: its subscription must be
                 # matched at this end too before tick 0 (beside the stages' and the recorder's)
                 wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
                 self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
                                           lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
-        self.add_input(c.TOPIC["/gait/phase"], self._on_phase, serialized=True)
-        self.add_input(c.TOPIC["/control/torques"], self._on_torques, serialized=True)
+        self.add_input(T.GAIT_PHASE, self._on_phase, serialized=True)
+        self.add_input(T.TORQUES, self._on_torques, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
@@ -176,7 +168,7 @@ class PlantNode(GraphNode):
         return int(self.plant.tick)
 
     def missing_inputs(self) -> list[str]:
-        return {WAIT_PHASE: ["/gait/phase"], WAIT_TORQUES: ["/control/torques"]}.get(self.state, [])
+        return {WAIT_PHASE: [T.GAIT_PHASE.name], WAIT_TORQUES: [T.TORQUES.name]}.get(self.state, [])
     # --- end faults ---------------------------------------------------------------------------------
 
     # --- the tick -----------------------------------------------------------------------------
@@ -204,15 +196,15 @@ class PlantNode(GraphNode):
             return
         tick, t = self.plant.tick, self.plant.t
         self.progress()                # faults: the watchdog counts from the start of the tick
-        self._data_pubs["/clock"].publish(cdr.clock_cdr(tick, self.tick_clock.period_ns))
+        self._data_pubs[T.CLOCK.name].publish(cdr.clock_cdr(tick, self.tick_clock.period_ns))
         if self._yield_after_clock:
             # real time, composed: let the subscribers /clock just woke (their threads may be queued
             # on this CPU) take it now, before this thread goes on with the other nodes' callbacks
             for _ in range(REAL_TIME_YIELDS):
                 os.sched_yield()
-        self.published["/clock"] += 1
-        self.publish_cdr("/plant/pre_switch/phase", self.phase_out.cdr(tick, t, [self.plant.phase]))
-        self.publish_cdr("/plant/pre_switch/key_points", self.points_out.cdr(tick, t, self.plant.key_points()))
+        self.published[T.CLOCK.name] += 1
+        self.publish_cdr(T.PRE_SWITCH_PHASE.name, self.phase_out.cdr(tick, t, [self.plant.phase]))
+        self.publish_cdr(T.PRE_SWITCH_KEY_POINTS.name, self.points_out.cdr(tick, t, self.plant.key_points()))
         self.state = WAIT_PHASE
 
     def _expect(self, state: str, tick: int, what: str) -> bool:
@@ -244,9 +236,9 @@ class PlantNode(GraphNode):
                 return
         self.previous_phase = int(phase)
         t = self.plant.t
-        self.publish_cdr("/joint_states", self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
+        self.publish_cdr(T.JOINT_STATES.name, self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
         point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
-        self.publish_cdr("/plant/key_points", self.point_states_out.cdr(tick, t, point_states))
+        self.publish_cdr(T.KEY_POINT_STATES.name, self.point_states_out.cdr(tick, t, point_states))
         self.state = WAIT_TORQUES
 
     def _on_torques(self, msg) -> None:
@@ -287,14 +279,14 @@ class PlantNode(GraphNode):
         self._start_tick()
 
     def _publish_results(self, tick: int, t: float, torques, out) -> None:
-        self.publish_cdr("/plant/applied_effort", self.effort_out.cdr(tick, effort=torques))
-        self.publish_cdr("/plant/joint_accel", self.accel_out.cdr(tick, t, out.qdd))
-        self.publish_cdr("/plant/reactions", self.reactions_out.cdr(tick, t, out.reactions))
-        self.publish_cdr("/plant/loop_error", self.loop_error_out.cdr(tick, t, [out.loop_error]))
+        self.publish_cdr(T.APPLIED_EFFORT.name, self.effort_out.cdr(tick, effort=torques))
+        self.publish_cdr(T.JOINT_ACCEL.name, self.accel_out.cdr(tick, t, out.qdd))
+        self.publish_cdr(T.REACTIONS.name, self.reactions_out.cdr(tick, t, out.reactions))
+        self.publish_cdr(T.LOOP_ERROR.name, self.loop_error_out.cdr(tick, t, [out.loop_error]))
         cop = self._publish_wrenches(tick, self._ground_topics, out.ground, "cop")
-        self.publish_cdr("/plant/ground_cop", self.cop_out.cdr(tick, t, cop))
+        self.publish_cdr(T.GROUND_COP.name, self.cop_out.cdr(tick, t, cop))
         points = self._publish_wrenches(tick, self._joint_topics, out.joints, "point")
-        self.publish_cdr("/plant/joint_points", self.joint_points_out.cdr(tick, t, points))
+        self.publish_cdr(T.JOINT_POINTS.name, self.joint_points_out.cdr(tick, t, points))
 
     def _publish_wrenches(self, tick: int, topics, wrenches: dict, where: str) -> np.ndarray:
         """A WrenchStamped for each (name, topic, layout) of `topics` that `wrenches` holds; returns

@@ -1,7 +1,7 @@
 """recorder node: every data topic of the run, as serialized CDR, into one MCAP file.
 
 Subscriptions are raw (the bytes are stored as they came, no re-encoding). Log and publish time of
-each message are its sim-time stamp (humanoid_gait.bag.cdr: the tick in an array's padding, the
+each message are its sim-time stamp (humanoid_gait.bag.cdr.stamp_reader: the tick in an array's padding, the
 first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time). With record_viz it
 also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
 the visualizer when recorded, has reported what it published), the recorder waits until it holds as
@@ -21,16 +21,15 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from humanoid_gait.bag.schema import ros_type_name
-from humanoid_gait.bag.writer import RawMcapWriter
-from humanoid_gait.bag.cdr import stamp_reader
+import yaml
 
+from .. import topics as T
+from ..bag.cdr import stamp_reader
+from ..bag.writer import METADATA_NAME, RUN_METADATA_NAME, RawMcapWriter
 from . import contract as c
 from .base import GraphNode, run_node, wall_clock
 
 DRAIN_POLL_PERIOD = 0.02   # s
-METADATA_NAME = "humanoid_gait"          # resolved configuration of the run
-RUN_METADATA_NAME = "humanoid_gait.run"  # the run's end: plant and controller reports
 
 
 def qos_yaml(qos) -> str:
@@ -47,7 +46,7 @@ class RecorderNode(GraphNode):
         super().__init__(c.RECORDER, parameters)
         self.record_viz = bool(self.param("record_viz"))
         if topics is None:
-            topics = c.DATA_TOPICS + (c.VIZ_TOPIC_NAMES if self.record_viz else ())
+            topics = [t.name for t in T.TOPICS + (T.VIZ_TOPICS if self.record_viz else ())]
         # whose reports the drain waits for: the publishers of the recorded topics
         self.reporters = {c.TOPIC[name].publisher for name in topics} | set(c.STAGE_NODES)
         bag_path = self.param("bag_path") or f"bags/run-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -56,7 +55,7 @@ class RecorderNode(GraphNode):
         self.drain_timeout = float(self.param("drain_timeout"))
         for name in topics:
             topic = c.TOPIC[name]
-            self.bag.add_topic(name, ros_type_name(topic.msg_type), qos_yaml(c.DATA_QOS))
+            self.bag.add_topic(name, topic.type_name, qos_yaml(c.qos_profile(topic.qos)))
             self.add_input(topic, self._writer_for(topic), raw=True)
         self.reports: dict[str, dict] = {}
         self.expected: Counter | None = None
@@ -68,7 +67,6 @@ class RecorderNode(GraphNode):
     def _write_config_metadata(self) -> None:
         """The resolved core config (and the controller spec) as the bag's "humanoid_gait" metadata, so
         an analysis of the bag needs nothing else. A config error is left to the stages to report."""
-        import yaml
         try:
             cfg = self.core_config()
         except Exception as error:
@@ -91,7 +89,7 @@ class RecorderNode(GraphNode):
         MarkerArray) or with one MCAP cannot hold (negative: a foreign message of tick -1) is logged at
         the topic's previous stamp."""
         write = self.bag.writer_for(topic.name)
-        stamp_of = stamp_reader(ros_type_name(topic.msg_type), self.tick_clock.period_ns)
+        stamp_of = stamp_reader(topic.type_name, self.tick_clock.period_ns)
         last = [0]
 
         def on_message(data: bytes) -> None:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import sys
 
+from .. import topics as T
+from ..sim import build_stage
 from . import codec
 from . import contract as c
 from .base import StageNode, TickInputs, run_node
@@ -16,14 +18,13 @@ from .base import StageNode, TickInputs, run_node
 class ReferenceGeneratorNode(StageNode):
     def __init__(self, parameters=None):
         super().__init__(c.REFERENCE, parameters)
-        from humanoid_gait.sim import build_stage
         self.reference = build_stage(self.core_config(), "reference")
         self.inputs = TickInputs(["phase", "key_points"])
         self.reference_out = codec.ReferenceCodec()
         for topic in c.outputs_of(c.REFERENCE):
             self.add_output(topic)
-        self.add_input(c.TOPIC["/gait/phase"], self.on_phase_input, serialized=True)
-        self.add_input(c.TOPIC["/plant/key_points"], self._on_key_points, serialized=True)
+        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
+        self.add_input(T.KEY_POINT_STATES, self._on_key_points, serialized=True)
         self.start_link_check()
 
     def _on_key_points(self, msg) -> None:
@@ -33,7 +34,7 @@ class ReferenceGeneratorNode(StageNode):
     def on_tick(self, tick, ready) -> None:
         t, point_states = ready["key_points"]
         ref = self.reference.update(t, ready["phase"], point_states[0], point_states[1])
-        self.publish_cdr("/gait/reference", self.reference_out.cdr(tick, t, ref))
+        self.publish_cdr(T.GAIT_REFERENCE.name, self.reference_out.cdr(tick, t, ref))
 
 
 def main(argv=None) -> int:

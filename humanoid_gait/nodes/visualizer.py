@@ -23,61 +23,39 @@ import sys
 import time
 
 import numpy as np
-from std_msgs.msg import Float64MultiArray
-from visualization_msgs.msg import MarkerArray
 
+from .. import topics as T
+from ..sim import build_model
+from ..viz.markers import MarkerBuilder
+from ..viz.scene import SceneBuilder
 from . import codec
 from . import contract as c
 from .base import GraphNode, run_node, wall_clock
 
-VISUALIZER = getattr(c, "VISUALIZER", "visualizer")
-MARKERS_TOPIC = "/viz/walker"
-TRACKING_TOPIC = "/viz/tracking"
 DRAIN_POLL_PERIOD = 0.02   # s
-
-
-def _topic(name: str, msg_type, description: str) -> c.Topic:
-    """The contract's entry if it has one, else the same Topic defined here."""
-    return c.TOPIC.get(name) or c.Topic(name, msg_type, VISUALIZER, (), description)
-
-
-VIZ_TOPICS = (
-    _topic(MARKERS_TOPIC, MarkerArray, "skeleton, feet, ground forces, references, swing-heel path of tick k"),
-    _topic(TRACKING_TOPIC, Float64MultiArray, "O1, G1, heel: reference and actual at t_k, m"),
-)
-INPUTS = ("/gait/phase", "/joint_states", "/plant/key_points", "/gait/reference", "/plant/ground_cop",
-          "/plant/ground_wrench/left", "/plant/ground_wrench/right")
-
-
-def tracking_codec() -> c.ArrayCodec:
-    from humanoid_gait.viz.scene import TRACKED
-    return c.ArrayCodec([("reference", "actual"), TRACKED, ("x", "y", "z")])
+INPUTS = tuple(t.name for t in T.observed_by(c.VISUALIZER))
 
 
 class VisualizerNode(GraphNode):
     def __init__(self, parameters=None):
-        super().__init__(VISUALIZER, parameters)
-        from humanoid_gait.sim import build_model
-        from humanoid_gait.viz.markers import MarkerBuilder
-        from humanoid_gait.viz.scene import SceneBuilder
+        super().__init__(c.VISUALIZER, parameters)
         self.scenes = SceneBuilder(build_model(self.core_config()), self.tick_clock.period_ns / c.NS_PER_S)
         self.markers = MarkerBuilder()
-        self.tracking_out = tracking_codec()
+        self.tracking_out = codec.ArrayCodec(T.VIZ_TRACKING.layout)
         self.joints_in = codec.JointStateCodec(self.tick_clock)
         self.received: dict[str, int] = {name: 0 for name in INPUTS}
         self.drain_timeout = float(self.param("drain_timeout"))
 
-        for topic in VIZ_TOPICS:
+        for topic in T.VIZ_TOPICS:
             pub = self.add_output(topic)
             if self.param("expect_recorder"):
                 # not an in-loop link, but the bag should hold every tick: wait for the recorder too
                 self._link_checks.append((f"{topic.name} -> recorder", lambda pub=pub: pub.get_subscription_count() >= 1))
         handlers = {
-            "/gait/phase": self._on_phase, "/joint_states": self._on_joints,
-            "/plant/key_points": self._on_points, "/gait/reference": self._on_reference,
-            "/plant/ground_cop": self._on_cop,
-            "/plant/ground_wrench/left": self._wrench_handler("left"),
-            "/plant/ground_wrench/right": self._wrench_handler("right"),
+            T.GAIT_PHASE.name: self._on_phase, T.JOINT_STATES.name: self._on_joints,
+            T.KEY_POINT_STATES.name: self._on_points, T.GAIT_REFERENCE.name: self._on_reference,
+            T.GROUND_COP.name: self._on_cop,
+            **{topic.name: self._wrench_handler(foot) for foot, topic in T.GROUND_WRENCH.items()},
         }
         for name in INPUTS:
             self.add_input(c.TOPIC[name], self._counted(name, handlers[name]))
@@ -110,7 +88,7 @@ class VisualizerNode(GraphNode):
         return self.scenes.put(tick, "joints", q)
 
     def _on_points(self, msg):
-        tick, _, payload, _ = c.decode_array(msg)
+        tick, _, payload, _ = codec.decode_array(msg)
         return self.scenes.put(tick, "points", payload[0])       # positions (payload[1]: velocities)
 
     def _on_reference(self, msg):
@@ -118,7 +96,7 @@ class VisualizerNode(GraphNode):
         return self.scenes.put(tick, "reference", ref)
 
     def _on_cop(self, msg):
-        tick, _, payload, _ = c.decode_array(msg)
+        tick, _, payload, _ = codec.decode_array(msg)
         return self.scenes.put(tick, "cop", payload)
 
     def _wrench_handler(self, side: str):
@@ -131,8 +109,8 @@ class VisualizerNode(GraphNode):
     # --- outputs ---------------------------------------------------------------------------------------
     def _draw(self, scenes) -> None:
         for scene in scenes:
-            self.publish_data(MARKERS_TOPIC, self.markers.build(scene))
-            self.publish_data(TRACKING_TOPIC, self.tracking_out.encode(scene.tick, scene.t, scene.tracking))
+            self.publish_data(T.VIZ_WALKER.name, self.markers.build(scene))
+            self.publish_data(T.VIZ_TRACKING.name, self.tracking_out.encode(scene.tick, scene.t, scene.tracking))
 
     # --- the end -------------------------------------------------------------------------------------
     def _on_report(self, msg) -> None:
