@@ -84,10 +84,12 @@ XYZ = ("x", "y", "z")
 FEET = ("left", "right")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ArrayLayout:
     """The shape of a Float64MultiArray: the labels of each dimension (row-major), and how many header
-    values follow (tick, t) in its padding (e.g. the reference's phase, dt)."""
+    values follow (tick, t) in its padding (e.g. the reference's phase, dt). Compared and hashed by
+    identity: each layout is one object of the table, and the codecs look their decoders up by it
+    once per message."""
     dims: tuple[tuple[str, ...], ...]
     extra_header: int = 0
 

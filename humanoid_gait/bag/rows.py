@@ -30,8 +30,14 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import yaml
+from rosbags.typesys import Stores, get_typestore
 
 from .. import topics as T
+from ..config import flatten, load_config
+from ..sim import build_model
+from .reader import partial_read, raw_messages, summary_counts
+from .reader import read_metadata as read_metadata_records
 from .writer import METADATA_NAME, RUN_METADATA_NAME
 
 REF_LABELS = T.REFERENCE_SS_LAYOUT.dims[1]      # the single-support labels hold every reference value
@@ -67,7 +73,6 @@ class BagRun:
     @property
     def model(self):
         if self._model is None:
-            from humanoid_gait.sim import build_model
             self._model = build_model(self.cfg)
         return self._model
 
@@ -94,19 +99,15 @@ class BagRun:
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     """{name: {key: value}} of the bag's MCAP metadata records (of a damaged file: those before the
     damage; humanoid_gait.bag.reader.read_metadata)."""
-    from .reader import read_metadata as robust
-    return robust(path)[0]
+    return read_metadata_records(path)[0]
 
 
 def bag_config(path: str | Path) -> tuple[dict, dict, dict, list[str]]:
     """(config, "humanoid_gait" metadata, run reports, notes). The config is the bag's own, validated
     by humanoid_gait.config.load_config; without it, the defaults (with a BagConfigWarning)."""
-    import yaml
-    from humanoid_gait.config import flatten, load_config
-    from .reader import read_metadata as robust
     notes: list[str] = []
     try:
-        meta, problems = robust(path)
+        meta, problems = read_metadata_records(path)
     except Exception as error:           # a damaged file: no metadata, data may still read
         meta, problems = {}, [f"unreadable ({error})"]
     if problems and METADATA_NAME not in meta:
@@ -164,7 +165,6 @@ def padded(labels, values) -> np.ndarray:
 
 def message_counts(path: str | Path) -> dict[str, int]:
     """Messages per topic from the bag's summary (no decoding); {} when it has none (a damaged file)."""
-    from .reader import summary_counts
     return {t: n for t, n in (summary_counts(path) or {}).items() if n}
 
 
@@ -175,8 +175,6 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     The bag is read with humanoid_gait.bag.reader (BagError if it is no bag or holds nothing readable);
     of a damaged one (truncated, a corrupt chunk) what is readable is used: the ticks whose messages
     are all there (`BagRun.damage` says how much was read, a note too)."""
-    from rosbags.typesys import Stores, get_typestore
-    from .reader import partial_read, raw_messages, summary_counts
 
     path = Path(path)
     raw, check = raw_messages(path, list(TOPICS))
