@@ -261,9 +261,12 @@ def _rows(topics) -> list[str]:
     lines = ["| topic | type | publisher | subscribers | layout | NaN | codec | QoS | description |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for t in topics:
-        layout = "<br>".join(f"`{layout}`" for layout in t.layouts) or ("—" if t.type_name != ARRAY else "set by the plant")
         if t.frame_id:
             layout = f"frame `{t.frame_id}`"
+        elif t.type_name == ARRAY:
+            layout = "<br>".join(f"`{layout}`" for layout in t.layouts) or "labels from the publisher"
+        else:
+            layout = "—"
         readers = ", ".join(t.subscribers + tuple(f"{o} (observer)" for o in t.observers)) or "—"
         lines.append("| " + " | ".join(_cell(x) for x in (
             f"`{t.name}`", t.type_name.replace("/msg/", "/"), t.publisher, readers, layout,

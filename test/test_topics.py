@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from humanoid_gait import topics as T
 from humanoid_gait.dynamics.plant import REACTION_JOINTS
 
@@ -51,3 +53,10 @@ def test_the_nodes_and_bag_rows_write_no_topic_name():
     quoted = re.compile("[\"']({})[\"']".format("|".join(re.escape(name) for name in T.TOPIC)))
     found = {p.name: quoted.findall(p.read_text()) for p in files}
     assert not {name: hits for name, hits in found.items() if hits}
+
+
+def test_a_stage_handles_exactly_the_inputs_the_table_gives_it():
+    from humanoid_gait.nodes import contract as c
+    with pytest.raises(ValueError, match="topic table"):
+        c.wired_inputs(c.SELECTOR, {T.PRE_SWITCH_PHASE: print})
+    assert [t for t, _ in c.wired_inputs(c.PLANT, {T.TORQUES: 1, T.GAIT_PHASE: 2})] == [T.GAIT_PHASE, T.TORQUES]

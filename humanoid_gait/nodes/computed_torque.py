@@ -23,9 +23,10 @@ class ComputedTorqueNode(StageNode):
         self.torque_out = codec.ArrayCodec(T.TORQUES.layout)
         for topic in c.outputs_of(c.TORQUE):
             self.add_output(topic)
-        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
-        self.add_input(T.JOINT_STATES, self.on_joints_input, serialized=True)
-        self.add_input(T.COMMAND_ACCEL, self._on_accel, serialized=True)
+        handlers = {T.GAIT_PHASE: self.on_phase_input, T.JOINT_STATES: self.on_joints_input,
+                    T.COMMAND_ACCEL: self._on_accel}
+        for topic, handler in c.wired_inputs(c.TORQUE, handlers):
+            self.add_input(topic, handler, serialized=True)
         self.start_link_check()
 
     def _on_accel(self, msg) -> None:

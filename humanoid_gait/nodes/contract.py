@@ -16,7 +16,7 @@ from ..topics import (CONTROLLER, HEADER_LEN, PLANT, RECORDER, REFERENCE, SELECT
 __all__ = ["CONTROLLER", "HEADER_LEN", "NS_PER_S", "PLANT", "RECORDER", "REFERENCE", "SELECTOR", "STAGE_NODES",
            "TOPIC", "TOPICS", "TORQUE", "VISUALIZER", "VIZ_TOPICS", "Topic", "inputs_of", "observed_by",
            "outputs_of", "qos_profile", "DATA_QOS", "LATCHED_QOS", "CONTROL_TYPE", "READY", "REPORT", "STOP",
-           "STATUS", "FAULT", "TickClock"]
+           "STATUS", "FAULT", "TickClock", "wired_inputs"]
 
 
 def qos_profile(qos: T.Qos) -> QoSProfile:
@@ -35,6 +35,16 @@ REPORT = T.REPORT.name
 STOP = T.STOP.name
 STATUS = T.STATUS.name
 FAULT = T.FAULT.name
+
+
+def wired_inputs(node: str, handlers: dict) -> list:
+    """(topic, handler) for each lockstep input of `node` in the table's order; ValueError unless the
+    node handles exactly the inputs the table gives it (so the table and the node cannot disagree)."""
+    wanted = inputs_of(node)
+    if set(handlers) != set(wanted):
+        raise ValueError(f"{node} handles {sorted(t.name for t in handlers)}, the topic table gives it "
+                         f"{sorted(t.name for t in wanted)}")
+    return [(topic, handlers[topic]) for topic in wanted]
 
 
 class TickClock:

@@ -42,10 +42,10 @@ class ControllerNode(StageNode):
         self.accel_out = codec.ArrayCodec(T.COMMAND_ACCEL.layout)
         for topic in c.outputs_of(c.CONTROLLER):
             self.add_output(topic)
-        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
-        self.add_input(T.JOINT_STATES, self.on_joints_input, serialized=True)
-        self.add_input(T.KEY_POINT_STATES, self._on_key_points, serialized=True)
-        self.add_input(T.GAIT_REFERENCE, self._on_reference, serialized=True)
+        handlers = {T.GAIT_PHASE: self.on_phase_input, T.JOINT_STATES: self.on_joints_input,
+                    T.KEY_POINT_STATES: self._on_key_points, T.GAIT_REFERENCE: self._on_reference}
+        for topic, handler in c.wired_inputs(c.CONTROLLER, handlers):
+            self.add_input(topic, handler, serialized=True)
         self.start_link_check()
 
     def _on_key_points(self, msg) -> None:

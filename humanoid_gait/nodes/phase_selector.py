@@ -22,8 +22,9 @@ class PhaseSelectorNode(StageNode):
         self.phase_out = codec.ArrayCodec(T.GAIT_PHASE.layout)
         for topic in c.outputs_of(c.SELECTOR):
             self.add_output(topic)
-        self.add_input(T.PRE_SWITCH_PHASE, self._on_plant_phase, serialized=True)
-        self.add_input(T.PRE_SWITCH_KEY_POINTS, self._on_key_points, serialized=True)
+        for topic, handler in c.wired_inputs(c.SELECTOR, {T.PRE_SWITCH_PHASE: self._on_plant_phase,
+                                                          T.PRE_SWITCH_KEY_POINTS: self._on_key_points}):
+            self.add_input(topic, handler, serialized=True)
         self.start_link_check()
 
     def _on_plant_phase(self, msg) -> None:

@@ -87,8 +87,8 @@ class PlantNode(GraphNode):
                 wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
                 self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
                                           lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
-        self.add_input(T.GAIT_PHASE, self._on_phase, serialized=True)
-        self.add_input(T.TORQUES, self._on_torques, serialized=True)
+        for topic, handler in c.wired_inputs(c.PLANT, {T.GAIT_PHASE: self._on_phase, T.TORQUES: self._on_torques}):
+            self.add_input(topic, handler, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)

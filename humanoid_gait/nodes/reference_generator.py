@@ -23,8 +23,9 @@ class ReferenceGeneratorNode(StageNode):
         self.reference_out = codec.ReferenceCodec()
         for topic in c.outputs_of(c.REFERENCE):
             self.add_output(topic)
-        self.add_input(T.GAIT_PHASE, self.on_phase_input, serialized=True)
-        self.add_input(T.KEY_POINT_STATES, self._on_key_points, serialized=True)
+        for topic, handler in c.wired_inputs(c.REFERENCE, {T.GAIT_PHASE: self.on_phase_input,
+                                                           T.KEY_POINT_STATES: self._on_key_points}):
+            self.add_input(topic, handler, serialized=True)
         self.start_link_check()
 
     def _on_key_points(self, msg) -> None:
