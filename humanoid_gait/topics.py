@@ -39,6 +39,8 @@ RECORDER = "recorder"
 VISUALIZER = "visualizer"         # not a stage: subscribes, draws, never holds up the loop
 STAGE_NODES = (PLANT, SELECTOR, REFERENCE, CONTROLLER, TORQUE)
 BRINGUP = "bringup"               # the supervisor of a run (humanoid_gait.bringup)
+REPLAY = "replay"                 # republishes a bag (humanoid_gait.replay)
+LIVE = "foxglove_live"            # forwards a run to Foxglove (humanoid_gait.live.live_node)
 EVERY_NODE = "every node"
 
 # --- message types ('pkg/msg/Type') -----------------------------------------------------------------

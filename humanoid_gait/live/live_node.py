@@ -35,8 +35,6 @@ from humanoid_gait.nodes.base import make_executor, spin_until
 
 from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
 
-NODE_NAME = "foxglove_live"
-
 
 def default_topics() -> list[tuple[str, type]]:
     """Every data topic of the table, plus the visualizer's topics."""
@@ -47,7 +45,7 @@ class LiveNode(Node):
     """Raw subscriptions to `topics` [(name, message class)], forwarded to `live`."""
 
     def __init__(self, live: FoxgloveLive, topics: Optional[Iterable[tuple[str, type]]] = None, *,
-                 tick_period: float = 0.01, qos=c.DATA_QOS, context=None, node_name: str = NODE_NAME,
+                 tick_period: float = 0.01, qos=c.DATA_QOS, context=None, node_name: str = T.LIVE,
                  use_global_arguments: bool = False):
         super().__init__(node_name, context=context, start_parameter_services=False, enable_rosout=False,
                          use_global_arguments=use_global_arguments,
