@@ -17,7 +17,7 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from foxglove_ws_client import BINARY, CLOSE, TEXT, WsClient, parse_message_data  # noqa: E402
 from humanoid_gait.bag.schema import schema_text  # noqa: E402
 from humanoid_gait.live.foxglove_server import FoxgloveLive, advertise_bag, forward_bag  # noqa: E402
-from humanoid_gait.live.stamps import marker_array_time_ns, stamp_reader  # noqa: E402
+from humanoid_gait.bag.cdr import marker_array_time_ns, stamp_reader  # noqa: E402
 from humanoid_gait.sim import build_stages, tick_once  # noqa: E402
 from humanoid_gait.viz.markers import MarkerBuilder  # noqa: E402
 from humanoid_gait.viz.scene import SceneBuilder  # noqa: E402
@@ -130,8 +130,9 @@ def test_stamps_of_serialized_messages(skeleton_cdr):
     assert marker_array_time_ns(cdr) == stamp
     assert marker_array_time_ns(serialize_message(MarkerArray())) is None
     from std_msgs.msg import Float64MultiArray
-    from humanoid_gait.nodes.contract import ArrayCodec
-    arr = ArrayCodec([("a",)]).encode(7, 0.07, [1.0])
+    from humanoid_gait.nodes.codec import ArrayCodec
+    from humanoid_gait.topics import ArrayLayout
+    arr = ArrayCodec(ArrayLayout((("a",),))).encode(7, 0.07, [1.0])
     assert stamp_reader("std_msgs/msg/Float64MultiArray", 10_000_000)(serialize_message(arr)) == 70_000_000
     assert isinstance(arr, Float64MultiArray)
 
