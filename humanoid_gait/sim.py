@@ -17,7 +17,8 @@ from .errors import GaitError, NumericalFailure
 from .gait.phase_selector import PhaseSelector
 from .gait.reference import ReferenceGenerator
 from .gait.scaling import scaled_gait
-from .model.names import JOINT_NAMES, KEY_POINTS, PHASES
+from .model.names import JOINT_NAMES, KEY_POINTS
+from .model.phases import PHASES, Phase
 from .model.parameters import WalkerParameters
 from .model.tree import WalkerModel
 
@@ -117,8 +118,7 @@ def padded_reference(ref):
 
 def actual_outputs(points, phase) -> np.ndarray:
     """O1, the swing/pivot heel and G1 in the 9-layout."""
-    heel = KEY_POINTS.index("A11") if phase in (0, 1) else KEY_POINTS.index("A10")
-    return np.concatenate([points[0], points[heel], points[1]])
+    return np.concatenate([points[0], points[Phase.of(phase).swing_heel], points[1]])
 
 
 def tick_once(st: SimpleNamespace):

@@ -12,7 +12,7 @@ from humanoid_gait.dynamics.loop import closure_residual
 from humanoid_gait.dynamics.plant import Plant
 from humanoid_gait.dynamics.solve import direct_dynamics, inverse_dynamics
 from humanoid_gait.dynamics.newton_euler import assemble
-from humanoid_gait.gait.reinit import double_support_posture
+from humanoid_gait.dynamics.reinit import double_support_posture
 from humanoid_gait.sim import build_model
 from pinocchio_reference import build_chain
 

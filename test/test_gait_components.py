@@ -6,7 +6,7 @@ from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.dynamics.loop import closure_residual
 from humanoid_gait.gait.phase_selector import PhaseSelector
 from humanoid_gait.gait.reference import ReferenceGenerator
-from humanoid_gait.gait.reinit import UnreachablePosture, leg_ik, reinitialise
+from humanoid_gait.dynamics.reinit import UnreachablePosture, leg_ik, reinitialise
 from humanoid_gait.model.names import KEY_POINTS
 from humanoid_gait.sim import Simulation
 

@@ -30,13 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..gait.reference import HEEL
-from ..model.names import JOINT_NAMES, KEY_POINTS, PHASES
+from ..model.names import JOINT_NAMES, KEY_POINTS
+from ..model.phases import DOUBLE_SUPPORT_IDS, PHASE, PHASES, SWING_HEEL
 
 REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
 """Layout of ref_p / ref_v: O1, heel (swing in SS, pivot in DS), G1."""
 I_O1, I_G1 = KEY_POINTS.index("O1"), KEY_POINTS.index("G1")
-FLAT_HEEL_OF = {0: KEY_POINTS.index("A10"), 2: KEY_POINTS.index("A11")}   # LDS, RDS
 DS_UNTRACKED = (3, 4)          # heel x, y are not controlled in double support
 
 
@@ -56,9 +55,9 @@ def tick_period(t) -> float:
 
 
 def actual_outputs(points, phase) -> np.ndarray:
-    """(N, 9) actual O1, heel (HEEL[phase]) and G1, in the reference layout."""
+    """(N, 9) actual O1, heel (the phase's swing / pivot heel) and G1, in the reference layout."""
     pts = np.asarray(points, float)
-    heel_idx = np.array([HEEL[int(p)] for p in np.asarray(phase).astype(int)])
+    heel_idx = np.asarray(SWING_HEEL)[np.asarray(phase).astype(int)]
     heel = pts[np.arange(len(pts)), heel_idx]
     return np.concatenate([pts[:, I_O1], heel, pts[:, I_G1]], axis=1)
 
@@ -67,7 +66,7 @@ def reference_mask(phase, ref_p) -> np.ndarray:
     """(N, 9) True where tick k's reference prescribes the output."""
     ref_p = np.asarray(ref_p, float)
     mask = np.isfinite(ref_p)
-    ds = np.isin(np.asarray(phase).astype(int), (0, 2))
+    ds = np.isin(np.asarray(phase).astype(int), DOUBLE_SUPPORT_IDS)
     for j in DS_UNTRACKED:
         mask[ds, j] = False
     return mask
@@ -104,7 +103,7 @@ def _rms_peak(e: np.ndarray) -> dict:
 
 def tracking_metrics(rows) -> dict:
     err = tracking_errors(rows)
-    ds = np.isin(np.asarray(rows["phase"]).astype(int), (0, 2))
+    ds = np.isin(np.asarray(rows["phase"]).astype(int), DOUBLE_SUPPORT_IDS)
     out = {"all": {}, "single_support": {}, "double_support": {}}
     for j, lab in enumerate(REF_LABELS):
         out["all"][lab] = _rms_peak(err[:, j])
@@ -137,8 +136,8 @@ def work_metrics(rows, mass: float, gravity: float, distance: float) -> dict:
 def step_metrics(rows) -> dict:
     t = np.asarray(rows["t"], float)
     pts = np.asarray(rows["points"], float)
-    strikes = [(a, ph) for ph, a, _ in phase_runs(rows["phase"]) if ph in FLAT_HEEL_OF]
-    x = np.array([pts[a, FLAT_HEEL_OF[ph], 0] for a, ph in strikes])
+    strikes = [(a, ph) for ph, a, _ in phase_runs(rows["phase"]) if PHASE[ph].double_support]
+    x = np.array([pts[a, PHASE[ph].flat_heel, 0] for a, ph in strikes])
     ts = np.array([t[a] for a, _ in strikes])
     lengths, times = np.diff(x), np.diff(ts)
     return {
@@ -203,7 +202,7 @@ def compute_metrics(rows, mass: float, gravity: float = 9.81,
         g = np.asarray(rows["ground"], float)
         out["ground_peak_fz_N"] = {"left": float(g[:, 0, 2].max()), "right": float(g[:, 1, 2].max())}
     if "loop_error" in rows:
-        ds = np.isin(np.asarray(rows["phase"]).astype(int), (0, 2))
+        ds = np.isin(np.asarray(rows["phase"]).astype(int), DOUBLE_SUPPORT_IDS)
         le = np.asarray(rows["loop_error"], float)[ds]
         out["loop_closure_error_m"] = {"max": float(le.max()) if le.size else 0.0,
                                        "rms": float(np.sqrt(np.mean(le ** 2))) if le.size else 0.0}

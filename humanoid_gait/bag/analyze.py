@@ -14,8 +14,8 @@ def _tracked_point(label: str, phase: int, key_points: tuple[str, ...]) -> tuple
     if axis not in ("x", "y", "z"):
         return None
     if name == "heel":
-        from humanoid_gait.gait.reference import HEEL
-        index = HEEL[phase]
+        from humanoid_gait.model.phases import Phase
+        index = Phase.of(phase).swing_heel
     elif name in key_points:
         index = key_points.index(name)
     else:

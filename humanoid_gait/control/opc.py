@@ -25,43 +25,40 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics, _geometry, chain_kinematics
+from ..dynamics.kinematics import ChainKinematics, chain_geometry, chain_kinematics
 from ..gait.reference import Reference
-from ..model.names import KEY_POINTS, is_double_support, phase_id
+from ..model.phases import Phase, is_double_support, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
 
-FLAT_HEEL = {0: KEY_POINTS.index("A10"), 1: KEY_POINTS.index("A10"),
-             2: KEY_POINTS.index("A11"), 3: KEY_POINTS.index("A11")}
 
-
-def root_origin_from_points(model: WalkerModel, phase: int, points: np.ndarray) -> np.ndarray:
+def root_origin_from_points(model: WalkerModel, phase, points: np.ndarray) -> np.ndarray:
     """The welded foot's frame origin (its ankle) from its heel among the key points."""
-    return np.asarray(points, float)[FLAT_HEEL[phase]] + np.array([0.0, 0.0, model.params.a_ankle])
+    return np.asarray(points, float)[Phase.of(phase).flat_heel] + np.array([0.0, 0.0, model.params.a_ankle])
 
 
-def _controlled_spec(model: WalkerModel, chain, ds: bool) -> tuple:
+def controlled_spec(model: WalkerModel, chain) -> tuple:
     """(bodies (3,), body-frame points (3, 3), rows of the stacked 9 position rows kept):
-    SS: O1, swing heel, G1 (all 9 rows); DS: O1, G1, pivot heel z (7 rows)."""
-    spec = chain.__dict__.get("_controlled_spec")
-    if spec is None:
-        p = model.params
-        foot = chain.end if not ds else chain.steps[-2].to_body
-        heel = (0.0, 0.0, -p.a_ankle)
-        if ds:
-            bodies, local, rows = (1, 1, foot), ((0.0, 0.0, 0.0), model.bodies[1].com, heel), \
-                [0, 1, 2, 3, 4, 5, 8]
-        else:
-            bodies, local, rows = (1, foot, 1), ((0.0, 0.0, 0.0), heel, model.bodies[1].com), list(range(9))
-        spec = (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
-                np.array(local, dtype=float), np.array(rows, dtype=np.int64))
-        object.__setattr__(chain, "_controlled_spec", spec)
-    return spec
+    SS: O1, swing heel, G1 (all 9 rows); DS: O1, G1, pivot heel z (7 rows). Kept in the chain's cache."""
+    return chain.cache.get("controlled_spec", lambda: _build_controlled_spec(model, chain))
 
 
-def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
-    """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
-    m, local, rows = _controlled_spec(model, kin.chain, ds)
+def _build_controlled_spec(model: WalkerModel, chain) -> tuple:
+    p = model.params
+    foot = Phase.of(chain.phase).swing_foot
+    heel = (0.0, 0.0, -p.a_ankle)
+    if chain.closed:
+        bodies, local, rows = (1, 1, foot), ((0.0, 0.0, 0.0), model.bodies[1].com, heel), [0, 1, 2, 3, 4, 5, 8]
+    else:
+        bodies, local, rows = (1, foot, 1), ((0.0, 0.0, 0.0), heel, model.bodies[1].com), list(range(9))
+    return (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
+            np.array(local, dtype=float), np.array(rows, dtype=np.int64))
+
+
+def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool | None = None):
+    """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z.
+    (`ds` is the chain's own: kin.chain.closed.)"""
+    m, local, rows = controlled_spec(model, kin.chain)
     X = kin.points(m, local)
     J, _ = kin.batch_jacobians(m, X)
     return X.reshape(9)[rows], J.reshape(9, -1)[rows]
@@ -106,8 +103,8 @@ class OptimalPredictiveController:
         dt = ref.dt
         h, r, s = self.weights["ds" if ds else "ss"]
         if not (ds and self.ds_mode == "thesis"):
-            geo = _geometry(self.model, chain)
-            m, local, rows = _controlled_spec(self.model, chain, ds)
+            geo = chain_geometry(self.model, chain)
+            m, local, rows = controlled_spec(self.model, chain)
             qdd = kernels.command(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
                                   qd[chain.active], root, m, local, rows,
                                   np.asarray(ref.p_des, dtype=float), np.asarray(ref.v_des, dtype=float),

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..dynamics.kinematics import ChainKinematics
 from ..gait.reference import Reference
-from ..model.names import is_double_support, phase_id
+from ..model.phases import Phase, is_double_support, phase_id
 from ..model.tree import WalkerModel
 from .opc import loop_acceleration_terms, root_origin_from_points
 
@@ -73,7 +73,7 @@ def controlled_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
     p = model.params
     o1 = kin.origin(1)
     g1 = kin.com(1)
-    foot = kin.chain.end if not ds else kin.chain.steps[-2].to_body
+    foot = Phase.of(kin.chain.phase).swing_foot
     heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
     rows = [(1, o1), (foot, heel), (1, g1)] if not ds else [(1, o1), (1, g1), (foot, heel)]
     pos = np.concatenate([x for _, x in rows])

@@ -33,7 +33,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-class _ChainGeometry:
+class ChainGeometry:
     """Per-chain constants of the recursion (axes, offsets, directions)."""
 
     def __init__(self, model, chain):
@@ -49,14 +49,10 @@ class _ChainGeometry:
         self.args = (self.forward, self.is_x, self.axes, self.offsets)   # the kernels' `geo`
 
 
-def _geometry(model, chain) -> _ChainGeometry:
-    """The chain's _ChainGeometry, kept on the chain (each model builds its own chains; a cache
-    keyed on id(model) would hand a new model the geometry of a collected one)."""
-    geo = chain.__dict__.get("_geometry")
-    if geo is None:
-        geo = _ChainGeometry(model, chain)
-        object.__setattr__(chain, "_geometry", geo)
-    return geo
+def chain_geometry(model, chain) -> ChainGeometry:
+    """The chain's ChainGeometry, kept in the chain's cache (each model builds its own chains; a
+    cache keyed on id(model) would hand a new model the geometry of a collected one)."""
+    return chain.cache.get("geometry", lambda: ChainGeometry(model, chain))
 
 
 _CACHE: dict = {}
@@ -99,7 +95,7 @@ class ChainKinematics:
                  root_origin=(0.0, 0.0, 0.0)):
         self.model = model
         self.chain = chain
-        geo = self._geo = _geometry(model, chain)
+        geo = self._geo = chain_geometry(model, chain)
         self.q_active = np.asarray(q, dtype=float)[geo.active]
         self.R, self.P, self.W, self.O = kernels.frames(
             geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,

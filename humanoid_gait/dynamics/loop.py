@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels
-from .kinematics import ChainKinematics, _geometry
+from .kinematics import ChainKinematics, chain_geometry
 
 
 def closure_residual(kin: ChainKinematics, toe_anchor: np.ndarray) -> np.ndarray:
@@ -36,7 +36,7 @@ def project(model, chain, q, qd, root_origin, toe_anchor, tol=1e-12, rtol=1e-9, 
     """Project q onto the closed loop and qd onto its tangent space (Gauss-Newton with the
     pseudo-inverse above; compiled: kernels.project_loop).
     Returns (q, qd, position error [m], orientation error [rad])."""
-    geo = _geometry(model, chain)
+    geo = chain_geometry(model, chain)
     idx = geo.active
     q = np.array(q, dtype=float)
     qd = np.array(qd, dtype=float)

@@ -72,7 +72,7 @@ def reaction_layout(chain: PhaseChain):
     return tuple(labels), slices
 
 
-class _Layout:
+class ChainLayout:
     """What does not change from tick to tick for one chain: the row and column layout,
     the body-joint incidences and the mass properties."""
 
@@ -135,13 +135,9 @@ class _Layout:
                                      self.act_joint, self.act_torque, self.act_body, self.act_axis)
 
 
-def _layout(model: WalkerModel, chain: PhaseChain) -> _Layout:
-    """The chain's _Layout, kept on the chain (see kinematics._geometry)."""
-    lay = chain.__dict__.get("_layout")
-    if lay is None:
-        lay = _Layout(model, chain)
-        object.__setattr__(chain, "_layout", lay)
-    return lay
+def chain_layout(model: WalkerModel, chain: PhaseChain) -> ChainLayout:
+    """The chain's ChainLayout, kept in the chain's cache (see kinematics.chain_geometry)."""
+    return chain.cache.get("layout", lambda: ChainLayout(model, chain))
 
 
 def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
@@ -155,7 +151,7 @@ def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newton
 
 
 def _assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
-    lay = _layout(model, kin.chain)
+    lay = chain_layout(model, kin.chain)
     if kin.qd_active is None:
         raise ValueError("the Newton-Euler system needs joint velocities")
     G, K, A = kernels.newton_euler(

@@ -1,6 +1,6 @@
 """Plant simulator: holds the joint state of the current phase model and integrates it.
 
-Fixed step `dt` (0.01 s): explicit Euler (Simulink ode1, the thesis's solver) by default, or
+Fixed step `simulation.dt`: explicit Euler (Simulink ode1, the thesis's solver) by default, or
 classical RK4; `substeps` internal steps per tick; the torques are held over the tick. In
 double support the state is projected back onto the closed loop after every (sub)step, so the
 loop-closure error never accumulates; its size after the projection is reported.
@@ -8,22 +8,21 @@ loop-closure error never accumulates; its size after the projection is reported.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from ..errors import NumericalFailure, StartPostureError
-from ..gait.reinit import TOE, reinitialise, hat_roll
-from ..model.names import PHASES, is_double_support, joint_index, phase_id
+from ..model.names import joint_index
+from ..model.phases import PHASES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
-from .newton_euler import _layout
+from .newton_euler import chain_layout
+from .reinit import hat_roll, reinitialise
 from .solve import (DynamicsResult, GroundWrench, JointWrench, direct_dynamics, dynamics_origin,
                     stage_kernel_args)
-
-FLAT = {0: "left", 1: "left", 2: "right", 3: "right"}
-FOOT = {"left": 10, "right": 11}
 
 # A fixed layout of every joint reaction of every phase (zeros where a phase has none).
 REACTION_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee",
@@ -64,24 +63,19 @@ class StepOutput:
     conditioning: float = 1.0
     joint_wrench_arrays: tuple | None = None    # (names, forces, moments, points), see `joints`
 
-    @property
+    @cached_property
     def joints(self) -> dict:
         """Joint name -> JointWrench (proximal on distal, earth frame), built on first use."""
-        cached = self.__dict__.get("_joints")
-        if cached is None:
-            cached = {}
-            if self.joint_wrench_arrays is not None:
-                names, forces, moments, points = self.joint_wrench_arrays
-                cached = {name: JointWrench(forces[i].copy(), moments[i], points[i])
-                          for i, name in enumerate(names)}
-            self.__dict__["_joints"] = cached
-        return cached
+        if self.joint_wrench_arrays is None:
+            return {}
+        names, forces, moments, points = self.joint_wrench_arrays
+        return {name: JointWrench(forces[i].copy(), moments[i], points[i]) for i, name in enumerate(names)}
 
 
 def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -> tuple:
     """(names, forces (J, 3), moments (J, 3), points (J, 3)) of every joint of the chain, the
     joint points moved by `shift`."""
-    lay = _layout(model, system.chain)
+    lay = chain_layout(model, system.chain)
     names = lay.joint_names
     return names, reactions[:3 * len(names)].reshape(-1, 3), moments, system.kin.P[lay.joint_point_index] + shift
 
@@ -122,12 +116,12 @@ class Plant:
         """The starting posture (gait.start_phase, double support, at rest)."""
         g = self.gait
         ph = phase_id(g["start_phase"])
-        if not is_double_support(ph):
+        if not Phase.of(ph).double_support:
             raise ValueError("gait.start_phase must be a double-support phase (LDS or RDS)")
         w = float(g["stance_half_width"])
         front = float(g["start_o1_behind_heel"])
         stride = float(g["start_stride"])
-        y_flat = w if ph == 0 else -w
+        y_flat = w if Phase.of(ph).flat_side == "left" else -w
         o1 = np.array([0.0, 0.0, float(g["o1_height"])])
         flat_heel = np.array([front, y_flat, 0.0])
         pivot_heel = np.array([front - stride, -y_flat, 0.0])
@@ -184,13 +178,12 @@ class Plant:
         if new == old:
             return False
         kin = self.kinematics()
-        flat_new = FLAT[new]
-        if is_double_support(new):
-            pivot = "right" if flat_new == "left" else "left"
-            p = self.model.params
-            heel = {s: kin.point(FOOT[s], (0.0, 0.0, -p.a_ankle)) for s in ("left", "right")}
-            flat_heel = np.array([heel[flat_new][0], heel[flat_new][1], 0.0])
-            pivot_heel = np.array([heel[pivot][0], heel[pivot][1], 0.0])
+        to, was = Phase.of(new), Phase.of(old)
+        if to.double_support:
+            heel_local = (0.0, 0.0, -self.model.params.a_ankle)
+            flat, pivot = kin.point(to.flat_foot, heel_local), kin.point(to.swing_foot, heel_local)
+            flat_heel = np.array([flat[0], flat[1], 0.0])          # both feet put flat on the ground
+            pivot_heel = np.array([pivot[0], pivot[1], 0.0])
             o1 = kin.origin(1)
             v_o1 = kin.point_velocity(1, o1)
             omega1 = kin.angular_velocity(1)
@@ -203,16 +196,15 @@ class Plant:
                                            self.tick, PHASES[old]) from exc
             self.q, self.qd, self.root_origin, self.toe_anchor = q, qd, root, toe
             self.loop_error = err
-        elif FLAT[old] == flat_new and is_double_support(old):
-            pivot = "right" if flat_new == "left" else "left"
-            k = joint_index(TOE[pivot])
+        elif was.flat_side == to.flat_side and was.double_support:
+            k = joint_index(was.swing_toe)
             self.q[k] = 0.0            # the lifted foot is one rigid body in SS (toe unused)
             self.qd[k] = 0.0
             self.loop_error = 0.0
         else:
             raise PhaseTransitionError(
                 f"no transition from {PHASES[old]} to {PHASES[new]}: the new stance foot "
-                f"({flat_new}) is not flat on the ground", self.tick, PHASES[old])
+                f"({to.flat_side}) is not flat on the ground", self.tick, PHASES[old])
         self.phase = new
         return True
 
@@ -246,7 +238,7 @@ class Plant:
             bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
             self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
-        T = T * self._active_mask(chain)          # a copy, zero on joints outside the chain
+        T = T * chain.active_mask                 # a copy, zero on joints outside the chain
         if self.compiled:
             out = self._compiled_step(chain, T)
             if out is not None:
@@ -270,7 +262,7 @@ class Plant:
         q[act] = q_a
         qd[act] = qd_a
         self._check_state(chain, q, qd, pos_err)
-        lay = _layout(model, chain)
+        lay = chain_layout(model, chain)
         qdd = np.zeros(12)
         qdd[act] = qdd_a
         reactions = x[chain.n:]
@@ -338,15 +330,6 @@ class Plant:
         self._advance(q, qd, pos_err)
         return out
 
-    @staticmethod
-    def _active_mask(chain) -> np.ndarray:
-        mask = chain.__dict__.get("_active_mask")
-        if mask is None:
-            mask = np.zeros(12)
-            mask[chain.active] = 1.0
-            object.__setattr__(chain, "_active_mask", mask)
-        return mask
-
     def _fixed_reactions(self, labels: tuple, reactions: np.ndarray) -> np.ndarray:
         where = self._reaction_slots.get(labels)
         if where is None:
@@ -376,16 +359,15 @@ KEY_POINT_BODIES = (1, 1, 10, 11, 10, 11)      # O1, G1, A10, A11, O12, O13 (KEY
 
 def _key_point_spec(model: WalkerModel, chain) -> tuple:
     """(chain body indices (6,), body-frame points (6, 3)) of the key points, per chain."""
-    spec = chain.__dict__.get("_key_point_spec")
-    if spec is None:
-        p = model.params
-        heel = (0.0, 0.0, -p.a_ankle)
-        toe = (p.d_foot, 0.0, -p.a_ankle)
-        local = np.array([(0.0, 0.0, 0.0), model.bodies[1].com, heel, heel, toe, toe], dtype=float)
-        m = np.array([chain.body_index[b] for b in KEY_POINT_BODIES], dtype=np.int64)
-        spec = (m, local)
-        object.__setattr__(chain, "_key_point_spec", spec)
-    return spec
+    return chain.cache.get("key_point_spec", lambda: _build_key_point_spec(model, chain))
+
+
+def _build_key_point_spec(model: WalkerModel, chain) -> tuple:
+    p = model.params
+    heel = (0.0, 0.0, -p.a_ankle)
+    toe = (p.d_foot, 0.0, -p.a_ankle)
+    local = np.array([(0.0, 0.0, 0.0), model.bodies[1].com, heel, heel, toe, toe], dtype=float)
+    return np.array([chain.body_index[b] for b in KEY_POINT_BODIES], dtype=np.int64), local
 
 
 def key_points(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:

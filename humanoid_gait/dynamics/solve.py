@@ -20,13 +20,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..model.phases import Phase
 from ..model.tree import WalkerModel
 from . import kernels
-from .kinematics import ChainKinematics, _geometry
-from .newton_euler import NewtonEulerSystem, _layout, assemble, equilibrated_svd, least_norm_solve
-
-FOOT_SIDE = {10: "left", 11: "right", 12: "left", 13: "right"}
-
+from .kinematics import ChainKinematics, chain_geometry
+from .newton_euler import NewtonEulerSystem, chain_layout, assemble, equilibrated_svd, least_norm_solve
 
 @dataclass
 class DynamicsResult:
@@ -60,7 +58,7 @@ def dynamics_origin(model: WalkerModel) -> np.ndarray:
 
 def joint_moments(system: NewtonEulerSystem, model: WalkerModel, reactions, torques) -> np.ndarray:
     """(joints, 3): joint_moment of every joint of the chain, in chain.joints order."""
-    return _layout(model, system.chain).moments(system.kin, np.asarray(reactions, dtype=float),
+    return chain_layout(model, system.chain).moments(system.kin, np.asarray(reactions, dtype=float),
                                                 np.asarray(torques, dtype=float))
 
 
@@ -76,17 +74,18 @@ class JointWrench:
 
 def _ground_spec(model: WalkerModel, chain) -> tuple:
     """(welded side, its ankle's joint index, foot mass, foot com (body frame),
-    ground-toe side, its toe joint index) of a chain, cached on it."""
-    spec = chain.__dict__.get("_ground_spec")
-    if spec is None:
-        names = [jt.name for jt in chain.joints]
-        side = FOOT_SIDE[chain.root]
-        foot = model.bodies[chain.root]
-        toe_side = FOOT_SIDE[chain.end] if chain.closed else None
-        spec = (side, names.index(f"{side}_ankle"), float(foot.mass), np.asarray(foot.com, dtype=float),
-                toe_side, names.index(f"{toe_side}_toe") if chain.closed else -1)
-        object.__setattr__(chain, "_ground_spec", spec)
-    return spec
+    ground-toe side, its toe joint index) of a chain, kept in the chain's cache."""
+    return chain.cache.get("ground_spec", lambda: _build_ground_spec(model, chain))
+
+
+def _build_ground_spec(model: WalkerModel, chain) -> tuple:
+    phase = Phase.of(chain.phase)
+    names = [jt.name for jt in chain.joints]
+    side = phase.flat_side
+    foot = model.bodies[chain.root]
+    toe_side = phase.swing_side if chain.closed else None
+    return (side, names.index(f"{side}_ankle"), float(foot.mass), np.asarray(foot.com, dtype=float),
+            toe_side, names.index(f"{toe_side}_toe") if chain.closed else -1)
 
 
 def ground_kernel_args(model: WalkerModel, chain, gravity: float) -> tuple:
@@ -104,14 +103,10 @@ def ground_sides(model: WalkerModel, chain) -> tuple:
 def stage_kernel_args(model: WalkerModel, chain) -> tuple:
     """(geo, ne, moments_args, ground_args, ground sides, dynamics origin): the per-chain
     arguments of the stage kernels (kernels.plant_step, kernels.computed_torque), kept on the chain."""
-    args = chain.__dict__.get("_plant_kernel_args")
-    if args is None:
-        lay = _layout(model, chain)
-        args = (_geometry(model, chain).args, lay.ne, lay.moments_args,
-                ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
-                dynamics_origin(model))
-        object.__setattr__(chain, "_plant_kernel_args", args)
-    return args
+    return chain.cache.get("stage_kernel_args", lambda: (
+        chain_geometry(model, chain).args, chain_layout(model, chain).ne, chain_layout(model, chain).moments_args,
+        ground_kernel_args(model, chain, model.params.gravity), ground_sides(model, chain),
+        dynamics_origin(model)))
 
 
 def ground_wrenches(system: NewtonEulerSystem, model: WalkerModel, reactions, torques,

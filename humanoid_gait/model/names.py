@@ -1,7 +1,4 @@
-"""Names and orderings shared by the core, the nodes and the bags."""
-
-PHASES = ("LDS", "LSS", "RDS", "RSS")
-"""Gait phases in cycle order: left-foot-flat double support, left single support, ..."""
+"""Names and orderings shared by the core, the nodes and the bags (the phases: model/phases.py)."""
 
 JOINT_NAMES = tuple(f"theta{k}" for k in range(2, 14))
 """theta2..theta13 (thesis numbering; even = left, odd = right)."""
@@ -18,8 +15,6 @@ JOINT_LABELS = {
 KEY_POINTS = ("O1", "G1", "A10", "A11", "O12", "O13")
 """Pelvis origin, HAT mass centre, left/right heel, left/right toe joint."""
 
-NEXT_PHASE = {0: 1, 1: 2, 2: 3, 3: 0}
-
 
 def joint_index(k: int) -> int:
     """Index of theta_k in a 12-vector."""
@@ -28,27 +23,6 @@ def joint_index(k: int) -> int:
     return k - 2
 
 
-def phase_id(phase) -> int:
-    """Phase id from a name ('LDS') or an id (0..3)."""
-    if isinstance(phase, str):
-        try:
-            return PHASES.index(phase.upper())
-        except ValueError:
-            raise ValueError(f"unknown phase {phase!r}; expected one of {PHASES}") from None
-    p = int(phase)
-    if p not in (0, 1, 2, 3) or p != phase:
-        raise ValueError(f"unknown phase id {phase!r}; expected 0..3 ({PHASES})")
-    return p
-
-
-def phase_name(phase) -> str:
-    return PHASES[phase_id(phase)]
-
-
-def is_double_support(phase) -> bool:
-    return phase_id(phase) in (0, 2)
-
-
-def flat_side(phase) -> str:
-    """'left' for LDS/LSS, 'right' for RDS/RSS."""
-    return "left" if phase_id(phase) in (0, 1) else "right"
+# The phase names are owned by model/phases.py; re-exported for the tools that read them from here.
+# (model/__init__ imports this module first, so KEY_POINTS exists when phases.py imports it.)
+from .phases import PHASES, phase_id, phase_name  # noqa: E402,F401

@@ -8,11 +8,13 @@ angle is zero; joint k turns body k relative to its parent by exp(u~ theta_k) (T
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from .names import JOINT_NAMES, is_double_support, phase_id
+from .names import JOINT_NAMES
 from .parameters import WalkerParameters
+from .phases import PHASE, Phase, phase_id
 
 X = np.array([1.0, 0.0, 0.0])
 Y = np.array([0.0, 1.0, 0.0])
@@ -72,6 +74,25 @@ class ChainStep:
     to_body: int
 
 
+class ChainCache:
+    """Constants the layers above derive from one chain (kinematic geometry, Newton-Euler layout,
+    key-point specs, ...), each built on first use and kept for the chain's life. Created with the
+    chain, so a new model never sees another model's constants."""
+
+    __slots__ = ("_values",)
+
+    def __init__(self):
+        self._values: dict = {}
+
+    def get(self, key: str, build):
+        """The value kept under `key`, built by `build()` the first time."""
+        try:
+            return self._values[key]
+        except KeyError:
+            value = self._values[key] = build()
+            return value
+
+
 @dataclass(frozen=True)
 class PhaseChain:
     """The serial chain of one phase: from the flat (welded) foot to the other foot (SS) or to
@@ -84,6 +105,7 @@ class PhaseChain:
     moving_bodies: tuple      # massive bodies with Newton-Euler equations, in chain order
     joints: tuple             # PhysicalJoint with reaction unknowns
     closed: bool              # True in double support
+    cache: ChainCache = field(default_factory=ChainCache, init=False, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -93,28 +115,29 @@ class PhaseChain:
     def thetas(self) -> tuple:
         return tuple(s.k for s in self.steps)
 
-    @property
+    @cached_property
     def active(self) -> np.ndarray:
-        """Indices of the chain's joints into the 12-vector theta2..theta13 (read-only, cached)."""
-        cached = self.__dict__.get("_active")
-        if cached is None:
-            cached = np.array([s.k - 2 for s in self.steps], dtype=np.int64)
-            cached.setflags(write=False)
-            object.__setattr__(self, "_active", cached)
-        return cached
+        """Indices of the chain's joints into the 12-vector theta2..theta13 (read-only)."""
+        active = np.array([s.k - 2 for s in self.steps], dtype=np.int64)
+        active.setflags(write=False)
+        return active
+
+    @cached_property
+    def active_mask(self) -> np.ndarray:
+        """12-vector: 1 on the chain's joints, 0 elsewhere (read-only)."""
+        mask = np.zeros(12)
+        mask[self.active] = 1.0
+        mask.setflags(write=False)
+        return mask
 
     @property
     def bodies(self) -> tuple:
         return (self.root,) + tuple(s.to_body for s in self.steps)
 
-    @property
+    @cached_property
     def body_index(self) -> dict:
         """Body number -> position in the chain (0 = the welded root)."""
-        cached = self.__dict__.get("_body_index")
-        if cached is None:
-            cached = {b: i for i, b in enumerate(self.bodies)}
-            object.__setattr__(self, "_body_index", cached)
-        return cached
+        return {b: i for i, b in enumerate(self.bodies)}
 
 
 @dataclass
@@ -131,8 +154,8 @@ class WalkerModel:
     def from_parameters(cls, p: WalkerParameters) -> "WalkerModel":
         model = cls(params=p)
         model._build_tree()
-        for ph in range(4):
-            model.chains[ph] = model._build_chain(ph)
+        for phase in PHASE:
+            model.chains[phase.id] = model._build_chain(phase)
         return model
 
     # -- tree ---------------------------------------------------------------------------
@@ -173,12 +196,10 @@ class WalkerModel:
             path.append(self.joints[path[-1]].parent)
         return path
 
-    def _build_chain(self, phase: int) -> PhaseChain:
-        ds = is_double_support(phase)
-        left_flat = phase in (0, 1)
-        root = 10 if left_flat else 11
-        swing_foot = 11 if left_flat else 10
-        end = (swing_foot + 2) if ds else swing_foot          # ground toe 13/12 in DS
+    def _build_chain(self, phase: Phase) -> PhaseChain:
+        ds = phase.double_support
+        root = phase.flat_foot
+        end = phase.swing_toe if ds else phase.swing_foot     # ground toe in DS
         up = self.path_to_root(root)                          # root ... 1
         down = list(reversed(self.path_to_root(end)))         # 1 ... end
         steps = []
@@ -190,9 +211,9 @@ class WalkerModel:
                        if b != root and self.bodies[b].mass > 0.0)
         names = ["left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle"]
         if ds:
-            names.append(("right" if left_flat else "left") + "_toe")
+            names.append(f"{phase.swing_side}_toe")           # the pivot foot's welded toe
         joints = tuple(self.physical_joints[n] for n in names)
-        return PhaseChain(phase, root, end, tuple(steps), moving, joints, ds)
+        return PhaseChain(phase.id, root, end, tuple(steps), moving, joints, ds)
 
     def chain(self, phase) -> PhaseChain:
         return self.chains[phase_id(phase)]

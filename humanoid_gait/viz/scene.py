@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from humanoid_gait.model.names import KEY_POINTS, is_double_support
+from humanoid_gait.model.names import KEY_POINTS
+from humanoid_gait.model.phases import Phase
 from humanoid_gait.model.tree import WalkerModel
 
 from .skeleton import SIDES, Skeleton, skeleton
@@ -29,9 +30,6 @@ from .skeleton import SIDES, Skeleton, skeleton
 REQUIRED = ("phase", "joints", "points", "reference", "cop")
 MINIMAL = ("phase", "joints", "points")
 TRACKED = ("O1", "G1", "heel")
-# swing (SS) / pivot (DS) heel per phase, as humanoid_gait.gait.reference.HEEL
-HEEL = {0: KEY_POINTS.index("A11"), 1: KEY_POINTS.index("A11"),
-        2: KEY_POINTS.index("A10"), 3: KEY_POINTS.index("A10")}
 
 
 @dataclass
@@ -149,7 +147,7 @@ class SceneBuilder:
         if aligned is not None:
             ref_phase, desired = aligned
             actual = {"O1": points[KEY_POINTS.index("O1")], "G1": points[KEY_POINTS.index("G1")],
-                      "heel": points[HEEL[ref_phase]]}
+                      "heel": points[Phase.of(ref_phase).swing_heel]}
             for j, name in enumerate(TRACKED):
                 scene.tracking[0, j] = desired[name]
                 scene.tracking[1, j] = actual[name]
@@ -162,7 +160,7 @@ class SceneBuilder:
     def _update_path(self, phase: int, desired: dict) -> None:
         """The desired heel positions of the current swing (reset when a swing starts; the last swing's
         path stays on show through the double support that follows)."""
-        if is_double_support(phase):
+        if Phase.of(phase).double_support:
             return
         if phase != self._path_phase:
             self._path, self._path_phase = [], phase

@@ -22,15 +22,13 @@ import numpy as np
 
 from humanoid_gait.control.opc import root_origin_from_points
 from humanoid_gait.dynamics.kinematics import ChainKinematics
-from humanoid_gait.model.names import KEY_POINTS, phase_id
+from humanoid_gait.model.names import KEY_POINTS
+from humanoid_gait.model.phases import HEEL_POINT, SIDES, TOE_POINT, phase_id  # noqa: F401 - HEEL/TOE_POINT: per side
 from humanoid_gait.model.tree import WalkerModel
 
-SIDES = ("left", "right")
 # body numbers per side (thesis numbering): hip cross, thigh, shank, ankle cross, foot
 BODIES = {"left": {"hip": 2, "thigh": 4, "shank": 6, "ankle": 8, "foot": 10},
           "right": {"hip": 3, "thigh": 5, "shank": 7, "ankle": 9, "foot": 11}}
-HEEL_POINT = {"left": "A10", "right": "A11"}
-TOE_POINT = {"left": "O12", "right": "O13"}
 
 
 @dataclass(frozen=True)

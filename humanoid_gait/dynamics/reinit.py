@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics
-from ..dynamics.loop import closure_jacobian, pinv, project
-from ..model.names import is_double_support, joint_index, phase_id
+from ..model.names import joint_index
+from ..model.phases import Phase
 from ..model.tree import WalkerModel
+from .kinematics import ChainKinematics
+from .loop import closure_jacobian, pinv, project
 
 LEG_JOINTS = {"left": (2, 4, 6, 8, 10), "right": (3, 5, 7, 9, 11)}   # hr, hp, k, ap, ar
-TOE = {"left": 12, "right": 13}
 
 
 class UnreachablePosture(ValueError):
@@ -61,11 +61,10 @@ def double_support_posture(model: WalkerModel, phase, o1: np.ndarray, roll: floa
     """12-vector q of double-support `phase` with both feet flat at the given heel positions
     (z = 0) and O1 at `o1`, HAT rolled by `roll`."""
     p = model.params
-    ph = phase_id(phase)
-    if not is_double_support(ph):
+    ph = Phase.of(phase)
+    if not ph.double_support:
         raise ValueError("double_support_posture needs LDS or RDS")
-    flat = "left" if ph == 0 else "right"
-    pivot = "right" if flat == "left" else "left"
+    flat, pivot = ph.flat_side, ph.swing_side
     c, s = np.cos(roll), np.sin(roll)
     q = np.zeros(12)
     for side, heel in ((flat, flat_heel), (pivot, pivot_heel)):
@@ -74,7 +73,7 @@ def double_support_posture(model: WalkerModel, phase, o1: np.ndarray, roll: floa
         ankle = np.asarray(heel, float) + np.array([0.0, 0.0, p.a_ankle])
         for k, v in leg_ik(model, hip, ankle, roll, side).items():
             q[joint_index(k)] = v
-    q[joint_index(TOE[pivot])] = 0.0
+    q[joint_index(ph.swing_toe)] = 0.0
     return q
 
 
@@ -88,8 +87,8 @@ def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o
     """Double-support initial state: posture by IK, velocities by pseudo-inverse + loop.
     Returns (q, qd, root_origin, toe_anchor, loop position error)."""
     p = model.params
-    ph = phase_id(phase)
-    chain = model.chain(ph)
+    ph = Phase.of(phase)
+    chain = ph.chain(model)
     q = double_support_posture(model, ph, o1, roll, flat_heel, pivot_heel)
     root_origin = np.asarray(flat_heel, float) + np.array([0.0, 0.0, p.a_ankle])
     toe_anchor = np.asarray(pivot_heel, float) + np.array([p.d_foot, 0.0, 0.0])
