@@ -564,8 +564,9 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
     }
     if summary["bag"] and Path(summary["bag"]).exists():
         try:
-            from humanoid_gait.bag.analyze import analyze_bag
-            summary["analysis"] = analyze_bag(summary["bag"])
+            from humanoid_gait.bag.rows import read_run
+            from humanoid_gait.runner.metrics import run_summary
+            summary["analysis"] = run_summary(read_run(summary["bag"]).rows)
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary

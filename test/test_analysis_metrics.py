@@ -112,12 +112,26 @@ def test_tracking_compares_at_t_plus_dt():
     assert m["single_support"]["heel.x"]["n"] == np.count_nonzero(comparable & ~ds)
 
 
-def test_tracking_agrees_with_the_runners_comparison_at_t(metrics):
+def test_one_definition_for_sim_and_analyze(run, metrics):
+    """sim's summary reports the very numbers analyze does (runner.metrics), and a tracking error is
+    actual minus the reference for the same instant: tick j's reference is for t_j + dt_j."""
+    from humanoid_gait.sim import summarize
+    s = summarize(run)
     for lab in REF_LABELS:
-        a = metrics["tracking_m"]["all"][lab]["rms"]
-        b = metrics["recorded_tracking_rms_m"][lab]
-        assert a is not None and np.isfinite(b)
-        assert abs(a - b) <= 0.5 * max(a, b) + 2e-4, (lab, a, b)
+        assert s["tracking_rms_m"][lab] == metrics["tracking_m"]["all"][lab]["rms"], lab
+    assert s["distance_m"] == metrics["distance_m"] and s["speed_m_s"] == metrics["speed_m_s"]
+    assert s["duration_s"] == metrics["duration_s"] == run["t"][-1] - run["t"][0]
+    assert s["peak_torque_Nm"] == {n: v["peak"] for n, v in metrics["torque_Nm"].items()}
+    err = tracking_errors(run.rows)
+    o1x = REF_LABELS.index("O1.x")
+    compared = np.flatnonzero(np.isfinite(err[:, o1x]))
+    # every tick but the first dt of each phase (no reference of that phase is for those instants)
+    lead = {ph: int(round(run["ref_dt"][a] / 0.01)) for ph, a, _ in phase_runs(run["phase"])}
+    assert compared.size == sum(max(b - a - lead[ph], 0) for ph, a, b in phase_runs(run["phase"]))
+    for j in compared[::17]:
+        k = j + int(round(run["ref_dt"][j] / 0.01))
+        assert run["phase"][k] == run["phase"][j]
+        assert err[j, o1x] == run["points"][k, KEY_POINTS.index("O1"), 0] - run["ref_p"][j, o1x]
 
 
 def test_json_and_csv(run, metrics, tmp_path):

@@ -92,6 +92,27 @@ def test_metrics_equal_values_computed_from_the_raw_bag(opc_bag, opc_analysis):
     assert len(ticks_csv) == len(t) + 1 and "torques.theta2" in ticks_csv[0]
 
 
+def test_bringup_summary_reports_what_analyze_and_sim_report(opc_bag, opc_analysis):
+    """One definition of each summary metric (humanoid_gait.runner.metrics): bringup's summary of the
+    bag, `analyze` of the bag and the in-process run's summary agree."""
+    from humanoid_gait.config import load_config
+    from humanoid_gait.sim import Simulation, summarize
+    summary, _ = opc_bag
+    paths, _ = opc_analysis
+    metrics = paths["metrics"]
+    a = summary["analysis"]
+    sim = summarize(Simulation(load_config()).run(cycles=2))
+    assert a["phases"] == sim["phases"]
+    for key in ("distance_m", "duration_s", "speed_m_s"):
+        assert a[key] == metrics[key] and a[key] == pytest.approx(sim[key], abs=1e-9), key
+    for lab, rms in a["tracking_rms_m"].items():
+        assert rms == metrics["tracking_m"]["all"][lab]["rms"], lab
+        assert rms == pytest.approx(sim["tracking_rms_m"][lab], rel=1e-6, abs=1e-12), lab
+    assert set(a["tracking_rms_m"]) == set(sim["tracking_rms_m"])
+    for name, peak in a["peak_torque_Nm"].items():
+        assert peak == metrics["torque_Nm"][name]["peak"] == pytest.approx(sim["peak_torque_Nm"][name], abs=1e-9)
+
+
 def test_thesis_figures_are_written(opc_analysis):
     paths, out = opc_analysis
     figures = sorted(p.name for p in out.glob("*.png"))

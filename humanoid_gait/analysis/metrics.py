@@ -7,12 +7,9 @@ Input: a mapping of per-tick arrays as `Record.rows` holds them (N ticks):
     O1 xyz, heel xyz, G1 xyz (NaN, or in double support heel x/y, where a phase controls
     nothing), ref_dt (N,) [s], loop_error (N,) [m]. Missing optional keys skip their metrics.
 
-Tracking. The reference of tick k is the desired value at t_k + Delta t_k (the OPC's
-prediction range), so it is compared with the actual point at t_k + Delta t_k, linearly
-interpolated between the recorded ticks of the same phase run. Targets beyond the phase's last
-tick are dropped: the next phase has its own reference, and entering double support
-re-initialises the joints (the points may jump). 'heel' is the swing heel in single support
-and the pivoting heel (z only) in double support. RMS and peak are over the compared ticks.
+Tracking, distance, duration, speed and peak torques: humanoid_gait.runner.metrics (the one
+definition, which sim and bringup's summary report too). 'heel' is the swing heel in single support
+and the pivoting heel (z only) in double support.
 
 Work. Joint power P_j = T_j thetad_j [W]; mechanical work W = int sum_j |P_j| dt and positive
 work W+ = int sum_j max(P_j, 0) dt, by the trapezoidal rule over the recorded ticks.
@@ -31,84 +28,21 @@ from pathlib import Path
 import numpy as np
 
 from ..model.names import JOINT_NAMES, KEY_POINTS
-from ..model.phases import DOUBLE_SUPPORT_IDS, PHASE, PHASES, SWING_HEEL
-
-REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
-"""Layout of ref_p / ref_v: O1, heel (swing in SS, pivot in DS), G1."""
-I_O1, I_G1 = KEY_POINTS.index("O1"), KEY_POINTS.index("G1")
-DS_UNTRACKED = (3, 4)          # heel x, y are not controlled in double support
-
-
-def phase_runs(phase) -> list:
-    """[(phase, first tick, end tick)] of consecutive equal phases."""
-    phase = np.asarray(phase).astype(int)
-    if len(phase) == 0:
-        return []
-    starts = [0] + [k for k in range(1, len(phase)) if phase[k] != phase[k - 1]]
-    ends = starts[1:] + [len(phase)]
-    return [(int(phase[a]), a, b) for a, b in zip(starts, ends)]
-
-
-def tick_period(t) -> float:
-    t = np.asarray(t, float)
-    return float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-
-
-def actual_outputs(points, phase) -> np.ndarray:
-    """(N, 9) actual O1, heel (the phase's swing / pivot heel) and G1, in the reference layout."""
-    pts = np.asarray(points, float)
-    heel_idx = np.asarray(SWING_HEEL)[np.asarray(phase).astype(int)]
-    heel = pts[np.arange(len(pts)), heel_idx]
-    return np.concatenate([pts[:, I_O1], heel, pts[:, I_G1]], axis=1)
-
-
-def reference_mask(phase, ref_p) -> np.ndarray:
-    """(N, 9) True where tick k's reference prescribes the output."""
-    ref_p = np.asarray(ref_p, float)
-    mask = np.isfinite(ref_p)
-    ds = np.isin(np.asarray(phase).astype(int), DOUBLE_SUPPORT_IDS)
-    for j in DS_UNTRACKED:
-        mask[ds, j] = False
-    return mask
-
-
-def tracking_errors(rows) -> np.ndarray:
-    """(N, 9) actual(t_k + dt_k) - ref_p[k]; NaN where not prescribed or not comparable."""
-    t = np.asarray(rows["t"], float)
-    phase = np.asarray(rows["phase"]).astype(int)
-    ref_p = np.asarray(rows["ref_p"], float)
-    ref_dt = np.broadcast_to(np.asarray(rows["ref_dt"], float), t.shape)
-    actual = actual_outputs(rows["points"], phase)
-    mask = reference_mask(phase, ref_p)
-    err = np.full(ref_p.shape, np.nan)
-    for _, a, b in phase_runs(phase):
-        target = t[a:b] + ref_dt[a:b]
-        ok = target <= t[b - 1] + 1e-9
-        if not ok.any():
-            continue
-        for j in range(9):
-            at_target = np.interp(target[ok], t[a:b], actual[a:b, j])
-            e = at_target - ref_p[a:b][ok, j]
-            col = err[a:b, j]
-            col[np.flatnonzero(ok)] = np.where(mask[a:b][ok, j], e, np.nan)
-    return err
-
-
-def _rms_peak(e: np.ndarray) -> dict:
-    e = e[np.isfinite(e)]
-    if e.size == 0:
-        return {"rms": None, "peak": None, "n": 0}
-    return {"rms": float(np.sqrt(np.mean(e ** 2))), "peak": float(np.max(np.abs(e))), "n": int(e.size)}
+from ..model.phases import PHASE, PHASES
+from ..runner.metrics import (double_support_mask, duration, distance, peak_torques, phase_runs,  # noqa: F401
+                              reference_mask, rms_peak, speed, tick_period, tracking_errors)
+from ..runner.signals import REF_LABELS
 
 
 def tracking_metrics(rows) -> dict:
+    """RMS, peak and count of the tracking errors (runner.metrics) over the run and per support kind."""
     err = tracking_errors(rows)
-    ds = np.isin(np.asarray(rows["phase"]).astype(int), DOUBLE_SUPPORT_IDS)
+    ds = double_support_mask(rows["phase"])
     out = {"all": {}, "single_support": {}, "double_support": {}}
     for j, lab in enumerate(REF_LABELS):
-        out["all"][lab] = _rms_peak(err[:, j])
-        out["single_support"][lab] = _rms_peak(err[~ds, j])
-        out["double_support"][lab] = _rms_peak(err[ds, j])
+        out["all"][lab] = rms_peak(err[:, j])
+        out["single_support"][lab] = rms_peak(err[~ds, j])
+        out["double_support"][lab] = rms_peak(err[ds, j])
     return out
 
 
@@ -171,51 +105,44 @@ def compute_metrics(rows, mass: float, gravity: float = 9.81,
     `last_run_complete`: whether the last phase run ended inside the recording (the in-process
     runner stops at a phase switch; a bag may be cut anywhere)."""
     t = np.asarray(rows["t"], float)
-    pts = np.asarray(rows["points"], float)
-    dt = tick_period(t)
-    duration = float(t[-1] - t[0]) if len(t) > 1 else 0.0
-    distance = float(pts[-1, I_O1, 0] - pts[0, I_O1, 0])
+    travel = distance(rows)
     out = {
         "ticks": int(len(t)),
-        "tick_period_s": dt,
-        "duration_s": duration,
-        "distance_m": distance,
-        "speed_m_s": distance / duration if duration > 0 else None,
+        "tick_period_s": tick_period(t),
+        "duration_s": duration(rows),
+        "distance_m": travel,
+        "speed_m_s": speed(rows),
         "mass_kg": float(mass),
     }
     out["steps"] = step_metrics(rows)
     out["phases"] = phase_metrics(rows, last_run_complete)
     if "ref_p" in rows and "ref_dt" in rows:
         out["tracking_m"] = tracking_metrics(rows)
-    if "tracking_error" in rows:                # the runner's comparison at t itself
-        te = np.asarray(rows["tracking_error"], float)
-        out["recorded_tracking_rms_m"] = {lab: float(np.sqrt(np.mean(te[:, j] ** 2)))
-                                          for j, lab in enumerate(REF_LABELS)}
     if "torques" in rows:
         T = np.asarray(rows["torques"], float)
-        out["torque_Nm"] = {n: {"rms": float(np.sqrt(np.mean(T[:, j] ** 2))),
-                                "peak": float(np.max(np.abs(T[:, j])))}
+        peak = peak_torques(rows)
+        out["torque_Nm"] = {n: {"rms": float(np.sqrt(np.mean(T[:, j] ** 2))), "peak": peak[n]}
                             for j, n in enumerate(JOINT_NAMES)}
         if "qd" in rows:
-            out["work"] = work_metrics(rows, mass, gravity, distance)
+            out["work"] = work_metrics(rows, mass, gravity, travel)
     if "ground" in rows:
         g = np.asarray(rows["ground"], float)
         out["ground_peak_fz_N"] = {"left": float(g[:, 0, 2].max()), "right": float(g[:, 1, 2].max())}
     if "loop_error" in rows:
-        ds = np.isin(np.asarray(rows["phase"]).astype(int), DOUBLE_SUPPORT_IDS)
+        ds = double_support_mask(rows["phase"])
         le = np.asarray(rows["loop_error"], float)[ds]
         out["loop_closure_error_m"] = {"max": float(le.max()) if le.size else 0.0,
                                        "rms": float(np.sqrt(np.mean(le ** 2))) if le.size else 0.0}
     return out
 
 
-def _jsonable(x):
+def jsonable(x):
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         return float(x) if np.isfinite(x) else None
     if isinstance(x, np.integer):
@@ -226,7 +153,7 @@ def _jsonable(x):
 def write_metrics_json(metrics: dict, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+    path.write_text(json.dumps(jsonable(metrics), indent=2) + "\n")
     return path
 
 

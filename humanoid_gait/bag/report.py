@@ -74,11 +74,11 @@ def flat_items(tree, prefix: str = ""):
 
 
 def write_metrics_csv(metrics: dict, path: Path) -> Path:
-    from humanoid_gait.analysis.metrics import _jsonable
+    from humanoid_gait.analysis.metrics import jsonable
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["metric", "value"])
-        for key, value in flat_items(_jsonable(metrics)):
+        for key, value in flat_items(jsonable(metrics)):
             w.writerow([key, "" if value is None else value])
     return path
 
@@ -259,7 +259,7 @@ def compare_figures(runs: list[BagRun], out: Path) -> dict:
 
 
 def compare(bag_a: str | Path, bag_b: str | Path, out: str | Path | None = None, quiet: bool = False) -> dict:
-    from humanoid_gait.analysis.metrics import _jsonable
+    from humanoid_gait.analysis.metrics import jsonable
     runs = [load(bag_a, quiet), load(bag_b, quiet)]
     out = Path(out) if out else Path(bag_a).with_name("compare-" + "-vs-".join(r.path.stem for r in runs))
     out.mkdir(parents=True, exist_ok=True)
@@ -273,7 +273,7 @@ def compare(bag_a: str | Path, bag_b: str | Path, out: str | Path | None = None,
     paths["compare.md"] = out / "compare.md"
     paths["compare.md"].write_text(f"# {names[0]} vs {names[1]}\n\n" + render_markdown(header, body))
     paths["compare.json"] = out / "compare.json"
-    paths["compare.json"].write_text(json.dumps(_jsonable({
+    paths["compare.json"].write_text(json.dumps(jsonable({
         "bags": [str(r.path) for r in runs], "names": names, "header": header, "table": body,
         "metrics": metrics}), indent=2) + "\n")
     paths.update(compare_figures(runs, out))

@@ -86,11 +86,6 @@ class ReferenceGenerator:
             self.start_velocity = np.array(velocities, dtype=float)
         return self.evaluate(float(t) - self.t0, ph, self.start, self.start_velocity)
 
-    def desired_now(self, t: float) -> Reference:
-        """The desired values at t itself (no prediction lead), for tracking errors."""
-        dt = self.dt_ds if Phase.of(self.phase).double_support else self.dt_ss
-        return self.evaluate(float(t) - self.t0 - dt, self.phase, self.start, self.start_velocity)
-
     def evaluate(self, tau: float, phase: int, start: np.ndarray,
                  start_velocity: np.ndarray) -> Reference:
         """Pure: desired values tau seconds into `phase` that began at key points `start`

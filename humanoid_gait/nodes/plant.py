@@ -40,16 +40,12 @@ IDLE, WAIT_PHASE, WAIT_TORQUES, DONE = "idle", "wait_phase", "wait_torques", "do
 REAL_TIME_YIELDS = 3        # real time: sched_yield() calls right after /clock is published
 
 
-def completed_cycle(start_phase: int, previous_phase: int, phase: int) -> bool:
-    """A gait cycle ends when the start phase comes round again (as in humanoid_gait.sim)."""
-    return phase == start_phase and previous_phase != start_phase
-
-
 class PlantNode(GraphNode):
     def __init__(self, parameters=None):
         # The plant is the clock source: it runs on its own tick counter, not on /clock.
         super().__init__(c.PLANT, parameters, sim_time_default=False)
         from humanoid_gait.dynamics.plant import PlantError
+        from humanoid_gait.runner.run_rule import RunRule
         from humanoid_gait.sim import build_stage
         self.plant_error = PlantError
         self.plant = build_stage(self.core_config(), "plant")
@@ -57,9 +53,6 @@ class PlantNode(GraphNode):
         if core_dt is not None and abs(core_dt - self.tick_clock.period_ns / c.NS_PER_S) > 1e-12:
             raise ValueError(f"tick_period {self.param('tick_period')} s differs from the core's dt {core_dt} s")
         self.real_time = bool(self.param("real_time"))
-        self.cycles_wanted = int(self.param("cycles"))
-        self.seconds_wanted = float(self.param("seconds"))
-        self.max_ticks = int(self.param("max_ticks"))
         self.status_every = max(int(self.param("status_every")), 1)
 
         self.phase_out = codec.phase_codec()
@@ -105,10 +98,9 @@ class PlantNode(GraphNode):
         self.state = IDLE
         self.started = False
         self.stop_reason = ""
-        self.cycles_done = 0
-        self.start_phase = self.previous_phase = int(self.plant.phase)
-        # like the in-process runner: a run for N cycles that has not ended by then has stalled
-        self.max_duration = 4.0 * max(self.cycles_wanted, 1) + 2.0 if self.cycles_wanted else float("inf")
+        # when the run ends: the in-process runner's rule (cycles, seconds, max_ticks, stall limit)
+        self.run_rule = RunRule(int(self.plant.phase), cycles=int(self.param("cycles")),
+                                duration=float(self.param("seconds")), max_ticks=int(self.param("max_ticks")))
         self.phase_runs: list[list[int]] = []          # [phase, first tick] per phase entered
         self.deadline_misses = 0
         self.start_lateness = array.array("d")      # real time: tick start - its deadline [s]
@@ -196,13 +188,7 @@ class PlantNode(GraphNode):
     def _end_reason(self) -> str:
         if self.stop_reason:
             return self.stop_reason
-        if self.seconds_wanted and self.plant.t >= self.seconds_wanted - 1e-9:
-            return f"{self.seconds_wanted} s"
-        if self.plant.t > self.max_duration:
-            return f"stalled: {self.cycles_wanted} gait cycles not completed within {self.max_duration:.1f} s"
-        if self.max_ticks and self.plant.tick >= self.max_ticks:
-            return f"{self.max_ticks} ticks"
-        return ""
+        return self.run_rule.before_tick(self.plant.t, self.plant.tick)[1]
 
     def _start_tick(self) -> None:
         reason = self._end_reason()
@@ -241,16 +227,13 @@ class PlantNode(GraphNode):
             return
         if not self.phase_runs or phase != self.phase_runs[-1][0]:
             self.phase_runs.append([int(phase), tick])
-        if completed_cycle(self.start_phase, self.previous_phase, phase):
-            self.cycles_done += 1
-            if not self.seconds_wanted and self.cycles_wanted and self.cycles_done >= self.cycles_wanted:
-                # the run ends here, before tick k is stepped, exactly as the in-process runner ends
-                self.stop_reason = f"{self.cycles_done} gait cycles"
-                if self.phase_runs[-1][1] == tick:
-                    self.phase_runs.pop()         # tick k is not part of the run
-                self._finish()
-                return
-        self.previous_phase = int(phase)
+        if self.run_rule.phase_selected(phase):
+            # the run ends here, before tick k is stepped, exactly as the in-process runner ends
+            self.stop_reason = self.run_rule.cycles_reason
+            if self.phase_runs[-1][1] == tick:
+                self.phase_runs.pop()         # tick k is not part of the run
+            self._finish()
+            return
         t = self.plant.t
         self.publish_cdr("/joint_states", self.joint_out.cdr(tick, self.plant.q, self.plant.qd))
         point_states = np.stack([self.plant.key_points(), self.plant.key_point_velocities()])
@@ -320,7 +303,7 @@ class PlantNode(GraphNode):
 
     def _status(self) -> dict:
         return {"tick": int(self.plant.tick), "t": float(self.plant.t), "phase": int(self.plant.phase),
-                "cycles": self.cycles_done, "wall_s": time.perf_counter() - self.wall_start}
+                "cycles": self.run_rule.completed, "wall_s": time.perf_counter() - self.wall_start}
 
     def _publish_status(self) -> None:
         self.status_pub.publish(c.CONTROL_TYPE(data=json.dumps(self._status())))
@@ -335,7 +318,7 @@ class PlantNode(GraphNode):
         wall = self.wall_end - self.wall_start if self.started else 0.0
         ticks = int(self.plant.tick)
         self._publish_status()
-        self.report(ticks=ticks, t_end=float(self.plant.t), cycles=self.cycles_done,
+        self.report(ticks=ticks, t_end=float(self.plant.t), cycles=self.run_rule.completed,
                     phase_runs=self.phase_runs, stop_reason=self.stop_reason,
                     wall_s=wall, ticks_per_s=ticks / wall if wall > 0 else 0.0,
                     real_time=self.real_time, deadline_misses=self.deadline_misses,

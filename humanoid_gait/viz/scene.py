@@ -11,7 +11,7 @@ least phase, q and key points).
 
 Reference timing. p_des of tick j is the desired value at t_j + dt_j (dt = prediction range, in the
 reference header). The tracking values and the ghost spheres use the desired value *for the tick's own
-time*: the one computed dt earlier (tick k - dt/period), as humanoid_gait.bag.analyze compares them;
+time*: the one computed dt earlier (tick k - dt/period), as humanoid_gait.runner.metrics compares them;
 where there is none (the first ticks of a run, gaps at a change of prediction range) the tracking
 reference is NaN and the ghosts fall back to the current p_des.
 """

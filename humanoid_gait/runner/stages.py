@@ -1,0 +1,51 @@
+"""Stage construction: the walker model and the five stages of the loop, from the config."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from ..control.computed_torque import ComputedTorque
+from ..control.registry import load_controller
+from ..dynamics.plant import Plant
+from ..gait.phase_selector import PhaseSelector
+from ..gait.reference import ReferenceGenerator
+from ..gait.scaling import scaled_gait
+from ..kernel_backend import prime
+from ..model.parameters import WalkerParameters
+from ..model.tree import WalkerModel
+
+STAGES = ("controller", "plant", "selector", "reference", "torque")   # the order they are built in
+
+
+def build_model(cfg: dict) -> WalkerModel:
+    return WalkerModel.from_parameters(WalkerParameters.from_config(cfg["walker"]))
+
+
+def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -> SimpleNamespace:
+    """The five stages of the loop, each a small object with explicit inputs and outputs.
+    `controller` is a controller object or a spec for control.registry.load_controller;
+    by default `simulation.controller` (the OPC)."""
+    model = model or build_model(cfg)
+    return SimpleNamespace(model=model, gait=scaled_gait(cfg["gait"], model.params.height),
+                           **{name: build_stage(cfg, name, model, controller) for name in STAGES})
+
+
+def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controller=None):
+    """One stage of build_stages (a node needs only its own: the plant alone solves the starting
+    posture, the controller alone loads a plug-in)."""
+    if name == "selector":
+        return PhaseSelector.from_config(cfg["phase_selector"])
+    if name in ("plant", "torque", "controller"):
+        prime()                        # the stage runs compiled kernels: load LAPACK now, not in tick 0
+    model = model or build_model(cfg)
+    gait = scaled_gait(cfg["gait"], model.params.height)
+    if name == "plant":
+        return Plant(model, cfg["simulation"], gait)
+    if name == "reference":
+        return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
+    if name == "torque":
+        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
+    if name == "controller":
+        if controller is None or isinstance(controller, str):
+            controller = load_controller(controller or cfg["simulation"]["controller"], model, cfg)
+        return controller
+    raise ValueError(f"unknown stage {name!r}; expected one of {STAGES}")
