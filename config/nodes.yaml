@@ -2,7 +2,6 @@
 # are in walker.yaml. Override any of them on the command line: `key:=value` or `--ros-args -p key:=value`.
 /**:
   ros__parameters:
-    tick_period: 0.01        # s (100 Hz); sim time of tick k is k * tick_period
     use_sim_time: true       # every node but the plant (the clock source) follows /clock
     tick_timeout: 5.0        # wall s a node waits for an input of its tick before it reports a stall
 plant:

@@ -345,8 +345,9 @@ class Supervisor:
             self._finish()
             return
         self.live_url = self.live.url          # the server's port reads 0 once it has stopped
-        tick_period = float(self.plan.parameters["plant"].get("tick_period", 0.01))
-        self.live_node = LiveNode(self.live, tick_period=tick_period)
+        from humanoid_gait.nodes.base import core_config_of
+        dt = core_config_of(self.plan.parameters["plant"])["simulation"]["dt"]
+        self.live_node = LiveNode(self.live, tick_period=dt)
         self.executor.add_node(self.live_node)
         print(f"[bringup] live: Foxglove WebSocket server on {self.live_url} "
               f"(Foxglove: Open connection > Foxglove WebSocket > {self.live_url}; "

@@ -81,8 +81,8 @@ def check_walker_config(path) -> None:
 
 def validate_plan(plan) -> None:
     """Every node's resolved parameters: node parameters (type, range, unknown keys), the core config
-    with its overrides (load_config), the stages built from it (starting posture, controller spec) and
-    tick_period = simulation.dt. Normalises the node parameters in place. Raises ConfigError (or the
+    with its overrides (load_config) and the stages built from it (starting posture, controller spec).
+    Normalises the node parameters in place. Raises ConfigError (or the
     core's StartPostureError) with one message."""
     from humanoid_gait.config import load_config
     from humanoid_gait.nodes.base import split_parameters
@@ -109,10 +109,6 @@ def validate_plan(plan) -> None:
             cfg = load_config(walker, overrides=core)
             build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
             checked[key] = cfg
-        dt = float(checked[key]["simulation"]["dt"])
-        period = float(node_params.get("tick_period", 0.01))
-        if abs(period - dt) > 1e-12:
-            raise config_error(f"tick_period = {period!r}: expected the core's simulation.dt = {dt:g} s")
 
 
 # --- run locks: one ROS domain and one bag per run on this machine ------------------------------------

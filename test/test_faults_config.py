@@ -31,7 +31,7 @@ def run_main(tmp_path, capsys, *args):
     (["drain_timeout:=soon"], "drain_timeout = 'soon': expected a number"),
     (["real_time:=maybe"], "real_time = 'maybe': expected true or false"),
     (["tick_timout:=3"], "tick_timout = 3: unknown parameter (did you mean tick_timeout?)"),
-    (["tick_period:=0.02"], "tick_period = 0.02: expected the core's simulation.dt = 0.01 s"),
+    (["tick_period:=0.02"], "tick_period = 0.02: unknown parameter"),      # the tick is simulation.dt
     (["walker_config:=/no/such.yaml"], "walker_config = '/no/such.yaml': expected an existing parameter file"),
     (["--walker-config", "/no/such.yaml"], "--walker-config /no/such.yaml: the file does not exist"),
     (["--params-file", "/no/such.yaml"], "parameter file /no/such.yaml: does not exist"),

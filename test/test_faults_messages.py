@@ -116,7 +116,7 @@ def test_node_parameters_are_checked():
     assert check_node_parameter("cycles", 2.0) == 2
     for key, value, fragment in [("cycles", -1, "cycles = -1: expected a whole number >= 0"),
                                  ("cycles", 2.5, "expected a whole number"),
-                                 ("tick_period", 0, "tick_period = 0: expected a number > 0"),
+                                 ("tick_timeout", 0, "tick_timeout = 0: expected a number > 0"),
                                  ("real_time", "yes", "expected true or false"),
                                  ("drain_timeout", math.inf, "expected a finite number"),
                                  ("bag_path", 3, "expected a string")]:
@@ -140,7 +140,7 @@ def feed(node, topic: str):
 
 def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
     from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
-    plant = PlantNode(parameters={"tick_period": 0.01, "cycles": 0})
+    plant = PlantNode(parameters={"cycles": 0})
     try:
         plant.started = True
         plant._start_tick()
@@ -180,7 +180,7 @@ def stage_inputs(tick=0):
 
 def test_a_stage_never_passes_a_rejected_message_on(ros):
     from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
-    node = ComputedTorqueNode(parameters={"tick_period": 0.01})
+    node = ComputedTorqueNode(parameters={})
     try:
         faults = []
         node.publish_fault = lambda kind, **body: faults.append((kind, body))
@@ -205,7 +205,7 @@ def test_a_stage_never_passes_a_rejected_message_on(ros):
 def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
     from humanoid_gait.errors import NumericalFailure
     from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
-    node = ComputedTorqueNode(parameters={"tick_period": 0.01})
+    node = ComputedTorqueNode(parameters={})
     try:
         faults = []
         node.publish_fault = lambda kind, **body: faults.append((kind, body))
@@ -224,7 +224,7 @@ def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
     finally:
         node.destroy_node()
 
-    node = ComputedTorqueNode(parameters={"tick_period": 0.01})
+    node = ComputedTorqueNode(parameters={})
     try:
         node.publish_fault = lambda kind, **body: None
         node.torque.compute = lambda *_: np.full(12, np.nan)          # a NaN output is never published

@@ -32,7 +32,7 @@ DEADLINE = 15.0
 def skeleton_cdr(cfg):
     """A real skeleton MarkerArray of tick 3 of a run, serialized (CDR, as the recorder stores it)."""
     st = build_stages(cfg)
-    scenes = SceneBuilder(st.model, 0.01)
+    scenes = SceneBuilder(st.model, st.plant.dt)
     done = []
     for k in range(4):
         phase, pts, _, ref, _, T = tick_once(st)

@@ -43,7 +43,7 @@ def run():
             body = json.loads(msg.data)
             got["reports"][body["node"]] = body
         probe.create_subscription(String, c.REPORT, on_report, c.LATCHED_QOS)
-        common = {"tick_period": 0.01}
+        common = {}
         viz = VisualizerNode(parameters=common)
         nodes = [probe, viz] + [cls(parameters=common) for cls in (
             ComputedTorqueNode, OpcControllerNode, ReferenceGeneratorNode, PhaseSelectorNode)]

@@ -4,7 +4,8 @@
     Simulation(cfg, controller=controller)     # or build_stages(cfg, controller=controller)
 
 `spec` is one of
-- "opc" (also None or ""): the optimal predictive controller (control/opc.py), section `opc:`;
+- None or "": the config's `simulation.controller` (config/walker.yaml: opc, the one default);
+- "opc": the optimal predictive controller (control/opc.py), section `opc:`;
 - "resolved_acceleration": task-space PD (control/resolved_acceleration.py), section
   `resolved_acceleration:`;
 - "package.module:Class": any importable class;
@@ -31,7 +32,6 @@ BUILTIN = {
     "opc": "humanoid_gait.control.opc:OptimalPredictiveController",
     "resolved_acceleration": "humanoid_gait.control.resolved_acceleration:ResolvedAccelerationController",
 }
-DEFAULT = "opc"
 
 
 @runtime_checkable
@@ -86,9 +86,9 @@ def _import_target(target: str, spec: str) -> Any:
     return obj
 
 
-def resolve(spec: str | None) -> Any:
+def resolve(spec: str) -> Any:
     """The class (or factory/object) a spec names, without building it."""
-    spec = DEFAULT if spec is None or str(spec).strip() == "" else str(spec).strip()
+    spec = str(spec).strip()
     if spec in BUILTIN:
         return _import_target(BUILTIN[spec], spec)
     if ":" in spec:
@@ -111,8 +111,11 @@ def _section_name(target) -> str | None:
 
 
 def load_controller(spec: str | None, model, cfg: dict) -> Controller:
-    """Build the controller `spec` names for `model` from the full config `cfg`."""
-    label = spec if spec else DEFAULT
+    """Build the controller `spec` names (None or "": cfg's simulation.controller) for `model` from
+    the full config `cfg`."""
+    if spec is None or str(spec).strip() == "":
+        spec = cfg["simulation"]["controller"]
+    label = spec
     target = resolve(spec)
     if not callable(target) and not inspect.isclass(target):
         controller = target                                   # a ready-made object

@@ -124,7 +124,7 @@ class ResolvedAccelerationController:
     name = "resolved_acceleration"
 
     def __init__(self, model: WalkerModel, cfg_section: dict | None = None, rtol: float = 1e-9,
-                 tick_period: float = 0.01):
+                 tick_period: float | None = None):
         self.model = model
         self.rtol = float(rtol)
         c = _section(cfg_section)
@@ -136,6 +136,9 @@ class ResolvedAccelerationController:
         self.kp_posture = float(c["kp_posture"])
         self.kd_posture = float(c["kd_posture"])
         self.feedforward = bool(c["feedforward"])
+        if tick_period is None:
+            raise ValueError("tick_period: the loop's tick simulation.dt is required "
+                             "(control.registry.load_controller passes it)")
         self.tick_period = float(tick_period)
         if self.tick_period <= 0.0:
             raise ValueError(f"tick_period must be > 0, got {tick_period!r}")

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from humanoid_gait.bag.schema import ros_type_name, schema_text
+from humanoid_gait.config import load_config
 from humanoid_gait.nodes import contract as c
 
 from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
@@ -47,13 +48,15 @@ class LiveNode(Node):
     """Raw subscriptions to `topics` [(name, message class)], forwarded to `live`."""
 
     def __init__(self, live: FoxgloveLive, topics: Optional[Iterable[tuple[str, type]]] = None, *,
-                 tick_period: float = 0.01, qos=c.DATA_QOS, context=None, node_name: str = NODE_NAME,
+                 tick_period: float | None = None, qos=c.DATA_QOS, context=None, node_name: str = NODE_NAME,
                  use_global_arguments: bool = False):
         super().__init__(node_name, context=context, start_parameter_services=False, enable_rosout=False,
                          use_global_arguments=use_global_arguments,
                          parameter_overrides=[Parameter("start_type_description_service", value=False)],
                          automatically_declare_parameters_from_overrides=True)
         self.live = live
+        if tick_period is None:                # the core's default simulation.dt
+            tick_period = load_config()["simulation"]["dt"]
         self.tick_period_ns = int(round(tick_period * c.NS_PER_S))
         self.latest_ns = 0
         self.forwarded = 0
@@ -105,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
                                 description="Forward a running humanoid_gait graph to Foxglove over WebSocket")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"WebSocket port (default {DEFAULT_PORT}; 0 = any free port)")
     p.add_argument("--host", default=DEFAULT_HOST, help=f"interface to listen on (default {DEFAULT_HOST}, loopback only)")
-    p.add_argument("--tick-period", type=float, default=0.01, help="s per tick (stamps of array messages)")
+    p.add_argument("--tick-period", type=float, default=None,
+                   help="s per tick (stamps of array messages; default: the core config's simulation.dt)")
     args = p.parse_args(argv)
     rclpy.init(args=["live_node"] + ros_args)
     live = FoxgloveLive(port=args.port, host=args.host)

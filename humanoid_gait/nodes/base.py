@@ -27,7 +27,6 @@ from .codec import _all_finite as all_finite
 # Parameters the nodes themselves use; every other parameter is a core config key (dotted) and is
 # handed to humanoid_gait.config.load_config as an override.
 NODE_PARAMETERS: dict[str, Any] = {
-    "tick_period": 0.01,          # s; sim time of tick k is k * tick_period
     "expect_recorder": False,     # count the recorder among the subscribers every link must match
     "walker_config": "",          # path of the core config (ROS 2 parameter file); "" = core default
     "real_time": False,           # plant: pace ticks to the wall clock instead of running flat out
@@ -63,7 +62,6 @@ FAULT = "/humanoid_gait/fault"
 MAX_LOGGED_REJECTIONS = 20        # per node: the first ones are logged and reported with their reason
 # Types and ranges of the node parameters (a parameter not listed only has to keep its default's type).
 PARAMETER_RULES: dict[str, tuple[type, float | None, bool]] = {   # name: (type, lower bound, bound inclusive)
-    "tick_period": (float, 0.0, False),
     "cycles": (int, 0, True),
     "seconds": (float, 0.0, True),
     "max_ticks": (int, 0, True),
@@ -187,6 +185,13 @@ def load_core_config(node: Node, overrides: dict[str, Any]):
     return load_config(path, overrides=overrides) if path else load_config(overrides=overrides)
 
 
+def core_config_of(params: dict[str, Any]):
+    """The core config a node with parameters `params` runs on (its walker_config and dotted overrides)."""
+    from humanoid_gait.config import load_config  # core import kept out of module import time
+    node_params, core = split_parameters(dict(params))
+    return load_config(node_params.get("walker_config") or None, overrides=core)
+
+
 class GraphNode(Node):
     """A node of the humanoid_gait graph (one per stage, plus the recorder)."""
 
@@ -227,7 +232,8 @@ class GraphNode(Node):
             check_node_parameter(key, self.param(key))
         if not in_process and self.param("nice"):
             os.nice(int(self.param("nice")))
-        self.tick_clock = c.TickClock(self.param("tick_period"))
+        # the tick period is the core's simulation.dt (sim time of tick k = k * dt)
+        self.tick_clock = c.TickClock(self.core_config()["simulation"]["dt"])
         self.published: Counter = Counter()
         self.lockstep_errors: list[str] = []
         # --- faults ---

@@ -33,7 +33,7 @@ class ControllerNode(StageNode):
         super().__init__(c.CONTROLLER, parameters)
         from humanoid_gait.sim import build_stage
         cfg = self.core_config()
-        self.controller_spec = str(self.param("controller") or cfg["simulation"]["controller"] or "opc")
+        self.controller_spec = str(self.param("controller") or cfg["simulation"]["controller"])
         self.controller = build_stage(cfg, "controller", controller=self.controller_spec)
         self.get_logger().info(f"control law: {self.controller.name} (spec {self.controller_spec!r})")
         self.inputs = TickInputs(["phase", "joints", "key_points", "reference"])

@@ -49,9 +49,6 @@ class PlantNode(GraphNode):
         from humanoid_gait.sim import build_stage
         self.plant_error = PlantError
         self.plant = build_stage(self.core_config(), "plant")
-        core_dt = getattr(self.plant, "dt", None)
-        if core_dt is not None and abs(core_dt - self.tick_clock.period_ns / c.NS_PER_S) > 1e-12:
-            raise ValueError(f"tick_period {self.param('tick_period')} s differs from the core's dt {core_dt} s")
         self.real_time = bool(self.param("real_time"))
         self.status_every = max(int(self.param("status_every")), 1)
 

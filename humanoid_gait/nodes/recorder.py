@@ -9,7 +9,7 @@ many messages per topic as were published (or until drain_timeout), finalises th
 what it recorded. SIGINT/SIGTERM also finalise it.
 
 Metadata. The bag carries MCAP metadata records: "humanoid_gait" (written at start: `config` = YAML of
-the resolved core config, `controller` = the registry spec, `tick_period`, `walker_config`,
+the resolved core config, `controller` = the registry spec, `tick_period` (= simulation.dt), `walker_config`,
 `overrides` as JSON) and "humanoid_gait.run" (written when the run ends: the plant's and the
 controller's reports as JSON), read back by humanoid_gait.bag.rows.
 """
@@ -74,12 +74,12 @@ class RecorderNode(GraphNode):
         except Exception as error:
             self.get_logger().warning(f"no config metadata in the bag: {error}")
             return
-        spec = str(self.param("controller") or cfg.get("simulation", {}).get("controller", "") or "opc")
+        spec = str(self.param("controller") or cfg.get("simulation", {}).get("controller", ""))
         self.bag.add_metadata(METADATA_NAME, {
             "format": "1",
             "config": yaml.safe_dump(cfg, sort_keys=False),
             "controller": spec,
-            "tick_period": repr(float(self.param("tick_period"))),
+            "tick_period": repr(self.tick_clock.period_ns / c.NS_PER_S),     # = simulation.dt
             "walker_config": str(self.param("walker_config")),
             "overrides": json.dumps(self.core_overrides(), default=str),
         })

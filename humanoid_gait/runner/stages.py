@@ -46,6 +46,6 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
         return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
     if name == "controller":
         if controller is None or isinstance(controller, str):
-            controller = load_controller(controller or cfg["simulation"]["controller"], model, cfg)
+            controller = load_controller(controller, model, cfg)      # None: simulation.controller
         return controller
     raise ValueError(f"unknown stage {name!r}; expected one of {STAGES}")

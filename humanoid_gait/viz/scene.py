@@ -9,10 +9,11 @@ incomplete while newer ones arrive (a message lost, or a visualizer that joined 
 once it is `window` ticks old; `flush()` draws what is left at the end of the run (ticks with at
 least phase, q and key points).
 
-Reference timing. p_des of tick j is the desired value at t_j + dt_j (dt = prediction range, in the
-reference header). The tracking values and the ghost spheres use the desired value *for the tick's own
-time*: the one computed dt earlier (tick k - dt/period), as humanoid_gait.runner.metrics compares them;
-where there is none (the first ticks of a run, gaps at a change of prediction range) the tracking
+Reference timing. p_des of tick j is the desired value at t_j + Delta t_j (Delta t = prediction
+range, in the reference header; dt is the tick period, simulation.dt). The tracking values and the
+ghost spheres use the desired value *for the tick's own time*: the one computed Delta t earlier
+(tick k - Delta t / dt), as humanoid_gait.runner.metrics compares them; where there is none (the
+first ticks of a run, gaps at a change of prediction range) the tracking
 reference is NaN and the ghosts fall back to the current p_des.
 """
 from __future__ import annotations
@@ -57,9 +58,10 @@ def reference_points(ref) -> dict:
 
 
 class SceneBuilder:
-    def __init__(self, model: WalkerModel, tick_period: float, window: int = 50, max_path: int = 2000):
+    def __init__(self, model: WalkerModel, dt: float, window: int = 50, max_path: int = 2000):
+        """`dt`: the tick period, simulation.dt [s]."""
         self.model = model
-        self.tick_period = float(tick_period)
+        self.dt = float(dt)
         self.window = int(window)
         self.max_path = int(max_path)
         self._pending: dict[int, dict] = {}
@@ -126,7 +128,7 @@ class SceneBuilder:
         self.emitted += 1
         phase = int(slot["phase"])
         points = np.asarray(slot["points"], dtype=float).reshape(len(KEY_POINTS), 3)
-        scene = Scene(tick=tick, t=tick * self.tick_period, phase=phase,
+        scene = Scene(tick=tick, t=tick * self.dt, phase=phase,
                       skeleton=skeleton(self.model, phase, slot["joints"], points), points=points,
                       partial=partial)
         if "cop" in slot:
@@ -138,7 +140,7 @@ class SceneBuilder:
         ref = slot.get("reference")
         current = reference_points(ref) if ref is not None else None
         if ref is not None:
-            target = tick + int(round(float(ref.dt) / self.tick_period))
+            target = tick + int(round(float(ref.dt) / self.dt))
             self._targets[target] = (int(ref.phase), current)
             self._update_path(phase, current)
         for old in [k for k in self._targets if k < tick]:
