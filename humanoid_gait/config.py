@@ -26,6 +26,7 @@ def default_config_path() -> Path:
         if cand.exists():
             return cand
     try:                                                       # installed ament package
+        # imported here: ament_index_python exists only in a ROS install, and only this fallback needs it
         from ament_index_python.packages import get_package_share_directory
         return Path(get_package_share_directory("humanoid_gait")) / "config" / "walker.yaml"
     except Exception as exc:  # pragma: no cover - only without any config

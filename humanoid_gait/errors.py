@@ -2,6 +2,8 @@
 tick and phase at which they happened."""
 from __future__ import annotations
 
+import numpy as np
+
 
 class GaitError(RuntimeError):
     """Base class: the run cannot go on."""
@@ -26,8 +28,6 @@ class StartPostureError(GaitError, ValueError):
 
 def check_vector(name: str, value, size: int = 12):
     """A finite float vector of `size` entries, or ValueError naming the problem."""
-    import numpy as np
-
     v = np.asarray(value, dtype=float)
     if v.shape != (size,):
         raise ValueError(f"{name}: expected {size} values, got shape {v.shape}")

@@ -101,11 +101,12 @@ class ChainKinematics:
             geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
             np.asarray(root_origin, dtype=float))
         self.index = chain.body_index
+        self.systems: dict = {}            # gravity -> the Newton-Euler system at this state (newton_euler.assemble)
         if qd is None:
             self.qd_active = None
         else:
             self.qd_active = np.asarray(qd, dtype=float)[geo.active]
-            self.omega, self.v_joint, self._wdot_q, self._alpha_bias = kernels.rates(
+            self.omega, self.v_joint, self.wdot_q, self.alpha_bias = kernels.rates(
                 self.W, self.O, self.qd_active)
 
     # -- positions ----------------------------------------------------------------------
@@ -153,7 +154,7 @@ class ChainKinematics:
 
     def angular_bias(self, body: int) -> np.ndarray:
         """alpha_body at thetadd = 0."""
-        return self._alpha_bias[self.index[body]]
+        return self.alpha_bias[self.index[body]]
 
     # -- batches (one call for many points; the Newton-Euler assembly uses these) ---------
     def batch_jacobians(self, m: np.ndarray, X: np.ndarray):
@@ -164,11 +165,11 @@ class ChainKinematics:
         J = kernels.point_jacobians(self.W, self.O, m, X)
         if self.qd_active is None:
             return J, None
-        return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+        return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self.wdot_q,
                                        self.qd_active, m, X)
 
     def point_bias(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """Acceleration of the world point x fixed in `body` at thetadd = 0."""
-        return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+        return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self.wdot_q,
                                     self.qd_active, np.array([self.index[body]]),
                                     np.asarray(x_world, dtype=float).reshape(1, 3))[0]

@@ -143,7 +143,7 @@ def chain_layout(model: WalkerModel, chain: PhaseChain) -> ChainLayout:
 def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
     """The Newton-Euler system at the state of `kin` (memoised on it: the computed torque
     and the plant assemble the same state in one tick)."""
-    memo = kin.__dict__.setdefault("_systems", {})
+    memo = kin.systems
     system = memo.get(gravity)
     if system is None:
         system = memo[gravity] = _assemble(model, kin, gravity)
@@ -155,7 +155,7 @@ def _assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newto
     if kin.qd_active is None:
         raise ValueError("the Newton-Euler system needs joint velocities")
     G, K, A = kernels.newton_euler(
-        kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin._wdot_q, kin._alpha_bias,
+        kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin.wdot_q, kin.alpha_bias,
         kin.qd_active, float(gravity), lay.m, lay.mass, lay.com, lay.inertia, lay.n + lay.n_react,
         lay.inc_body, lay.inc_joint, lay.inc_sign, lay.inc_fcol, lay.joint_point_index,
         lay.con_joint, lay.con_body, lay.con_axis, lay.con_col,

@@ -73,7 +73,7 @@ class SceneBuilder:
         self.dropped = 0
         self.emitted = 0
 
-    # --- input ------------------------------------------------------------------------------------
+    # input
     def put(self, tick: int, kind: str, value) -> list[Scene]:
         """Store one input of tick `tick` (kind: phase, joints, points, reference, cop, wrench:left,
         wrench:right); returns the scenes that are now complete, in tick order."""
@@ -99,7 +99,7 @@ class SceneBuilder:
     def pending(self) -> int:
         return len(self._pending)
 
-    # --- assembly ---------------------------------------------------------------------------------
+    # assembly
     @staticmethod
     def _complete(slot: dict) -> bool:
         if not all(k in slot for k in REQUIRED):
