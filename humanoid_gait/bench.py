@@ -458,7 +458,7 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
     from .dynamics.kinematics import ChainKinematics
     from .dynamics.plant import compiled_direct_dynamics
     from .dynamics.solve import direct_dynamics
-    from .model.names import PHASES
+    from .model.phases import PHASES
     from .sim import build_model
 
     model = build_model(cfg)

@@ -429,7 +429,7 @@ class Supervisor:
         now = time.perf_counter()
         if now - self.last_progress >= 1.0:
             self.last_progress = now
-            from humanoid_gait.model.names import PHASES
+            from humanoid_gait.model.phases import PHASES
             rate = status["tick"] / status["wall_s"] if status["wall_s"] > 0 else 0.0
             self._say(f"tick {status['tick']:6d}  t = {status['t']:7.2f} s  phase {PHASES[status['phase']]}  "
                       f"cycles {status['cycles']}  {rate:6.0f} ticks/s")
@@ -520,7 +520,7 @@ def _die_with_parent() -> None:
 
 # --- summary ------------------------------------------------------------------------------------------
 def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
-    from humanoid_gait.model.names import PHASES
+    from humanoid_gait.model.phases import PHASES
     plant = sup.reports.get("plant", {})
     published: dict[str, int] = {}
     for name in ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque",

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from humanoid_gait.config import load_config
-from humanoid_gait.model.names import JOINT_NAMES, PHASES
+from humanoid_gait.model.names import JOINT_NAMES
+from humanoid_gait.model.phases import PHASES
 from humanoid_gait.sim import Simulation
 
 THESIS_TWO_CYCLES_S = 1.77

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from humanoid_gait.model.names import KEY_POINTS, PHASES
+from humanoid_gait.model.names import KEY_POINTS
+from humanoid_gait.model.phases import HEEL_POINT, PHASES, TOE_POINT
 from humanoid_gait.sim import build_stages, tick_once
 from humanoid_gait.viz import skeleton as sk
 
@@ -43,8 +44,8 @@ def test_skeleton_key_points_equal_the_plant(postures):
         for name in ("O1", "G1"):
             np.testing.assert_allclose(s.joints[name], pts[KEY_POINTS.index(name)], atol=1e-12)
         for side in sk.SIDES:
-            np.testing.assert_allclose(s.joints[f"{side}_heel"], pts[KEY_POINTS.index(sk.HEEL_POINT[side])], atol=1e-12)
-            np.testing.assert_allclose(s.joints[f"{side}_toe"], pts[KEY_POINTS.index(sk.TOE_POINT[side])], atol=1e-12)
+            np.testing.assert_allclose(s.joints[f"{side}_heel"], pts[KEY_POINTS.index(HEEL_POINT[side])], atol=1e-12)
+            np.testing.assert_allclose(s.joints[f"{side}_toe"], pts[KEY_POINTS.index(TOE_POINT[side])], atol=1e-12)
         # the pelvis is centred on O1, a1 wide along the HAT's y axis
         np.testing.assert_allclose(0.5 * (s.joints["left_hip"] + s.joints["right_hip"]), s.joints["O1"], atol=1e-12)
         assert (s.joints["left_hip"] - s.joints["right_hip"])[1] > 0.0      # left is +y (REP-103)
@@ -58,8 +59,8 @@ def test_feet_are_triangles_heel_toe_ankle(postures):
             tri = sk.foot_outline(model, phase, q, pts, side)
             assert tri.shape == (3, 3)
             heel, toe, ankle = tri
-            np.testing.assert_allclose(heel, pts[KEY_POINTS.index(sk.HEEL_POINT[side])], atol=1e-12)
-            np.testing.assert_allclose(toe, pts[KEY_POINTS.index(sk.TOE_POINT[side])], atol=1e-12)
+            np.testing.assert_allclose(heel, pts[KEY_POINTS.index(HEEL_POINT[side])], atol=1e-12)
+            np.testing.assert_allclose(toe, pts[KEY_POINTS.index(TOE_POINT[side])], atol=1e-12)
             assert np.linalg.norm(ankle - heel) == pytest.approx(p.a_ankle, abs=1e-12)
             assert np.linalg.norm(toe - heel) == pytest.approx(p.d_foot, abs=1e-12)
             # right angle at the heel: the sole is perpendicular to the heel-ankle line

@@ -21,7 +21,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from ..model.names import KEY_POINTS, PHASES  # noqa: E402
+from ..model.names import KEY_POINTS  # noqa: E402
+from ..model.phases import PHASES  # noqa: E402
 from .figures import segment_colour, skeleton  # noqa: E402
 
 WEIGHT_ARROW_LENGTH = 0.5

@@ -31,7 +31,8 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from ..control.opc import root_origin_from_points  # noqa: E402
 from ..dynamics.kinematics import ChainKinematics  # noqa: E402
-from ..model.names import JOINT_LABELS, JOINT_NAMES, KEY_POINTS, PHASES  # noqa: E402
+from ..model.names import JOINT_LABELS, JOINT_NAMES, KEY_POINTS  # noqa: E402
+from ..model.phases import PHASES  # noqa: E402
 from .metrics import phase_runs  # noqa: E402
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}

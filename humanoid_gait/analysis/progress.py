@@ -40,7 +40,7 @@ class ProgressLine:
 
     def for_simulation(self, duration: float | None = None):
         """progress(t, phase, completed) for Simulation.run; shows simulated seconds."""
-        from ..model.names import PHASES
+        from ..model.phases import PHASES
 
         def report(t, phase, completed):
             now = time.perf_counter()

@@ -12,7 +12,7 @@ import numpy as np
 from ..dynamics import kernels
 from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import inverse_dynamics, stage_kernel_args
-from ..model.names import phase_id
+from ..model.phases import phase_id
 from ..model.tree import WalkerModel
 
 

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.names import KEY_POINTS, phase_id
+from ..model.names import KEY_POINTS
+from ..model.phases import phase_id
 
 I_O1, I_A10, I_A11 = (KEY_POINTS.index(n) for n in ("O1", "A10", "A11"))
 

@@ -21,8 +21,3 @@ def joint_index(k: int) -> int:
     if not 2 <= k <= 13:
         raise ValueError(f"joint theta{k} does not exist (theta2..theta13)")
     return k - 2
-
-
-# The phase names are owned by model/phases.py; re-exported for the tools that read them from here.
-# (model/__init__ imports this module first, so KEY_POINTS exists when phases.py imports it.)
-from .phases import PHASES, phase_id, phase_name  # noqa: E402,F401

@@ -18,7 +18,8 @@ import json
 import sys
 from pathlib import Path
 
-from humanoid_gait.model.names import JOINT_LABELS, JOINT_NAMES, PHASES
+from humanoid_gait.model.names import JOINT_LABELS, JOINT_NAMES
+from humanoid_gait.model.phases import PHASES
 
 MARKERS = "/viz/walker"
 TRACKING = "/viz/tracking"

@@ -22,7 +22,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from humanoid_gait.model.names import PHASES
+from humanoid_gait.model.phases import PHASES
 
 from .scene import Scene
 from .skeleton import SIDES, ground_arrow

@@ -23,7 +23,7 @@ import numpy as np
 from humanoid_gait.control.opc import root_origin_from_points
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.model.names import KEY_POINTS
-from humanoid_gait.model.phases import HEEL_POINT, SIDES, TOE_POINT, phase_id  # noqa: F401 - HEEL/TOE_POINT: per side
+from humanoid_gait.model.phases import SIDES, phase_id
 from humanoid_gait.model.tree import WalkerModel
 
 # body numbers per side (thesis numbering): hip cross, thigh, shank, ankle cross, foot
