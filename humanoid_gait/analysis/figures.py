@@ -32,7 +32,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 from ..control.opc import root_origin_from_points  # noqa: E402
 from ..dynamics.kinematics import ChainKinematics  # noqa: E402
 from ..model.names import JOINT_LABELS, JOINT_NAMES, KEY_POINTS  # noqa: E402
-from ..model.phases import PHASES  # noqa: E402
+from ..model.phases import PHASE, PHASES  # noqa: E402
 from .metrics import phase_runs  # noqa: E402
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}
@@ -111,7 +111,7 @@ def shade_phases(ax, t, phase, label=True):
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
     for ph, a, b in phase_runs(phase):
         t0, t1 = t[a], (t[b] if b < len(t) else t[-1] + dt)
-        if ph in (0, 2):
+        if PHASE[ph].double_support:
             ax.axvspan(t0, t1, color=PHASE_COLOURS[ph], zorder=0, lw=0)
         if label:
             ax.text(0.5 * (t0 + t1), 1.0, PHASES[ph], transform=ax.get_xaxis_transform(),

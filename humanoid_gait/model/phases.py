@@ -101,7 +101,3 @@ def phase_name(phase) -> str:
 def is_double_support(phase) -> bool:
     return PHASE[phase_id(phase)].double_support
 
-
-def flat_side(phase) -> str:
-    """'left' for LDS/LSS, 'right' for RDS/RSS."""
-    return PHASE[phase_id(phase)].flat_side
