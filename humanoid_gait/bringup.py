@@ -345,8 +345,9 @@ class Supervisor:
             self._finish()
             return
         self.live_url = self.live.url          # the server's port reads 0 once it has stopped
-        tick_period = float(self.plan.parameters["plant"].get("tick_period", 0.01))
-        self.live_node = LiveNode(self.live, tick_period=tick_period)
+        from humanoid_gait.nodes.base import core_config_of
+        dt = core_config_of(self.plan.parameters["plant"])["simulation"]["dt"]
+        self.live_node = LiveNode(self.live, tick_period=dt)
         self.executor.add_node(self.live_node)
         print(f"[bringup] live: Foxglove WebSocket server on {self.live_url} "
               f"(Foxglove: Open connection > Foxglove WebSocket > {self.live_url}; "
@@ -428,7 +429,7 @@ class Supervisor:
         now = time.perf_counter()
         if now - self.last_progress >= 1.0:
             self.last_progress = now
-            from humanoid_gait.model.names import PHASES
+            from humanoid_gait.model.phases import PHASES
             rate = status["tick"] / status["wall_s"] if status["wall_s"] > 0 else 0.0
             self._say(f"tick {status['tick']:6d}  t = {status['t']:7.2f} s  phase {PHASES[status['phase']]}  "
                       f"cycles {status['cycles']}  {rate:6.0f} ticks/s")
@@ -519,7 +520,7 @@ def _die_with_parent() -> None:
 
 # --- summary ------------------------------------------------------------------------------------------
 def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
-    from humanoid_gait.model.names import PHASES
+    from humanoid_gait.model.phases import PHASES
     plant = sup.reports.get("plant", {})
     published: dict[str, int] = {}
     for name in ("plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque",
@@ -564,8 +565,9 @@ def summarise(plan: RunPlan, sup: Supervisor, wall: float) -> dict:
     }
     if summary["bag"] and Path(summary["bag"]).exists():
         try:
-            from humanoid_gait.bag.analyze import analyze_bag
-            summary["analysis"] = analyze_bag(summary["bag"])
+            from humanoid_gait.bag.rows import read_run
+            from humanoid_gait.runner.metrics import run_summary
+            summary["analysis"] = run_summary(read_run(summary["bag"]).rows)
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary

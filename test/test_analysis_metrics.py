@@ -112,30 +112,26 @@ def test_tracking_compares_at_t_plus_dt():
     assert m["single_support"]["heel.x"]["n"] == np.count_nonzero(comparable & ~ds)
 
 
-def test_tracking_agrees_with_the_runners_comparison_at_t(run, metrics):
-    """The reference of tick k is meant for t_k + dt_k. The prediction ranges are whole ticks, so
-    that instant is tick k + n of the same phase run, where the runner compared the actual point
-    with the reference at t itself: both comparisons must give the same error, tick by tick."""
+def test_one_definition_for_sim_and_analyze(run, metrics):
+    """sim's summary reports the very numbers analyze does (runner.metrics), and a tracking error is
+    actual minus the reference for the same instant: tick j's reference is for t_j + dt_j."""
+    from humanoid_gait.sim import summarize
+    s = summarize(run)
+    for lab in REF_LABELS:
+        assert s["tracking_rms_m"][lab] == metrics["tracking_m"]["all"][lab]["rms"], lab
+    assert s["distance_m"] == metrics["distance_m"] and s["speed_m_s"] == metrics["speed_m_s"]
+    assert s["duration_s"] == metrics["duration_s"] == run["t"][-1] - run["t"][0]
+    assert s["peak_torque_Nm"] == {n: v["peak"] for n, v in metrics["torque_Nm"].items()}
     err = tracking_errors(run.rows)
-    t, dt, phase = run["t"], run["ref_dt"], run["phase"]
-    n = np.rint(dt / (t[1] - t[0])).astype(int)
-    np.testing.assert_allclose(n * (t[1] - t[0]), dt, rtol=1e-12)
-    ds = np.isin(phase, (0, 2))
-    compared = 0
-    for _, a, b in phase_runs(phase):
-        for k in range(a, b):
-            untracked = ds[k] & np.isin(np.arange(9), (3, 4))           # DS: pivot heel z only
-            if k + n[k] >= b:
-                assert np.all(np.isnan(err[k])), k                     # target past the run
-                continue
-            np.testing.assert_allclose(err[k][~untracked], run["tracking_error"][k + n[k]][~untracked],
-                                       rtol=0, atol=1e-12, err_msg=f"tick {k}")
-            assert np.all(np.isnan(err[k][untracked])), k
-            compared += 1
-    assert compared > 0.8 * len(t)
-    for j, lab in enumerate(REF_LABELS):
-        e = err[:, j][np.isfinite(err[:, j])]
-        assert metrics["tracking_m"]["all"][lab]["rms"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-12)
+    o1x = REF_LABELS.index("O1.x")
+    compared = np.flatnonzero(np.isfinite(err[:, o1x]))
+    # every tick but the first dt of each phase (no reference of that phase is for those instants)
+    lead = {ph: int(round(run["ref_dt"][a] / 0.01)) for ph, a, _ in phase_runs(run["phase"])}
+    assert compared.size == sum(max(b - a - lead[ph], 0) for ph, a, b in phase_runs(run["phase"]))
+    for j in compared[::17]:
+        k = j + int(round(run["ref_dt"][j] / 0.01))
+        assert run["phase"][k] == run["phase"][j]
+        assert err[j, o1x] == run["points"][k, KEY_POINTS.index("O1"), 0] - run["ref_p"][j, o1x]
 
 
 def test_json_and_csv(run, metrics, tmp_path):

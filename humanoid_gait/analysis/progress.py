@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ..model.names import PHASES
+from ..model.phases import PHASES
 
 
 class ProgressLine:

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..dynamics.kinematics import ChainKinematics
 from ..gait.reference import Reference
-from ..model.names import is_double_support, phase_id
+from ..model.phases import Phase, is_double_support, phase_id
 from ..model.tree import WalkerModel
 from .opc import loop_acceleration_terms, root_origin_from_points
 
@@ -73,7 +73,7 @@ def controlled_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
     p = model.params
     o1 = kin.origin(1)
     g1 = kin.com(1)
-    foot = kin.chain.end if not ds else kin.chain.steps[-2].to_body
+    foot = Phase.of(kin.chain.phase).swing_foot
     heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
     rows = [(1, o1), (foot, heel), (1, g1)] if not ds else [(1, o1), (1, g1), (foot, heel)]
     pos = np.concatenate([x for _, x in rows])
@@ -124,7 +124,7 @@ class ResolvedAccelerationController:
     name = "resolved_acceleration"
 
     def __init__(self, model: WalkerModel, cfg_section: dict | None = None, rtol: float = 1e-9,
-                 tick_period: float = 0.01):
+                 tick_period: float | None = None):
         self.model = model
         self.rtol = float(rtol)
         c = _section(cfg_section)
@@ -136,6 +136,9 @@ class ResolvedAccelerationController:
         self.kp_posture = float(c["kp_posture"])
         self.kd_posture = float(c["kd_posture"])
         self.feedforward = bool(c["feedforward"])
+        if tick_period is None:
+            raise ValueError("tick_period: the loop's tick simulation.dt is required "
+                             "(control.registry.load_controller passes it)")
         self.tick_period = float(tick_period)
         if self.tick_period <= 0.0:
             raise ValueError(f"tick_period must be > 0, got {tick_period!r}")

@@ -33,7 +33,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-class _ChainGeometry:
+class ChainGeometry:
     """Per-chain constants of the recursion (axes, offsets, directions)."""
 
     def __init__(self, model, chain):
@@ -49,14 +49,10 @@ class _ChainGeometry:
         self.args = (self.forward, self.is_x, self.axes, self.offsets)   # the kernels' `geo`
 
 
-def _geometry(model, chain) -> _ChainGeometry:
-    """The chain's _ChainGeometry, kept on the chain (each model builds its own chains; a cache
-    keyed on id(model) would hand a new model the geometry of a collected one)."""
-    geo = chain.__dict__.get("_geometry")
-    if geo is None:
-        geo = _ChainGeometry(model, chain)
-        object.__setattr__(chain, "_geometry", geo)
-    return geo
+def chain_geometry(model, chain) -> ChainGeometry:
+    """The chain's ChainGeometry, kept in the chain's cache (each model builds its own chains; a
+    cache keyed on id(model) would hand a new model the geometry of a collected one)."""
+    return chain.cache.get("geometry", lambda: ChainGeometry(model, chain))
 
 
 _CACHE: dict = {}
@@ -99,17 +95,18 @@ class ChainKinematics:
                  root_origin=(0.0, 0.0, 0.0)):
         self.model = model
         self.chain = chain
-        geo = self._geo = _geometry(model, chain)
+        geo = self._geo = chain_geometry(model, chain)
         self.q_active = np.asarray(q, dtype=float)[geo.active]
         self.R, self.P, self.W, self.O = kernels.frames(
             geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
             np.asarray(root_origin, dtype=float))
         self.index = chain.body_index
+        self.systems: dict = {}            # gravity -> the Newton-Euler system at this state (newton_euler.assemble)
         if qd is None:
             self.qd_active = None
         else:
             self.qd_active = np.asarray(qd, dtype=float)[geo.active]
-            self.omega, self.v_joint, self._wdot_q, self._alpha_bias = kernels.rates(
+            self.omega, self.v_joint, self.wdot_q, self.alpha_bias = kernels.rates(
                 self.W, self.O, self.qd_active)
 
     # -- positions ----------------------------------------------------------------------
@@ -157,7 +154,7 @@ class ChainKinematics:
 
     def angular_bias(self, body: int) -> np.ndarray:
         """alpha_body at thetadd = 0."""
-        return self._alpha_bias[self.index[body]]
+        return self.alpha_bias[self.index[body]]
 
     # -- batches (one call for many points; the Newton-Euler assembly uses these) ---------
     def batch_jacobians(self, m: np.ndarray, X: np.ndarray):
@@ -168,11 +165,11 @@ class ChainKinematics:
         J = kernels.point_jacobians(self.W, self.O, m, X)
         if self.qd_active is None:
             return J, None
-        return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+        return J, kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self.wdot_q,
                                        self.qd_active, m, X)
 
     def point_bias(self, body: int, x_world: np.ndarray) -> np.ndarray:
         """Acceleration of the world point x fixed in `body` at thetadd = 0."""
-        return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self._wdot_q,
+        return kernels.point_biases(self.W, self.O, self.omega, self.v_joint, self.wdot_q,
                                     self.qd_active, np.array([self.index[body]]),
                                     np.asarray(x_world, dtype=float).reshape(1, 3))[0]

@@ -72,7 +72,7 @@ def reaction_layout(chain: PhaseChain):
     return tuple(labels), slices
 
 
-class _Layout:
+class ChainLayout:
     """What does not change from tick to tick for one chain: the row and column layout,
     the body-joint incidences and the mass properties."""
 
@@ -135,19 +135,15 @@ class _Layout:
                                      self.act_joint, self.act_torque, self.act_body, self.act_axis)
 
 
-def _layout(model: WalkerModel, chain: PhaseChain) -> _Layout:
-    """The chain's _Layout, kept on the chain (see kinematics._geometry)."""
-    lay = chain.__dict__.get("_layout")
-    if lay is None:
-        lay = _Layout(model, chain)
-        object.__setattr__(chain, "_layout", lay)
-    return lay
+def chain_layout(model: WalkerModel, chain: PhaseChain) -> ChainLayout:
+    """The chain's ChainLayout, kept in the chain's cache (see kinematics.chain_geometry)."""
+    return chain.cache.get("layout", lambda: ChainLayout(model, chain))
 
 
 def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
     """The Newton-Euler system at the state of `kin` (memoised on it: the computed torque
     and the plant assemble the same state in one tick)."""
-    memo = kin.__dict__.setdefault("_systems", {})
+    memo = kin.systems
     system = memo.get(gravity)
     if system is None:
         system = memo[gravity] = _assemble(model, kin, gravity)
@@ -155,11 +151,11 @@ def assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> Newton
 
 
 def _assemble(model: WalkerModel, kin: ChainKinematics, gravity: float) -> NewtonEulerSystem:
-    lay = _layout(model, kin.chain)
+    lay = chain_layout(model, kin.chain)
     if kin.qd_active is None:
         raise ValueError("the Newton-Euler system needs joint velocities")
     G, K, A = kernels.newton_euler(
-        kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin._wdot_q, kin._alpha_bias,
+        kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin.wdot_q, kin.alpha_bias,
         kin.qd_active, float(gravity), lay.m, lay.mass, lay.com, lay.inertia, lay.n + lay.n_react,
         lay.inc_body, lay.inc_joint, lay.inc_sign, lay.inc_fcol, lay.joint_point_index,
         lay.con_joint, lay.con_body, lay.con_axis, lay.con_col,

@@ -9,10 +9,11 @@ incomplete while newer ones arrive (a message lost, or a visualizer that joined 
 once it is `window` ticks old; `flush()` draws what is left at the end of the run (ticks with at
 least phase, q and key points).
 
-Reference timing. p_des of tick j is the desired value at t_j + dt_j (dt = prediction range, in the
-reference header). The tracking values and the ghost spheres use the desired value *for the tick's own
-time*: the one computed dt earlier (tick k - dt/period), as humanoid_gait.bag.analyze compares them;
-where there is none (the first ticks of a run, gaps at a change of prediction range) the tracking
+Reference timing. p_des of tick j is the desired value at t_j + Delta t_j (Delta t = prediction
+range, in the reference header; dt is the tick period, simulation.dt). The tracking values and the
+ghost spheres use the desired value *for the tick's own time*: the one computed Delta t earlier
+(tick k - Delta t / dt), as humanoid_gait.runner.metrics compares them; where there is none (the
+first ticks of a run, gaps at a change of prediction range) the tracking
 reference is NaN and the ghosts fall back to the current p_des.
 """
 from __future__ import annotations
@@ -21,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from humanoid_gait.model.names import KEY_POINTS, is_double_support
+from humanoid_gait.model.names import KEY_POINTS
+from humanoid_gait.model.phases import Phase
 from humanoid_gait.model.tree import WalkerModel
 
 from .skeleton import SIDES, Skeleton, skeleton
@@ -29,9 +31,6 @@ from .skeleton import SIDES, Skeleton, skeleton
 REQUIRED = ("phase", "joints", "points", "reference", "cop")
 MINIMAL = ("phase", "joints", "points")
 TRACKED = ("O1", "G1", "heel")
-# swing (SS) / pivot (DS) heel per phase, as humanoid_gait.gait.reference.HEEL
-HEEL = {0: KEY_POINTS.index("A11"), 1: KEY_POINTS.index("A11"),
-        2: KEY_POINTS.index("A10"), 3: KEY_POINTS.index("A10")}
 
 
 @dataclass
@@ -59,9 +58,10 @@ def reference_points(ref) -> dict:
 
 
 class SceneBuilder:
-    def __init__(self, model: WalkerModel, tick_period: float, window: int = 50, max_path: int = 2000):
+    def __init__(self, model: WalkerModel, dt: float, window: int = 50, max_path: int = 2000):
+        """`dt`: the tick period, simulation.dt [s]."""
         self.model = model
-        self.tick_period = float(tick_period)
+        self.dt = float(dt)
         self.window = int(window)
         self.max_path = int(max_path)
         self._pending: dict[int, dict] = {}
@@ -73,7 +73,7 @@ class SceneBuilder:
         self.dropped = 0
         self.emitted = 0
 
-    # --- input ------------------------------------------------------------------------------------
+    # input
     def put(self, tick: int, kind: str, value) -> list[Scene]:
         """Store one input of tick `tick` (kind: phase, joints, points, reference, cop, wrench:left,
         wrench:right); returns the scenes that are now complete, in tick order."""
@@ -99,7 +99,7 @@ class SceneBuilder:
     def pending(self) -> int:
         return len(self._pending)
 
-    # --- assembly ---------------------------------------------------------------------------------
+    # assembly
     @staticmethod
     def _complete(slot: dict) -> bool:
         if not all(k in slot for k in REQUIRED):
@@ -128,7 +128,7 @@ class SceneBuilder:
         self.emitted += 1
         phase = int(slot["phase"])
         points = np.asarray(slot["points"], dtype=float).reshape(len(KEY_POINTS), 3)
-        scene = Scene(tick=tick, t=tick * self.tick_period, phase=phase,
+        scene = Scene(tick=tick, t=tick * self.dt, phase=phase,
                       skeleton=skeleton(self.model, phase, slot["joints"], points), points=points,
                       partial=partial)
         if "cop" in slot:
@@ -140,7 +140,7 @@ class SceneBuilder:
         ref = slot.get("reference")
         current = reference_points(ref) if ref is not None else None
         if ref is not None:
-            target = tick + int(round(float(ref.dt) / self.tick_period))
+            target = tick + int(round(float(ref.dt) / self.dt))
             self._targets[target] = (int(ref.phase), current)
             self._update_path(phase, current)
         for old in [k for k in self._targets if k < tick]:
@@ -149,7 +149,7 @@ class SceneBuilder:
         if aligned is not None:
             ref_phase, desired = aligned
             actual = {"O1": points[KEY_POINTS.index("O1")], "G1": points[KEY_POINTS.index("G1")],
-                      "heel": points[HEEL[ref_phase]]}
+                      "heel": points[Phase.of(ref_phase).swing_heel]}
             for j, name in enumerate(TRACKED):
                 scene.tracking[0, j] = desired[name]
                 scene.tracking[1, j] = actual[name]
@@ -162,7 +162,7 @@ class SceneBuilder:
     def _update_path(self, phase: int, desired: dict) -> None:
         """The desired heel positions of the current swing (reset when a swing starts; the last swing's
         path stays on show through the double support that follows)."""
-        if is_double_support(phase):
+        if Phase.of(phase).double_support:
             return
         if phase != self._path_phase:
             self._path, self._path_phase = [], phase
