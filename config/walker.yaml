@@ -83,6 +83,14 @@
       # W = diag(w) in the order theta2..theta13 (double support, eqs. 3.123-3.135)
       weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       power_weight: 0.0        # W_k = w_k (1 + power_weight * qd_k^2)
+    contact:
+      # Ground contact of the feet (dynamics/contact.py, docs/contact.md): rigid rectangles with
+      # Coulomb friction, checked every tick (Caron, Pham & Nakamura 2015).
+      mu: 0.6                  # friction coefficient
+      foot_breadth: 0.055      # sole breadth b as a fraction of h (Drillis & Contini, Winter table 4.1)
+      toe_length: 0.2          # toe segment, toe joint to toe tip, as a fraction of d10
+      min_normal_force: 0.02   # smallest normal force of a foot in contact, fraction of body weight
+      check: report            # off | report | fail (fail: the run stops at the first violation)
     simulation:
       controller: opc          # opc | resolved_acceleration | package.module:Class | entry-point name
       dt: 0.01                 # fixed step [s]

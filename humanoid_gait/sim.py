@@ -49,7 +49,7 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     model = model or build_model(cfg)
     gait = scaled_gait(cfg["gait"], model.params.height)
     if name == "plant":
-        return Plant(model, cfg["simulation"], gait)
+        return Plant(model, cfg["simulation"], gait, cfg.get("contact"))
     if name == "reference":
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":

@@ -16,6 +16,7 @@ from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import PHASES, is_double_support, joint_index, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
+from .contact import ContactModel
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import _layout
@@ -63,6 +64,7 @@ class StepOutput:
     rank: int = 0
     conditioning: float = 1.0
     joint_wrench_arrays: tuple | None = None    # (names, forces, moments, points), see `joints`
+    contacts: dict = field(default_factory=dict)   # side -> contact.ContactState (feet in contact)
 
     @property
     def joints(self) -> dict:
@@ -89,7 +91,8 @@ def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -
 class Plant:
     name = "plant"
 
-    def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None):
+    def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None,
+                 contact: dict | None = None):
         self.model = model
         self.dt = float(simulation["dt"])
         self.integrator = str(simulation["integrator"]).lower()
@@ -101,6 +104,7 @@ class Plant:
         self.max_joint_speed = float(simulation.get("max_joint_speed", 100.0))
         self.loop_failure = float(simulation.get("loop_failure", 1e-6))
         self.gait = gait
+        self.contact = ContactModel(model.params, contact) if contact is not None else None
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
@@ -247,11 +251,15 @@ class Plant:
             self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
         T = T * self._active_mask(chain)          # a copy, zero on joints outside the chain
-        if self.compiled:
-            out = self._compiled_step(chain, T)
-            if out is not None:
-                return out
-        return self._reference_step(chain, T)
+        kin = self.kinematics() if self.contact is not None else None   # the state of tick k
+        out = self._compiled_step(chain, T) if self.compiled else None
+        if out is None:
+            out = self._reference_step(chain, T)
+        if kin is not None:
+            flat = FLAT[out.phase]
+            pivot = ("right" if flat == "left" else "left") if chain.closed else None
+            out.contacts = self.contact.evaluate(kin, flat, pivot, out.ground)
+        return out
 
     def _compiled_step(self, chain, T) -> StepOutput | None:
         """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the

@@ -1,0 +1,207 @@
+"""Contact of a foot with the ground: the support rectangles and the contact wrench conditions.
+
+The thesis welds the stance foot to the ground and never asks whether the ground could hold it.
+Here every foot in contact is checked each tick against a rigid rectangular contact with Coulomb
+friction (Caron, Pham & Nakamura, "Stability of surface contacts for humanoid robots: closed-form
+formulae of the contact wrench cone for rectangular support areas", ICRA 2015). With the wrench
+(f, tau) of the ground on the foot taken at the rectangle's centre, in the rectangle's frame
+(x along the foot, z up), half-length X and half-width Y, the wrench can be produced by contact
+forces inside friction pyramids of coefficient mu at the corners exactly when
+
+    f_z > 0,   |f_x| <= mu f_z,   |f_y| <= mu f_z                     (friction)
+    |tau_x| <= Y f_z,   |tau_y| <= X f_z                               (CoP inside the rectangle)
+    tau_min <= tau_z <= tau_max                                        (yaw torque)
+    tau_min = -mu (X + Y) f_z + |Y f_x - mu tau_x| + |X f_y - mu tau_y|
+    tau_max = +mu (X + Y) f_z - |Y f_x + mu tau_x| - |X f_y + mu tau_y|
+
+Friction is reported on the resultant (|f_t| <= mu f_z, the circular cone, which the pyramid's
+sides touch); the yaw bound is the pyramid's closed form above. A minimum normal force
+(`contact.min_normal_force`, a fraction of the body weight) keeps a contact from being "held" by
+a vanishing load.
+
+Support areas (decision, docs/contact.md): the flat foot's sole runs from the heel A10/A11 to the toe
+tip, d10 + l_toe along the foot, breadth b = `foot_breadth` h (0.055 h, Drillis & Contini as
+tabulated by Winter, "Biomechanics and Motor Control of Human Movement", table 4.1), centred on the
+foot's long axis. The toe segment beyond the toe joint O12/O13 (l_toe = `toe_length` d10) is not in
+the thesis's tables. The pivoting foot of double support stands on its toe segment only, the
+rectangle from the toe joint line to the toe tip.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Why a contact is not feasible, in the order they are checked (the first one is named).
+CONDITIONS = ("normal_force", "cop", "friction", "yaw")
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """The sole of a foot in its own frame (origin at the heel on the ground, x forward) [m]."""
+
+    heel_to_toe_joint: float     # d10
+    toe_length: float            # l_toe, toe joint to toe tip
+    breadth: float               # b
+
+    @classmethod
+    def from_config(cls, d_foot: float, height: float, contact: dict) -> "FootGeometry":
+        return cls(heel_to_toe_joint=float(d_foot), toe_length=float(contact["toe_length"]) * float(d_foot),
+                   breadth=float(contact["foot_breadth"]) * float(height))
+
+    def sole(self) -> tuple[float, float, float]:
+        """(centre x from the heel, half-length X, half-width Y) of the whole sole."""
+        length = self.heel_to_toe_joint + self.toe_length
+        return 0.5 * length, 0.5 * length, 0.5 * self.breadth
+
+    def toe_pad(self) -> tuple[float, float, float]:
+        """(centre x from the heel, X, Y) of the toe segment's sole (toe joint to toe tip)."""
+        return self.heel_to_toe_joint + 0.5 * self.toe_length, 0.5 * self.toe_length, 0.5 * self.breadth
+
+
+@dataclass(frozen=True)
+class SupportRectangle:
+    """A support rectangle on the ground: centre [m] and the foot's heading (x axis) in the world."""
+
+    centre: np.ndarray           # (3,), on the ground plane
+    heading: np.ndarray          # (2,), unit vector of the rectangle's x axis in the world xy plane
+    half_length: float           # X
+    half_width: float            # Y
+
+    def corners(self) -> np.ndarray:
+        """(4, 3) corners in the world, counter-clockwise from the rear right."""
+        cx, cy = self.heading
+        ex = np.array([cx, cy, 0.0]) * self.half_length
+        ey = np.array([-cy, cx, 0.0]) * self.half_width
+        return np.array([self.centre - ex - ey, self.centre + ex - ey,
+                         self.centre + ex + ey, self.centre - ex + ey])
+
+
+def support_rectangle(origin, rotation, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:
+    """The rectangle `centre_x` ahead of `origin` along the body's x axis (`rotation`: body to world)."""
+    R = np.asarray(rotation, float)
+    heading = R[:2, 0] / math.hypot(R[0, 0], R[1, 0])
+    centre = np.asarray(origin, float) + centre_x * np.array([heading[0], heading[1], 0.0])
+    centre[2] = 0.0
+    return SupportRectangle(centre, heading, float(half_length), float(half_width))
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """The contact conditions of one foot at one tick (ground on foot; fractions <= 1 are feasible)."""
+
+    normal_force: float          # f_z [N]
+    cop: np.ndarray              # (3,) centre of pressure, world [m]
+    cop_margin: float            # distance of the CoP to the nearest edge line, negative outside [m]
+    friction_demand: float       # |f_t| / (mu f_z)
+    yaw_demand: float            # tau_z / tau_max (tau_z >= 0) or tau_z / tau_min (< 0); inf when no bound
+    tau_z_bounds: tuple          # (tau_min, tau_max) [N m]
+    violated: str                # "" or the first of CONDITIONS that fails
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violated
+
+
+def local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple[np.ndarray, np.ndarray]:
+    """The ground's wrench on the foot at the rectangle's centre, in the rectangle's frame:
+    (f, tau), tau = m_cop + (cop - centre) x f."""
+    f = np.asarray(force, float)
+    c, s = float(rect.heading[0]), float(rect.heading[1])
+    m = np.asarray(moment_about_cop, float) + np.cross(np.asarray(cop, float) - rect.centre, f)
+    return (np.array([c * f[0] + s * f[1], -s * f[0] + c * f[1], f[2]]),
+            np.array([c * m[0] + s * m[1], -s * m[0] + c * m[1], m[2]]))
+
+
+def yaw_torque_bounds(f, tau, X: float, Y: float, mu: float) -> tuple[float, float]:
+    """(tau_min, tau_max) of the closed form (Caron et al. 2015) for the local wrench (f, tau)."""
+    fx, fy, fz = (float(v) for v in f)
+    tx, ty = float(tau[0]), float(tau[1])
+    return (-mu * (X + Y) * fz + abs(Y * fx - mu * tx) + abs(X * fy - mu * ty),
+            mu * (X + Y) * fz - abs(Y * fx + mu * tx) - abs(X * fy + mu * ty))
+
+
+def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: float,
+                  min_normal_force: float) -> ContactState:
+    """Check the ground's wrench on a foot (force, moment about the CoP, the CoP on the ground plane,
+    all world frame) against `rect`."""
+    f, tau = local_wrench(rect, force, moment_about_cop, cop)
+    fx, fy, fz = f.tolist()
+    tx, ty, tz = tau.tolist()
+    X, Y = rect.half_length, rect.half_width
+    # CoP in the rectangle's frame from the wrench at the centre (tau_x = y f_z, tau_y = -x f_z)
+    if fz > 0.0:
+        px, py = -ty / fz, tx / fz
+        margin = min(X - abs(px), Y - abs(py))
+        friction = math.hypot(fx, fy) / (mu * fz)
+    else:
+        margin, friction = -math.inf, math.inf
+    tau_min, tau_max = yaw_torque_bounds(f, tau, X, Y, mu)
+    if tz >= 0.0:
+        yaw = tz / tau_max if tau_max > 0.0 else (0.0 if tz == 0.0 else math.inf)
+    else:
+        yaw = tz / tau_min if tau_min < 0.0 else math.inf
+    if fz < min_normal_force:
+        violated = "normal_force"
+    elif margin < 0.0:
+        violated = "cop"
+    elif friction > 1.0:
+        violated = "friction"
+    elif yaw > 1.0:
+        violated = "yaw"
+    else:
+        violated = ""
+    return ContactState(fz, np.asarray(cop, float).copy(), margin, friction, yaw, (tau_min, tau_max), violated)
+
+
+def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
+    """One line naming the violated condition and by how much."""
+    if state.violated == "normal_force":
+        return f"normal force {state.normal_force:.1f} N below the minimum {min_normal_force:.1f} N"
+    if state.violated == "cop":
+        return f"centre of pressure {-state.cop_margin * 1000:.1f} mm outside the support area"
+    if state.violated == "friction":
+        return f"friction demand {state.friction_demand:.2f} x what mu = {mu:g} holds"
+    if state.violated == "yaw":
+        return (f"yaw-torque demand {state.yaw_demand:.2f} x its bound "
+                f"[{state.tau_z_bounds[0]:.1f}, {state.tau_z_bounds[1]:.1f}] N m")
+    return "feasible"
+
+
+FOOT_BODY = {"left": 10, "right": 11}
+TOE_BODY = {"left": 12, "right": 13}
+
+
+class ContactModel:
+    """The support rectangle of every foot in contact and its conditions, for one walker.
+
+    contact: the `contact` config section (mu, foot_breadth, toe_length, min_normal_force as a
+    fraction of the body weight)."""
+
+    def __init__(self, params, contact: dict):
+        self.geometry = FootGeometry.from_config(params.d_foot, params.height, contact)
+        self.mu = float(contact["mu"])
+        self.min_normal_force = float(contact["min_normal_force"]) * params.weight
+        self.a_ankle = float(params.a_ankle)
+
+    def rectangles(self, kin, flat_side: str, pivot_side: str | None) -> dict[str, SupportRectangle]:
+        """The flat foot's sole and, in double support, the pivoting foot's toe pad."""
+        out = {}
+        heel = (0.0, 0.0, -self.a_ankle)
+        cx, X, Y = self.geometry.sole()
+        body = FOOT_BODY[flat_side]
+        out[flat_side] = support_rectangle(kin.point(body, heel), kin.rotation(body), cx, X, Y)
+        if pivot_side is not None:
+            cx, X, Y = self.geometry.toe_pad()
+            toe = TOE_BODY[pivot_side]
+            # the toe body's frame sits at the toe joint, at sole level; cx is measured from the heel
+            out[pivot_side] = support_rectangle(kin.origin(toe), kin.rotation(toe),
+                                                cx - self.geometry.heel_to_toe_joint, X, Y)
+        return out
+
+    def evaluate(self, kin, flat_side: str, pivot_side: str | None, ground: dict) -> dict[str, ContactState]:
+        """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench)."""
+        return {side: contact_state(rect, ground[side].force, ground[side].moment, ground[side].cop,
+                                    self.mu, self.min_normal_force)
+                for side, rect in self.rectangles(kin, flat_side, pivot_side).items()}

@@ -1,0 +1,96 @@
+"""The contact wrench conditions against a formulation we did not derive: a rectangle's wrench is
+feasible exactly when four corner forces, each inside its friction pyramid, produce it (an LP)."""
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from humanoid_gait.dynamics.contact import (SupportRectangle, contact_state, local_wrench,
+                                            support_rectangle, yaw_torque_bounds)
+
+X, Y, MU = 0.12, 0.044, 0.6
+
+
+def corner_forces_exist(f, tau, X, Y, mu) -> bool:
+    """An LP: corner forces c_i (i = 4) with |c_ix|, |c_iy| <= mu c_iz that sum to f and whose
+    moments about the centre sum to tau."""
+    corners = [(-X, -Y), (X, -Y), (X, Y), (-X, Y)]
+    A_eq = np.zeros((6, 12))
+    for i, (px, py) in enumerate(corners):
+        A_eq[0:3, 3 * i:3 * i + 3] = np.eye(3)
+        # (px, py, 0) x (cx, cy, cz) = (py cz, -px cz, px cy - py cx)
+        A_eq[3, 3 * i + 2] = py
+        A_eq[4, 3 * i + 2] = -px
+        A_eq[5, 3 * i + 0] = -py
+        A_eq[5, 3 * i + 1] = px
+    A_ub = []
+    for i in range(4):
+        for k in (0, 1):
+            for sign in (1.0, -1.0):
+                row = np.zeros(12)
+                row[3 * i + k] = sign
+                row[3 * i + 2] = -mu
+                A_ub.append(row)
+    bounds = [(None, None), (None, None), (0.0, None)] * 4
+    res = linprog(np.zeros(12), A_ub=np.array(A_ub), b_ub=np.zeros(len(A_ub)), A_eq=A_eq,
+                  b_eq=np.concatenate([f, tau]), bounds=bounds, method="highs")
+    return res.status == 0
+
+
+def closed_form_feasible(f, tau, X, Y, mu) -> bool:
+    fx, fy, fz = f
+    tmin, tmax = yaw_torque_bounds(f, tau, X, Y, mu)
+    return bool(fz > 0 and abs(fx) <= mu * fz and abs(fy) <= mu * fz and abs(tau[0]) <= Y * fz
+                and abs(tau[1]) <= X * fz and tmin <= tau[2] <= tmax)
+
+
+def test_the_closed_form_agrees_with_the_corner_force_lp(rng):
+    agree = feasible = 0
+    n = 400
+    for _ in range(n):
+        fz = rng.uniform(50.0, 800.0)
+        f = np.array([rng.uniform(-0.7, 0.7) * fz, rng.uniform(-0.7, 0.7) * fz, fz])
+        tau = np.array([rng.uniform(-1.2, 1.2) * Y * fz, rng.uniform(-1.2, 1.2) * X * fz,
+                        rng.uniform(-1.0, 1.0) * MU * (X + Y) * fz])
+        lp = corner_forces_exist(f, tau, X, Y, MU)
+        feasible += lp
+        agree += lp == closed_form_feasible(f, tau, X, Y, MU)
+    assert agree == n
+    assert 0.1 * n < feasible < 0.9 * n          # both kinds were drawn
+
+
+def test_a_centred_vertical_load_is_feasible_and_a_large_yaw_moment_is_not():
+    rect = SupportRectangle(np.array([0.3, 0.08, 0.0]), np.array([1.0, 0.0]), X, Y)
+    w = 549.36
+    ok = contact_state(rect, [0.0, 0.0, w], [0.0, 0.0, 0.0], rect.centre, MU, 0.02 * w)
+    assert ok.feasible and ok.cop_margin == pytest.approx(Y)
+    assert ok.friction_demand == 0.0 and ok.yaw_demand == 0.0
+    bound = MU * (X + Y) * w
+    assert ok.tau_z_bounds == pytest.approx((-bound, bound))
+    twist = contact_state(rect, [0.0, 0.0, w], [0.0, 0.0, 1.5 * bound], rect.centre, MU, 0.02 * w)
+    assert twist.violated == "yaw" and twist.yaw_demand == pytest.approx(1.5)
+
+
+def test_cop_margin_and_the_order_of_the_conditions():
+    rect = support_rectangle([1.0, -0.08, 0.06], np.eye(3), 0.15, 0.15, 0.05)
+    assert rect.centre == pytest.approx([1.15, -0.08, 0.0])
+    w = 500.0
+    outside = contact_state(rect, [0.0, 0.0, w], [0.0, 0.0, 0.0], [1.35, -0.08, 0.0], MU, 10.0)
+    assert outside.violated == "cop" and outside.cop_margin == pytest.approx(-0.05)
+    slip = contact_state(rect, [0.7 * w, 0.0, w], [0.0, 0.0, 0.0], rect.centre, MU, 10.0)
+    assert slip.violated == "friction" and slip.friction_demand == pytest.approx(0.7 / MU)
+    light = contact_state(rect, [0.0, 0.0, 5.0], [0.0, 0.0, 0.0], rect.centre, MU, 10.0)
+    assert light.violated == "normal_force"
+
+
+def test_the_wrench_is_moved_to_the_centre_and_turned_into_the_feet_frame():
+    yaw = 0.3
+    R = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    rect = support_rectangle([0.0, 0.0, 0.06], R, 0.1, 0.1, 0.04)
+    cop = rect.centre + R @ np.array([0.02, -0.01, 0.0])
+    f_world = R @ np.array([30.0, -10.0, 400.0])
+    f, tau = local_wrench(rect, f_world, [0.0, 0.0, 2.0], cop)
+    assert f == pytest.approx([30.0, -10.0, 400.0])
+    # tau = p x f + (0, 0, 2) with p = (0.02, -0.01, 0) in the rectangle's frame
+    assert tau == pytest.approx(np.cross([0.02, -0.01, 0.0], [30.0, -10.0, 400.0]) + [0, 0, 2.0])
+    st = contact_state(rect, f_world, [0.0, 0.0, 2.0], cop, MU, 1.0)
+    assert st.cop_margin == pytest.approx(0.03)
