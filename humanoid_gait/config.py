@@ -40,16 +40,17 @@ POSITIVE = {
     "phase_selector.heel_contact_height", "phase_selector.heel_o1_distance",
     "opc.dt_ss", "opc.dt_ds", "simulation.dt", "simulation.loop_tolerance",
     "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
+    "contact.mu", "contact.foot_breadth",
 }
 NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
-                "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
+                "gait.heel_rise", "gait.start_speed", "contact.toe_length", "contact.min_normal_force", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
                       "opc.s_ds_pivot"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
                                            for p in ("ss", "ds")}
 POSITIVE_LISTS = {"computed_torque.weights"}
 CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrained", "thesis"),
-           "gait.start_phase": ("LDS", "RDS")}
+           "gait.start_phase": ("LDS", "RDS"), "contact.check": ("off", "report", "fail")}
 RANGES = {"simulation.substeps": (1, 1000)}
 
 

@@ -20,6 +20,14 @@ class NumericalFailure(GaitError):
         super().__init__(f"{', '.join(where)}: {reason}" if where else reason)
 
 
+class ContactViolation(GaitError):
+    """A foot's contact with the ground cannot hold the wrench the motion needs (contact.check: fail)."""
+
+    def __init__(self, tick: int, phase: str, side: str, condition: str, detail: str):
+        self.tick, self.phase, self.side, self.condition = tick, phase, side, condition
+        super().__init__(f"tick {tick}, {phase}: {side} foot contact violated ({condition}): {detail}")
+
+
 class StartPostureError(GaitError, ValueError):
     """The configured starting posture cannot be reached (or only with a stretched knee)."""
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from .config import load_config, parse_override
 from .control.computed_torque import ComputedTorque
+from .dynamics.contact import contact_rows, summarize_contacts
 from .dynamics.plant import Plant
 from .errors import GaitError, NumericalFailure
 from .gait.phase_selector import PhaseSelector
@@ -187,7 +188,8 @@ class Simulation:
                            point_velocities=vel,
                            ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt, tracking_error=tracking,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
-                           conditioning=out.conditioning)
+                           conditioning=out.conditioning, contact=contact_rows(out.contacts))
+                st.plant.check_contacts(out)
                 if progress is not None:
                     progress(t, phase, completed)
         except GaitError as exc:
@@ -197,7 +199,7 @@ class Simulation:
         return rec.finish()
 
 
-def summarize(rec: Record, dt: float = 0.01) -> dict:
+def summarize(rec: Record, dt: float = 0.01, body_weight: float | None = None) -> dict:
     t = rec["t"]
     ph = rec["phase"]
     pts = rec["points"]
@@ -215,7 +217,19 @@ def summarize(rec: Record, dt: float = 0.01) -> dict:
         "wall_time_s": rec.wall_time, "real_time_factor": dur / rec.wall_time if rec.wall_time else 0.0,
         "max_loop_error_m": float(rec["loop_error"].max()),
         "tracking_rms_m": dict(zip(REF_LABELS, np.sqrt(np.mean(rec["tracking_error"] ** 2, axis=0)))),
+        "contact": summarize_contacts(ph, rec["contact"], body_weight, PHASES) if body_weight else None,
     }
+
+
+def contact_lines(c: dict) -> str:
+    """The contact summary as a few readable lines."""
+    lines = [f"{c['feasible_fraction']:.1%} of {c['contact_ticks']} foot-ticks feasible, largest load change "
+             f"{c['max_load_change_bw_per_tick']:.2f} BW/tick"]
+    for name, p in c["per_phase"].items():
+        lines.append(f"  {name}: CoP inside {p['cop_inside_fraction']:.0%}, feasible {p['feasible_fraction']:.0%}, "
+                     f"margin >= {p['min_cop_margin_m'] * 1000:.0f} mm, friction <= {p['max_friction_demand']:.2f}, "
+                     f"yaw <= {p['max_yaw_demand']:.2f}, normal >= {p['min_normal_force_bw']:.2f} BW")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
@@ -232,9 +246,11 @@ def main(argv=None) -> int:
     rec = Simulation(cfg, controller=a.controller).run(cycles=a.cycles)
     if a.save:
         rec.save(a.save)
-    s = summarize(rec, cfg["simulation"]["dt"])
+    s = summarize(rec, cfg["simulation"]["dt"], build_model(cfg).params.weight)
     for k, v in s.items():
-        if k in ("peak_torque", "tracking_rms_m"):
+        if k == "contact" and v is not None:
+            v = contact_lines(v)
+        elif k in ("peak_torque", "tracking_rms_m"):
             v = ", ".join(f"{n}={x:.4g}" for n, x in v.items())
         elif k == "phases":
             v = " ".join(v)

@@ -94,3 +94,51 @@ def test_the_wrench_is_moved_to_the_centre_and_turned_into_the_feet_frame():
     assert tau == pytest.approx(np.cross([0.02, -0.01, 0.0], [30.0, -10.0, 400.0]) + [0, 0, 2.0])
     st = contact_state(rect, f_world, [0.0, 0.0, 2.0], cop, MU, 1.0)
     assert st.cop_margin == pytest.approx(0.03)
+
+
+def contact_run(cfg, cycles=2, **contact):
+    from humanoid_gait.sim import Simulation
+    run_cfg = {**cfg, "contact": {**cfg["contact"], **contact}}
+    return Simulation(run_cfg).run(cycles=cycles)
+
+
+def test_every_foot_in_contact_is_checked_every_tick(cfg):
+    from humanoid_gait.model.names import is_double_support
+    rec = contact_run(cfg)
+    in_contact = ~np.isnan(rec["contact"][:, :, 0])
+    expected = np.array([2 if is_double_support(p) else 1 for p in rec["phase"]])
+    assert (in_contact.sum(axis=1) == expected).all()
+    # the checked normal forces are the plant's ground forces
+    ground_fz = np.where(rec["ground"][:, :, 9] > 0, rec["ground"][:, :, 2], np.nan)
+    assert np.allclose(rec["contact"][:, :, 0], ground_fz, equal_nan=True, rtol=0, atol=1e-9)
+
+
+def test_check_fail_stops_at_the_first_violation_with_the_record_complete(cfg):
+    from humanoid_gait.dynamics.contact import CONDITIONS
+    report = contact_run(cfg)
+    bad = np.argwhere(report["contact"][:, :, 6] > 0)
+    tick, foot = bad[0]
+    failed = contact_run(cfg, check="fail")
+    assert failed.status == "failed"
+    side = ("left", "right")[foot]
+    condition = CONDITIONS[int(report["contact"][tick, foot, 6]) - 1]
+    assert f"tick {tick}," in failed.message and f"{side} foot" in failed.message and condition in failed.message
+    assert failed.n_ticks == tick + 1                     # the violating tick is recorded
+    assert np.array_equal(failed["q"], report["q"][:tick + 1])
+
+
+def test_check_off_evaluates_nothing(cfg):
+    rec = contact_run(cfg, check="off")
+    assert np.isnan(rec["contact"]).all()
+
+
+def test_the_summary_counts_load_steps_at_touchdown_and_lift_off():
+    from humanoid_gait.dynamics.contact import FIELDS, summarize_contacts
+    rows = np.full((4, 2, len(FIELDS)), np.nan)
+    rows[:, 0] = [500.0, 0.0, 0.0, 0.01, 0.1, 0.1, 0]   # left loaded throughout
+    rows[1:3, 1] = [100.0, 0.0, 0.0, -0.01, 0.1, 0.1, 2]  # right touches down at 100 N, CoP outside
+    out = summarize_contacts([0, 0, 0, 0], rows, 500.0, ("LDS",))
+    assert out["max_load_change_bw_per_tick"] == pytest.approx(1.0)   # left: 0 -> 500 N at its first tick
+    p = out["per_phase"]["LDS"]
+    assert p["contact_ticks"] == 6 and p["cop_inside_fraction"] == pytest.approx(4 / 6)
+    assert p["min_cop_margin_m"] == pytest.approx(-0.01) and out["first_violation_tick"] == 1

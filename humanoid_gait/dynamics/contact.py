@@ -80,11 +80,11 @@ class SupportRectangle:
 
 def support_rectangle(origin, rotation, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:
     """The rectangle `centre_x` ahead of `origin` along the body's x axis (`rotation`: body to world)."""
-    R = np.asarray(rotation, float)
-    heading = R[:2, 0] / math.hypot(R[0, 0], R[1, 0])
-    centre = np.asarray(origin, float) + centre_x * np.array([heading[0], heading[1], 0.0])
-    centre[2] = 0.0
-    return SupportRectangle(centre, heading, float(half_length), float(half_width))
+    c, s = float(rotation[0][0]), float(rotation[1][0])
+    norm = math.hypot(c, s)
+    c, s = c / norm, s / norm
+    centre = np.array([float(origin[0]) + centre_x * c, float(origin[1]) + centre_x * s, 0.0])
+    return SupportRectangle(centre, np.array([c, s]), float(half_length), float(half_width))
 
 
 @dataclass(frozen=True)
@@ -104,14 +104,23 @@ class ContactState:
         return not self.violated
 
 
+def _local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple:
+    """(fx, fy, fz, tx, ty, tz) as floats: the hot path of contact_state (one call per foot and tick)."""
+    f0, f1, f2 = (float(v) for v in force)
+    m0, m1, m2 = (float(v) for v in moment_about_cop)
+    r0, r1, r2 = (float(cop[i]) - float(rect.centre[i]) for i in range(3))
+    m0 += r1 * f2 - r2 * f1
+    m1 += r2 * f0 - r0 * f2
+    m2 += r0 * f1 - r1 * f0
+    c, s = float(rect.heading[0]), float(rect.heading[1])
+    return c * f0 + s * f1, -s * f0 + c * f1, f2, c * m0 + s * m1, -s * m0 + c * m1, m2
+
+
 def local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple[np.ndarray, np.ndarray]:
     """The ground's wrench on the foot at the rectangle's centre, in the rectangle's frame:
     (f, tau), tau = m_cop + (cop - centre) x f."""
-    f = np.asarray(force, float)
-    c, s = float(rect.heading[0]), float(rect.heading[1])
-    m = np.asarray(moment_about_cop, float) + np.cross(np.asarray(cop, float) - rect.centre, f)
-    return (np.array([c * f[0] + s * f[1], -s * f[0] + c * f[1], f[2]]),
-            np.array([c * m[0] + s * m[1], -s * m[0] + c * m[1], m[2]]))
+    w = _local_wrench(rect, force, moment_about_cop, cop)
+    return np.array(w[:3]), np.array(w[3:])
 
 
 def yaw_torque_bounds(f, tau, X: float, Y: float, mu: float) -> tuple[float, float]:
@@ -126,9 +135,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
                   min_normal_force: float) -> ContactState:
     """Check the ground's wrench on a foot (force, moment about the CoP, the CoP on the ground plane,
     all world frame) against `rect`."""
-    f, tau = local_wrench(rect, force, moment_about_cop, cop)
-    fx, fy, fz = f.tolist()
-    tx, ty, tz = tau.tolist()
+    fx, fy, fz, tx, ty, tz = _local_wrench(rect, force, moment_about_cop, cop)
     X, Y = rect.half_length, rect.half_width
     # CoP in the rectangle's frame from the wrench at the centre (tau_x = y f_z, tau_y = -x f_z)
     if fz > 0.0:
@@ -137,7 +144,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
         friction = math.hypot(fx, fy) / (mu * fz)
     else:
         margin, friction = -math.inf, math.inf
-    tau_min, tau_max = yaw_torque_bounds(f, tau, X, Y, mu)
+    tau_min, tau_max = yaw_torque_bounds((fx, fy, fz), (tx, ty), X, Y, mu)
     if tz >= 0.0:
         yaw = tz / tau_max if tau_max > 0.0 else (0.0 if tz == 0.0 else math.inf)
     else:
@@ -152,7 +159,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
         violated = "yaw"
     else:
         violated = ""
-    return ContactState(fz, np.asarray(cop, float).copy(), margin, friction, yaw, (tau_min, tau_max), violated)
+    return ContactState(fz, np.array(cop, dtype=float), margin, friction, yaw, (tau_min, tau_max), violated)
 
 
 def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
@@ -205,3 +212,59 @@ class ContactModel:
         return {side: contact_state(rect, ground[side].force, ground[side].moment, ground[side].cop,
                                     self.mu, self.min_normal_force)
                 for side, rect in self.rectangles(kin, flat_side, pivot_side).items()}
+
+
+# One foot's row in the recorded per-tick contact array (both feet: shape (2, len(FIELDS)),
+# left first); every entry NaN while the foot is off the ground.
+FIELDS = ("normal_force", "cop_x", "cop_y", "cop_margin", "friction_demand", "yaw_demand", "violation")
+SIDES = ("left", "right")
+
+
+def contact_rows(contacts: dict) -> np.ndarray:
+    """(2, len(FIELDS)): side -> ContactState as the recorded rows; violation = 1 + the index of
+    the violated condition in CONDITIONS, 0 when feasible."""
+    rows = np.full((2, len(FIELDS)), np.nan)
+    for i, side in enumerate(SIDES):
+        c = contacts.get(side)
+        if c is not None:
+            code = CONDITIONS.index(c.violated) + 1 if c.violated else 0
+            rows[i] = (c.normal_force, c.cop[0], c.cop[1], c.cop_margin, c.friction_demand,
+                       c.yaw_demand, code)
+    return rows
+
+
+def summarize_contacts(phases, rows, body_weight: float, phase_names) -> dict:
+    """The contact figures of a run from its per-tick phases (n,) and contact rows (n, 2, FIELDS).
+
+    Per phase: contact ticks (feet in contact summed over ticks), the fraction with the CoP inside,
+    the fraction feasible, the smallest CoP margin [m], the largest friction and yaw demands, the
+    smallest normal force [BW]. Over the run: the largest change of a foot's normal force from one
+    tick to the next [BW], a foot's first and last contact ticks included (off the ground counts
+    as 0 N)."""
+    phases = np.asarray(phases)
+    rows = np.asarray(rows, float)
+    out: dict = {"per_phase": {}}
+    contact = ~np.isnan(rows[:, :, 0])
+    for ph, name in enumerate(phase_names):
+        sel = contact & (phases == ph)[:, None]
+        if not sel.any():
+            continue
+        r = rows[sel]
+        out["per_phase"][name] = {
+            "contact_ticks": int(sel.sum()),
+            "cop_inside_fraction": float(np.mean(r[:, 3] >= 0.0)),
+            "feasible_fraction": float(np.mean(r[:, 6] == 0)),
+            "min_cop_margin_m": float(r[:, 3].min()),
+            "max_friction_demand": float(r[:, 4].max()),
+            "max_yaw_demand": float(r[:, 5].max()),
+            "min_normal_force_bw": float(r[:, 0].min() / body_weight),
+        }
+    load = np.where(contact, rows[:, :, 0], 0.0) / body_weight
+    padded = np.vstack([np.zeros((1, 2)), load, np.zeros((1, 2))])
+    out["max_load_change_bw_per_tick"] = float(np.abs(np.diff(padded, axis=0)).max()) if len(load) else 0.0
+    feasible = contact & (rows[:, :, 6] == 0)
+    out["contact_ticks"] = int(contact.sum())
+    out["feasible_fraction"] = float(feasible.sum() / contact.sum()) if contact.any() else 1.0
+    first_bad = np.argwhere(contact & (rows[:, :, 6] > 0))
+    out["first_violation_tick"] = int(first_bad[0, 0]) if len(first_bad) else None
+    return out

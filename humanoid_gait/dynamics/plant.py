@@ -11,12 +11,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import NumericalFailure, StartPostureError
+from ..errors import ContactViolation, NumericalFailure, StartPostureError
 from ..gait.reinit import TOE, reinitialise, hat_roll
 from ..model.names import PHASES, is_double_support, joint_index, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
-from .contact import ContactModel
+from .contact import ContactModel, describe_violation
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import _layout
@@ -29,6 +29,9 @@ FOOT = {"left": 10, "right": 11}
 # A fixed layout of every joint reaction of every phase (zeros where a phase has none).
 REACTION_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee",
                    "left_ankle", "right_ankle", "left_toe", "right_toe")
+
+
+CONTACT_CHECKS = ("off", "report", "fail")
 
 
 class PlantError(NumericalFailure):
@@ -104,7 +107,10 @@ class Plant:
         self.max_joint_speed = float(simulation.get("max_joint_speed", 100.0))
         self.loop_failure = float(simulation.get("loop_failure", 1e-6))
         self.gait = gait
-        self.contact = ContactModel(model.params, contact) if contact is not None else None
+        self.contact_check = str(contact["check"]) if contact is not None else "off"
+        if self.contact_check not in CONTACT_CHECKS:
+            raise ValueError(f"contact.check: expected one of {CONTACT_CHECKS}, got {self.contact_check!r}")
+        self.contact = ContactModel(model.params, contact) if self.contact_check != "off" else None
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
@@ -219,6 +225,17 @@ class Plant:
                 f"({flat_new}) is not flat on the ground", self.tick, PHASES[old])
         self.phase = new
         return True
+
+    def check_contacts(self, out: "StepOutput") -> None:
+        """With contact.check = fail: raise ContactViolation for the first infeasible foot of `out`
+        (called once the tick's results are recorded, so the record is complete up to it)."""
+        if self.contact_check != "fail":
+            return
+        for side in ("left", "right"):
+            c = out.contacts.get(side)
+            if c is not None and c.violated:
+                raise ContactViolation(out.tick, PHASES[out.phase], side, c.violated,
+                                       describe_violation(c, self.contact.mu, self.contact.min_normal_force))
 
     # -- integration ------------------------------------------------------------------
     def _fail(self, reason: str):
