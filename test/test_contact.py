@@ -111,6 +111,13 @@ def test_every_foot_in_contact_is_checked_every_tick(cfg):
     # the checked normal forces are the plant's ground forces
     ground_fz = np.where(rec["ground"][:, :, 9] > 0, rec["ground"][:, :, 2], np.nan)
     assert np.allclose(rec["contact"][:, :, 0], ground_fz, equal_nan=True, rtol=0, atol=1e-9)
+    # the recorded support rectangle gives back the recorded margin of the recorded CoP
+    from humanoid_gait.dynamics.contact import contact_state, rectangle_from_row
+    k, side = 50, 0
+    row = rec["contact"][k, side]
+    g = rec["ground"][k, side]
+    again = contact_state(rectangle_from_row(row), g[0:3], g[3:6], g[6:9], cfg["contact"]["mu"], 0.0)
+    assert again.cop_margin == pytest.approx(row[3], abs=1e-12)
 
 
 def test_check_fail_stops_at_the_first_violation_with_the_record_complete(cfg):
@@ -135,8 +142,9 @@ def test_check_off_evaluates_nothing(cfg):
 def test_the_summary_counts_load_steps_at_touchdown_and_lift_off():
     from humanoid_gait.dynamics.contact import FIELDS, summarize_contacts
     rows = np.full((4, 2, len(FIELDS)), np.nan)
-    rows[:, 0] = [500.0, 0.0, 0.0, 0.01, 0.1, 0.1, 0]   # left loaded throughout
-    rows[1:3, 1] = [100.0, 0.0, 0.0, -0.01, 0.1, 0.1, 2]  # right touches down at 100 N, CoP outside
+    area = [0.0, 0.0, 0.0, 0.1, 0.04]
+    rows[:, 0] = [500.0, 0.0, 0.0, 0.01, 0.1, 0.1, 0] + area    # left loaded throughout
+    rows[1:3, 1] = [100.0, 0.0, 0.0, -0.01, 0.1, 0.1, 2] + area  # right touches down at 100 N, CoP outside
     out = summarize_contacts([0, 0, 0, 0], rows, 500.0, ("LDS",))
     assert out["max_load_change_bw_per_tick"] == pytest.approx(1.0)   # left: 0 -> 500 N at its first tick
     p = out["per_phase"]["LDS"]

@@ -98,6 +98,7 @@ class ContactState:
     yaw_demand: float            # tau_z / tau_max (tau_z >= 0) or tau_z / tau_min (< 0); inf when no bound
     tau_z_bounds: tuple          # (tau_min, tau_max) [N m]
     violated: str                # "" or the first of CONDITIONS that fails
+    area: SupportRectangle | None = None
 
     @property
     def feasible(self) -> bool:
@@ -159,7 +160,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
         violated = "yaw"
     else:
         violated = ""
-    return ContactState(fz, np.array(cop, dtype=float), margin, friction, yaw, (tau_min, tau_max), violated)
+    return ContactState(fz, np.array(cop, dtype=float), margin, friction, yaw, (tau_min, tau_max), violated, rect)
 
 
 def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
@@ -216,8 +217,18 @@ class ContactModel:
 
 # One foot's row in the recorded per-tick contact array (both feet: shape (2, len(FIELDS)),
 # left first); every entry NaN while the foot is off the ground.
-FIELDS = ("normal_force", "cop_x", "cop_y", "cop_margin", "friction_demand", "yaw_demand", "violation")
+FIELDS = ("normal_force", "cop_x", "cop_y", "cop_margin", "friction_demand", "yaw_demand", "violation",
+          "area_x", "area_y", "area_heading", "area_half_length", "area_half_width")
+"""[N], [m], [m], [m], [-], [-], code, then the support rectangle: centre [m], heading [rad], X, Y [m]."""
 SIDES = ("left", "right")
+
+
+def rectangle_from_row(row) -> SupportRectangle:
+    """The support rectangle stored in a recorded contact row."""
+    heading = float(row[FIELDS.index("area_heading")])
+    return SupportRectangle(np.array([row[FIELDS.index("area_x")], row[FIELDS.index("area_y")], 0.0]),
+                            np.array([math.cos(heading), math.sin(heading)]),
+                            float(row[FIELDS.index("area_half_length")]), float(row[FIELDS.index("area_half_width")]))
 
 
 def contact_rows(contacts: dict) -> np.ndarray:
@@ -228,8 +239,10 @@ def contact_rows(contacts: dict) -> np.ndarray:
         c = contacts.get(side)
         if c is not None:
             code = CONDITIONS.index(c.violated) + 1 if c.violated else 0
+            a = c.area
             rows[i] = (c.normal_force, c.cop[0], c.cop[1], c.cop_margin, c.friction_demand,
-                       c.yaw_demand, code)
+                       c.yaw_demand, code, a.centre[0], a.centre[1], math.atan2(a.heading[1], a.heading[0]),
+                       a.half_length, a.half_width)
     return rows
 
 
