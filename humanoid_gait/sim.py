@@ -17,7 +17,8 @@ import numpy as np
 from .config import load_config, parse_override
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
-from .runner.metrics import run_summary
+from .dynamics.contact import contact_rows
+from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
 from .runner.signals import REF_LABELS, Record, actual_outputs, ground_rows, padded_reference  # noqa: F401
 from .runner.stages import STAGES, build_model, build_stage, build_stages  # noqa: F401
@@ -48,7 +49,7 @@ class Simulation:
         start phase comes round again) or `duration` seconds of simulated time; `max_duration`
         [s] overrides the stall limit (runner/run_rule.py)."""
         st = self.stages
-        rec = Record(reaction_labels=st.plant.reaction_labels)
+        rec = Record(reaction_labels=st.plant.reaction_labels, body_weight=st.model.params.weight)
         rule = RunRule(int(st.plant.phase), cycles=cycles, duration=duration, stall_after=max_duration)
         if rule.unbounded:
             raise ValueError("Simulation.run: give cycles, duration or max_duration (nothing would end the run)")
@@ -75,7 +76,8 @@ class Simulation:
                            torques=T, reactions=out.reactions, ground=ground_rows(out.ground), points=pts,
                            point_velocities=vel, ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
-                           conditioning=out.conditioning)
+                           conditioning=out.conditioning, contact=contact_rows(out.contacts))
+                st.plant.check_contacts(out)
                 if progress is not None:
                     progress(t, phase, rule.completed)
         except GaitError as exc:
@@ -88,7 +90,7 @@ class Simulation:
 def summarize(rec: Record) -> dict:
     """The run's summary: runner.metrics.run_summary (the same definitions as analyze and bringup's
     summary) and what only the in-process run knows (status, wall time, loop error)."""
-    summary = run_summary(rec.rows)
+    summary = run_summary(rec.rows, rec.body_weight)
     o1_z = rec["points"][:, 0, 2]
     dur = summary.get("duration_s", 0.0)
     return {
@@ -115,7 +117,9 @@ def main(argv=None) -> int:
     if a.save:
         rec.save(a.save)
     for k, v in summarize(rec).items():
-        if k in ("peak_torque_Nm", "tracking_rms_m"):
+        if k == "contact":
+            v = contact_lines(v)
+        elif k in ("peak_torque_Nm", "tracking_rms_m"):
             v = ", ".join(f"{n}={x:.4g}" if x is not None else f"{n}=-" for n, x in v.items())
         elif k == "phases":
             v = " ".join(v)

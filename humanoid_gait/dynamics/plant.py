@@ -12,11 +12,12 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import NumericalFailure, StartPostureError
+from ..errors import ContactViolation, NumericalFailure, StartPostureError
 from ..model.names import joint_index
 from ..model.phases import PHASES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
+from .contact import ContactModel, describe_violation
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import chain_layout
@@ -27,6 +28,9 @@ from .solve import (DynamicsResult, GroundWrench, JointWrench, direct_dynamics, 
 # A fixed layout of every joint reaction of every phase (zeros where a phase has none).
 REACTION_JOINTS = ("left_hip", "right_hip", "left_knee", "right_knee",
                    "left_ankle", "right_ankle", "left_toe", "right_toe")
+
+
+CONTACT_CHECKS = ("off", "report", "fail")
 
 
 class PlantError(NumericalFailure):
@@ -62,6 +66,7 @@ class StepOutput:
     rank: int = 0
     conditioning: float = 1.0
     joint_wrench_arrays: tuple | None = None    # (names, forces, moments, points), see `joints`
+    contacts: dict = field(default_factory=dict)   # side -> contact.ContactState (feet in contact)
 
     @cached_property
     def joints(self) -> dict:
@@ -83,7 +88,8 @@ def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -
 class Plant:
     name = "plant"
 
-    def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None):
+    def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None,
+                 contact: dict | None = None):
         self.model = model
         self.dt = float(simulation["dt"])
         self.integrator = str(simulation["integrator"]).lower()
@@ -95,6 +101,10 @@ class Plant:
         self.max_joint_speed = float(simulation.get("max_joint_speed", 100.0))
         self.loop_failure = float(simulation.get("loop_failure", 1e-6))
         self.gait = gait
+        self.contact_check = str(contact["check"]) if contact is not None else "off"
+        if self.contact_check not in CONTACT_CHECKS:
+            raise ValueError(f"contact.check: expected one of {CONTACT_CHECKS}, got {self.contact_check!r}")
+        self.contact = ContactModel(model.params, contact) if self.contact_check != "off" else None
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
@@ -208,6 +218,17 @@ class Plant:
         self.phase = new
         return True
 
+    def check_contacts(self, out: "StepOutput") -> None:
+        """With contact.check = fail: raise ContactViolation for the first infeasible foot of `out`
+        (called once the tick's results are recorded, so the record is complete up to it)."""
+        if self.contact_check != "fail":
+            return
+        for side in ("left", "right"):
+            c = out.contacts.get(side)
+            if c is not None and c.violated:
+                raise ContactViolation(out.tick, PHASES[out.phase], side, c.violated,
+                                       describe_violation(c, self.contact.mu, self.contact.min_normal_force))
+
     # -- integration ------------------------------------------------------------------
     def _fail(self, reason: str):
         raise PlantError(reason, self.tick, PHASES[self.phase])
@@ -239,11 +260,13 @@ class Plant:
             self._fail(f"non-finite torque on {', '.join(bad)}")
         chain = self.model.chain(self.phase)
         T = T * chain.active_mask                 # a copy, zero on joints outside the chain
-        if self.compiled:
-            out = self._compiled_step(chain, T)
-            if out is not None:
-                return out
-        return self._reference_step(chain, T)
+        kin = self.kinematics() if self.contact is not None else None   # the state of tick k
+        out = self._compiled_step(chain, T) if self.compiled else None
+        if out is None:
+            out = self._reference_step(chain, T)
+        if kin is not None:
+            out.contacts = self.contact.evaluate(kin, Phase.of(out.phase), out.ground)
+        return out
 
     def _compiled_step(self, chain, T) -> StepOutput | None:
         """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dynamics.contact import summarize_contacts
 from ..model.names import JOINT_NAMES
 from ..model.phases import DOUBLE_SUPPORT_IDS, PHASES
 from .signals import I_O1, REF_LABELS, actual_output_rows
@@ -126,9 +127,10 @@ def peak_torques(rows) -> dict:
     return {name: float(v) for name, v in zip(JOINT_NAMES, peak)}
 
 
-def run_summary(rows) -> dict:
+def run_summary(rows, body_weight: float | None = None) -> dict:
     """The summary metrics every report shows (keys: phases; with two ticks or more distance_m,
-    duration_s, speed_m_s; peak_torque_Nm; tracking_rms_m of the outputs compared at least once)."""
+    duration_s, speed_m_s; peak_torque_Nm; tracking_rms_m of the outputs compared at least once;
+    with the contact rows and the body weight [N], contact: dynamics.contact.summarize_contacts)."""
     out = {"phases": phase_sequence(rows["phase"])}
     if len(rows["t"]) > 1:
         out.update(distance_m=distance(rows), duration_s=duration(rows), speed_m_s=speed(rows))
@@ -136,4 +138,17 @@ def run_summary(rows) -> dict:
         out["peak_torque_Nm"] = peak_torques(rows)
     if "ref_p" in rows and "ref_dt" in rows:
         out["tracking_rms_m"] = {lab: v for lab, v in tracking_rms(rows).items() if v is not None}
+    if "contact" in rows and body_weight and len(rows["contact"]):
+        out["contact"] = summarize_contacts(rows["phase"], rows["contact"], body_weight, PHASES)
     return out
+
+
+def contact_lines(c: dict) -> str:
+    """The contact summary as a few readable lines."""
+    lines = [f"{c['feasible_fraction']:.1%} of {c['contact_ticks']} foot-ticks feasible, largest load change "
+             f"{c['max_load_change_bw_per_tick']:.2f} BW/tick"]
+    for name, p in c["per_phase"].items():
+        lines.append(f"  {name}: CoP inside {p['cop_inside_fraction']:.0%}, feasible {p['feasible_fraction']:.0%}, "
+                     f"margin >= {p['min_cop_margin_m'] * 1000:.0f} mm, friction <= {p['max_friction_demand']:.2f}, "
+                     f"yaw <= {p['max_yaw_demand']:.2f}, normal >= {p['min_normal_force_bw']:.2f} BW")
+    return "\n".join(lines)

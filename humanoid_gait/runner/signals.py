@@ -31,6 +31,7 @@ class Record:
     message: str = ""
     wall_time: float = 0.0
     cycles: int = 0
+    body_weight: float = 0.0          # [N], for the contact figures in body weights
 
     def append(self, **signals):
         for k, v in signals.items():
