@@ -24,6 +24,7 @@ import importlib
 import sys
 from dataclasses import dataclass
 
+from .dynamics.contact import FIELDS as CONTACT_FIELDS
 from .dynamics.plant import REACTION_JOINTS
 from .gait.reference import DS_LABELS, SS_LABELS
 from .model.names import JOINT_NAMES, KEY_POINTS
@@ -116,6 +117,7 @@ REFERENCE_SS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(SS_LABELS)), extra_
 REFERENCE_DS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(DS_LABELS)), extra_header=2)
 LOOP_ERROR_LAYOUT = ArrayLayout((("loop_error",),))
 COP_LAYOUT = ArrayLayout((FEET, XYZ))
+CONTACT_LAYOUT = ArrayLayout((FEET, CONTACT_FIELDS))
 JOINT_POINTS_LAYOUT = ArrayLayout((REACTION_JOINTS, XYZ))
 TRACKING_LAYOUT = ArrayLayout((("reference", "actual"), TRACKED, XYZ))
 
@@ -193,6 +195,11 @@ GROUND_WRENCH = {foot: Topic(f"/plant/ground_wrench/{foot}", WRENCH, PLANT, (),
                  for foot in FEET}
 GROUND_COP = _array("/plant/ground_cop", PLANT, (), "CoP of each foot, world frame, m; NaN when not in contact",
                     COP_LAYOUT, nan_allowed=True, observers=(VISUALIZER,))
+CONTACT = _array("/plant/contact", PLANT, (),
+                 "contact conditions of each foot (dynamics/contact.py): normal force N, CoP m, CoP margin m "
+                 "(negative outside), friction and yaw demand (<= 1 feasible), violation code, support "
+                 "rectangle (centre m, heading rad, half sizes m); NaN when not in contact",
+                 CONTACT_LAYOUT, nan_allowed=True, observers=(VISUALIZER,))
 # The joint wrenches: frame_id is the joint's name, a frame at the joint point (its row of
 # /plant/joint_points) with the world's axes.
 JOINT_WRENCH = {joint: Topic(f"/plant/joint_wrench/{joint}", WRENCH, PLANT, (),
@@ -209,7 +216,7 @@ JOINT_POINTS = _array("/plant/joint_points", PLANT, (),
 TOPICS: tuple[Topic, ...] = (
     CLOCK, PRE_SWITCH_PHASE, PRE_SWITCH_KEY_POINTS, GAIT_PHASE, JOINT_STATES, KEY_POINT_STATES, GAIT_REFERENCE,
     COMMAND_ACCEL, TORQUES, APPLIED_EFFORT, JOINT_ACCEL, REACTIONS, LOOP_ERROR, *GROUND_WRENCH.values(),
-    GROUND_COP, *JOINT_WRENCH.values(), JOINT_POINTS,
+    GROUND_COP, *JOINT_WRENCH.values(), JOINT_POINTS, CONTACT,
 )
 
 # the visualizer's outputs (humanoid_gait.nodes.visualizer): recorded when it runs (recorder record_viz)

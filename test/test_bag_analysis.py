@@ -18,7 +18,7 @@ pytestmark = pytest.mark.ros
 
 PNG = b"\x89PNG\r\n\x1a\n"
 ROW_KEYS = ("t", "phase", "q", "qd", "qdd", "u", "torques", "reactions", "ground", "points",
-            "point_velocities", "ref_p", "ref_v", "ref_dt", "loop_error")
+            "point_velocities", "ref_p", "ref_v", "ref_dt", "loop_error", "contact")
 
 
 def stamp_s(header) -> float:

@@ -36,7 +36,7 @@ def test_names_are_unique_and_every_end_is_a_node():
 def test_the_wrench_joints_are_the_cores():
     assert tuple(T.JOINT_WRENCH) == REACTION_JOINTS
     assert T.JOINT_POINTS.layout.dims[0] == REACTION_JOINTS
-    assert T.NAN_ALLOWED == {T.GROUND_COP.name, T.JOINT_POINTS.name, T.VIZ_TRACKING.name}
+    assert T.NAN_ALLOWED == {T.GROUND_COP.name, T.JOINT_POINTS.name, T.CONTACT.name, T.VIZ_TRACKING.name}
 
 
 def test_the_bag_layer_reads_the_table_without_ros():

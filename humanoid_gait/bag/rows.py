@@ -14,7 +14,8 @@ about the CoP from /plant/ground_wrench/<side>, CoP from /plant/ground_cop; zero
 not in contact, as the in-process runner records it), `points`, `point_velocities` (N, 6, 3)
 (/plant/key_points), `ref_p`, `ref_v` (N, 9) in the layout O1 xyz, heel xyz, G1 xyz with NaN where
 the phase prescribes nothing (the reference's per-phase labels: 9 in SS, 7 in DS), `ref_dt` (N,)
-(its header), `loop_error` (N,) (/plant/loop_error). Rows whose topic is missing from the bag are
+(its header), `loop_error` (N,) (/plant/loop_error), `contact` (N, 2, 12) (/plant/contact: the rows of
+dynamics.contact.FIELDS per foot, NaN off the ground). Rows whose topic is missing from the bag are
 left out (the analysis skips their metrics).
 
 Configuration: the recorder writes the resolved core config as MCAP metadata "humanoid_gait"
@@ -47,7 +48,8 @@ COP = T.GROUND_COP.name
 STAMPED = {T.JOINT_STATES.name, T.APPLIED_EFFORT.name}        # JointState: (position, velocity, effort)
 # the topics the rows are read from
 TOPICS = (JOINTS, PHASE, KEY_POINTS, T.JOINT_ACCEL.name, T.COMMAND_ACCEL.name, T.APPLIED_EFFORT.name,
-          T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name)
+          T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name,
+          T.CONTACT.name)
 
 
 class BagConfigWarning(UserWarning):
@@ -279,6 +281,8 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
         rows["ref_p"] = np.array([padded(r[2][1], r[1][0]) for r in ref])
         rows["ref_v"] = np.array([padded(r[2][1], r[1][1]) for r in ref])
         rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
+    if by[T.CONTACT.name] and complete(T.CONTACT.name):
+        rows["contact"] = vector(T.CONTACT.name).reshape(len(ticks), *T.CONTACT.layout.shape)
     if by[COP] and complete(COP):
         ground = np.zeros((len(ticks), 2, 10))
         for i, k in enumerate(ticks):

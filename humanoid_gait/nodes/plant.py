@@ -29,6 +29,8 @@ import numpy as np
 
 from .. import topics as T
 from ..bag import cdr
+from ..dynamics.contact import contact_rows
+from ..errors import ContactViolation
 from ..realtime import wait_until
 from . import codec
 from . import contract as c
@@ -59,6 +61,7 @@ class PlantNode(GraphNode):
         self.accel_out = codec.ArrayCodec(T.JOINT_ACCEL.layout)
         self.loop_error_out = codec.ArrayCodec(T.LOOP_ERROR.layout)
         self.cop_out = codec.ArrayCodec(T.GROUND_COP.layout)
+        self.contact_out = codec.ArrayCodec(T.CONTACT.layout)
         self.reactions_out = codec.ArrayCodec(T.ArrayLayout((tuple(self.plant.reaction_labels),)))
         self.joint_points_out = codec.ArrayCodec(T.JOINT_POINTS.layout)
         # (name in the core's output, topic, serialized form) of each wrench, in the order of the CoP
@@ -139,10 +142,10 @@ class PlantNode(GraphNode):
             self.stop_reason = f"aborted: {body.get('reason', 'fault')}"
         self._finish()
 
-    def _fail_run(self, error: Exception) -> None:
-        """A numerical failure of the core (NumericalFailure/PlantError: tick, phase, reason): the run
-        ends here, cleanly; everything published so far is complete and goes into the bag."""
-        self.failure = f"numerical failure: {error}"
+    def _fail_run(self, error: Exception, kind: str = "numerical failure") -> None:
+        """A failure of the core (NumericalFailure/PlantError or ContactViolation: tick, phase, reason):
+        the run ends here, cleanly; everything published so far is complete and goes into the bag."""
+        self.failure = f"{kind}: {error}"
         self.stop_reason = self.failure
         self.get_logger().error(self.failure)
         self._finish()
@@ -234,6 +237,11 @@ class PlantNode(GraphNode):
             self._fail_run(error)
             return
         self._publish_results(tick, t, torques, out)
+        try:
+            self.plant.check_contacts(out)            # contact.check: fail, once the tick is published
+        except ContactViolation as error:
+            self._fail_run(error, "contact violation")
+            return
         self.state = IDLE
         if self.plant.tick % self.status_every == 0:
             self._publish_status()
@@ -267,6 +275,7 @@ class PlantNode(GraphNode):
         self.publish_cdr(T.GROUND_COP.name, self.cop_out.cdr(tick, t, cop))
         points = self._publish_wrenches(tick, self._joint_topics, out.joints, "point")
         self.publish_cdr(T.JOINT_POINTS.name, self.joint_points_out.cdr(tick, t, points))
+        self.publish_cdr(T.CONTACT.name, self.contact_out.cdr(tick, t, contact_rows(out.contacts)))
 
     def _publish_wrenches(self, tick: int, topics, wrenches: dict, where: str) -> np.ndarray:
         """A WrenchStamped for each (name, topic, layout) of `topics` that `wrenches` holds; returns

@@ -54,7 +54,7 @@ class VisualizerNode(GraphNode):
         handlers = {
             T.GAIT_PHASE.name: self._on_phase, T.JOINT_STATES.name: self._on_joints,
             T.KEY_POINT_STATES.name: self._on_points, T.GAIT_REFERENCE.name: self._on_reference,
-            T.GROUND_COP.name: self._on_cop,
+            T.GROUND_COP.name: self._on_cop, T.CONTACT.name: self._on_contact,
             **{topic.name: self._wrench_handler(foot) for foot, topic in T.GROUND_WRENCH.items()},
         }
         for name in INPUTS:
@@ -98,6 +98,10 @@ class VisualizerNode(GraphNode):
     def _on_cop(self, msg):
         tick, _, payload, _ = codec.decode_array(msg)
         return self.scenes.put(tick, "cop", payload)
+
+    def _on_contact(self, msg):
+        tick, _, payload, _ = codec.decode_array(msg)
+        return self.scenes.put(tick, "contact", payload)
 
     def _wrench_handler(self, side: str):
         def on_wrench(msg):

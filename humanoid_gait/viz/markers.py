@@ -39,10 +39,13 @@ TEXT = (1.0, 1.0, 1.0, 1.0)
 GHOST = {"O1": (1.0, 0.2, 0.9, 0.35), "G1": (1.0, 0.9, 0.1, 0.35)}
 PATH = (0.95, 0.95, 0.30, 0.9)
 SIDE_COLOUR = {"left": LEFT, "right": RIGHT}
+FEASIBLE = (0.20, 0.90, 0.40, 0.9)        # a support area whose contact conditions hold
+INFEASIBLE = (1.00, 0.15, 0.15, 0.9)      # ... one the ground could not hold
 
 LINK_WIDTH = 0.015
 JOINT_DIAMETER = 0.035
 GHOST_DIAMETER = 0.06
+COP_DIAMETER = 0.025
 TEXT_HEIGHT = 0.05
 
 
@@ -127,6 +130,22 @@ class MarkerBuilder:
             label.pose.position = _point(end + np.array([0.0, 0.0, 0.03]))
             label.text = f"{side} {np.linalg.norm(force):.0f} N"
             add(label)
+
+        for i, side in enumerate(SIDES):
+            area = self._marker("support_area", i, Marker.LINE_STRIP, (LINK_WIDTH, 0, 0), FEASIBLE)
+            cop = self._marker("cop", i, Marker.SPHERE, (COP_DIAMETER,) * 3, FEASIBLE)
+            support = scene.supports.get(side)
+            if support is None:
+                add(area, Marker.DELETE)
+                add(cop, Marker.DELETE)
+                continue
+            corners, where, feasible = support
+            colour = _colour(FEASIBLE if feasible else INFEASIBLE)
+            area.color = cop.color = colour
+            area.points = [_point(xyz) for xyz in corners] + [_point(corners[0])]
+            add(area)
+            cop.pose.position = _point(where)
+            add(cop)
 
         for i, name in enumerate(("O1", "G1")):
             ghost = self._marker("reference", i, Marker.SPHERE, (GHOST_DIAMETER,) * 3, GHOST[name])

@@ -2,8 +2,9 @@
 Python + numpy, no ROS).
 
 A tick's scene needs: the phase (/gait/phase), q (/joint_states), the key points (/plant/key_points),
-the reference (/gait/reference), the centres of pressure (/plant/ground_cop) and the ground wrench of
-every foot whose CoP is finite (/plant/ground_wrench/<side>). Messages of different topics may arrive
+the reference (/gait/reference), the centres of pressure (/plant/ground_cop), the ground wrench of
+every foot whose CoP is finite (/plant/ground_wrench/<side>) and the contact conditions with the
+support rectangles (/plant/contact). Messages of different topics may arrive
 in any order; `SceneBuilder.put` hands out complete ticks in increasing tick order. A tick that stays
 incomplete while newer ones arrive (a message lost, or a visualizer that joined mid-run) is dropped
 once it is `window` ticks old; `flush()` draws what is left at the end of the run (ticks with at
@@ -22,13 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from humanoid_gait.dynamics.contact import FIELDS as CONTACT_FIELDS
+from humanoid_gait.dynamics.contact import rectangle_from_row
 from humanoid_gait.model.names import KEY_POINTS
 from humanoid_gait.model.phases import Phase
 from humanoid_gait.model.tree import WalkerModel
 
 from .skeleton import SIDES, Skeleton, skeleton
 
-REQUIRED = ("phase", "joints", "points", "reference", "cop")
+REQUIRED = ("phase", "joints", "points", "reference", "cop", "contact")
 MINIMAL = ("phase", "joints", "points")
 TRACKED = ("O1", "G1", "heel")
 
@@ -41,6 +44,7 @@ class Scene:
     skeleton: Skeleton
     points: np.ndarray                         # (6, 3) key points
     ground: dict = field(default_factory=dict)  # side -> (cop (3,), force (3,)) for feet in contact
+    supports: dict = field(default_factory=dict)  # side -> (support corners (4, 3), CoP (3,), feasible)
     ghosts: dict = field(default_factory=dict)  # "O1"/"G1" -> desired position (3,)
     swing_path: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
     tracking: np.ndarray = field(default_factory=lambda: np.full((2, 3, 3), np.nan))  # [ref, actual] x TRACKED x xyz
@@ -137,6 +141,12 @@ class SceneBuilder:
                 force = slot.get(f"wrench:{side}")
                 if force is not None and np.all(np.isfinite(cop[i])):
                     scene.ground[side] = (cop[i].copy(), np.asarray(force, dtype=float).copy())
+        if "contact" in slot:
+            rows = np.asarray(slot["contact"], dtype=float).reshape(len(SIDES), len(CONTACT_FIELDS))
+            for i, side in enumerate(SIDES):
+                if np.isfinite(rows[i, 0]):
+                    cop = np.array([rows[i, 1], rows[i, 2], 0.0])
+                    scene.supports[side] = (rectangle_from_row(rows[i]).corners(), cop, rows[i, 6] == 0)
         ref = slot.get("reference")
         current = reference_points(ref) if ref is not None else None
         if ref is not None:
