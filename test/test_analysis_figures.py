@@ -25,7 +25,7 @@ def run(cfg):
 def test_all_figures_written_and_not_blank(run, model, tmp_path):
     calls = []
     paths = write_figures(run.rows, model, tmp_path, progress=lambda d, n: calls.append((d, n)))
-    expected = {f"fig5_{n:02d}" for n in range(1, 19)} | {"fig_cop_foot"}
+    expected = {f"fig5_{n:02d}" for n in range(1, 19)} | {"fig_contact"}
     assert {name[:7] if name.startswith("fig5_") else name for name in paths} == expected
     assert calls[-1] == (len(paths), len(paths))
     for name, path in paths.items():

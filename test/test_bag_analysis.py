@@ -119,7 +119,7 @@ def test_bringup_summary_reports_what_analyze_and_sim_report(opc_bag, opc_analys
 def test_thesis_figures_are_written(opc_analysis):
     paths, out = opc_analysis
     figures = sorted(p.name for p in out.glob("*.png"))
-    expected = [f"fig5_{n:02d}" for n in range(1, 19)] + ["fig_cop_foot"]
+    expected = [f"fig5_{n:02d}" for n in range(1, 19)] + ["fig_contact"]
     assert [name for name in expected if not any(f.startswith(name) for f in figures)] == []
     for name in figures:
         data = (out / name).read_bytes()

@@ -117,7 +117,7 @@ def test_analyze_uses_the_readable_part_of_a_damaged_bag(damaged, tmp_path, caps
     assert metrics["bag_complete"] is False and metrics["bag_read"] in lines[0]
     assert metrics["config_from_bag"] is True and metrics["mass_kg"] == 56.0     # the config metadata survived
     assert len((tmp_path / "ticks.csv").read_text().splitlines()) == ticks + 1
-    assert any(tmp_path.glob("fig5_01*.png")) and (tmp_path / "fig_cop_foot.png").exists()
+    assert any(tmp_path.glob("fig5_01*.png")) and (tmp_path / "fig_contact.png").exists()
 
 
 def run_replay(path, domain: int, *args: str) -> subprocess.Popen:

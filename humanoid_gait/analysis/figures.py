@@ -12,7 +12,7 @@
     fig5_05_right_leg_joint_angles.png, fig5_06_left_leg_joint_angles.png   (Figs. 5.5, 5.6)
     fig5_07 ... fig5_14             joint torques of one leg in one phase    (Figs. 5.7-5.14)
     fig5_15 ... fig5_18             ground reaction forces in one phase      (Figs. 5.15-5.18)
-    fig_cop_foot.png                centre of pressure against the foot outline
+    fig_contact.png                 support areas, CoP margins, friction / yaw demands, loads (bags with /plant/contact)
 
 Like the thesis, the per-phase torque and ground-force figures show the phase's occurrence
 in the second gait cycle (the first starts from rest); with fewer cycles, the last one.
@@ -30,14 +30,14 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from ..control.opc import root_origin_from_points  # noqa: E402
+from ..dynamics.contact import rectangle_from_row  # noqa: E402
 from ..dynamics.kinematics import ChainKinematics  # noqa: E402
 from ..model.names import JOINT_LABELS, JOINT_NAMES, KEY_POINTS  # noqa: E402
-from ..model.phases import PHASE, PHASES  # noqa: E402
+from ..model.phases import PHASE, PHASES, SIDES  # noqa: E402
 from .metrics import phase_runs, reference_mask  # noqa: E402
 
 SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red"}
 PHASE_COLOURS = {0: "#d9e8f5", 1: "#ffffff", 2: "#f8dede", 3: "#ffffff"}
-FOOT_WIDTH_FRACTION = 0.055
 """Foot breadth as a fraction of body height h (anthropometric foot breadth ~0.055 h,
 Drillis-Contini); only drawn, the model's foot has no width."""
 LEG_JOINTS = {"left": (2, 4, 6, 8, 10, 12), "right": (3, 5, 7, 9, 11, 13)}
@@ -284,90 +284,55 @@ def ground_force_figure(rows, phase: int, number: int, path: Path, cycle: int = 
     return _save(fig, path)
 
 
-def cop_relative_to_foot(rows, model):
-    """{side: (mask, (N, 2) CoP - heel of the foot's footprint)}: the footprint's heel is the
-    toe joint minus d_foot along x (the foot faces +x; for a flat foot it is the heel A10/A11)."""
-    pts = np.asarray(rows["points"], float)
-    g = np.asarray(rows["ground"], float)
-    out = {}
-    for i, side in enumerate(("left", "right")):
-        toe = pts[:, KEY_POINTS.index("O12" if side == "left" else "O13")]
-        heel = toe - np.array([model.params.d_foot, 0.0, 0.0])
-        out[side] = (g[:, i, 9] > 0, g[:, i, 6:8] - heel[:, :2])
-    return out
-
-
-def cop_outside_fraction(rows, model) -> dict:
-    """{side: fraction of contact ticks whose CoP lies outside the drawn foot outline}."""
-    p = model.params
-    half = 0.5 * FOOT_WIDTH_FRACTION * p.height
-    out = {}
-    for side, (mask, xy) in cop_relative_to_foot(rows, model).items():
-        inside = (xy[:, 0] >= 0) & (xy[:, 0] <= p.d_foot) & (np.abs(xy[:, 1]) <= half)
-        out[side] = float((~inside & mask).sum() / mask.sum()) if mask.any() else 0.0
-    return out
-
-
-def cop_figure(rows, model, path: Path) -> Path:
-    """Top view of each foot (rectangle heel..toe joint, width FOOT_WIDTH_FRACTION h) with the
-    CoP of every tick in contact, coloured by phase; below, the foot's sagittal triangle
-    (ankle, heel, toe joint) with the CoP's x positions. The model welds the flat foot (and the
-    pivot toe) to the ground, so nothing keeps the CoP inside the outline."""
-    p = model.params
-    width = FOOT_WIDTH_FRACTION * p.height
-    d = p.d_foot
-    cop = cop_relative_to_foot(rows, model)
-    outside = cop_outside_fraction(rows, model)
+def contact_figure(rows, path: Path, body_weight: float) -> Path | None:
+    """The feet's contact conditions (the recorded /plant/contact rows, dynamics/contact.py): a top view
+    of every support area (drawn at the first tick of each phase) with the CoP of each contact tick,
+    green where the contact holds and red where it does not; then per foot over time the CoP margin to
+    the nearest edge, the friction and yaw-torque demands (1 = the bound) and the normal force."""
+    if "contact" not in rows:
+        return None
+    c = np.asarray(rows["contact"], float)
+    t = np.asarray(rows["t"], float)
     phase = np.asarray(rows["phase"]).astype(int)
-    all_xy = np.concatenate([xy[m] for m, xy in cop.values()] + [np.zeros((1, 2))])
-    x_lo = min(all_xy[:, 0].min(), 0.0) - 0.03
-    x_hi = max(all_xy[:, 0].max(), d) + 0.03
-    y_lim = max(np.abs(all_xy[:, 1]).max(), width / 2) + 0.02
-    span = (x_hi - x_lo)
-    top_h = 8.0 * 2 * y_lim / span + 0.9            # equal aspect at ~8 in of axis width
-    fig, grid = plt.subplots(4, 1, figsize=(9, 2 * top_h + 3.6),
-                             gridspec_kw={"height_ratios": [top_h, 1.4, top_h, 1.4]})
-    axes = np.array([[grid[0], grid[2]], [grid[1], grid[3]]])
-    colours = ("tab:blue", "tab:cyan", "tab:red", "tab:orange")
-    for col, side in enumerate(("left", "right")):
-        ax = axes[0, col]
-        ax.add_patch(Polygon([(0, -width / 2), (d, -width / 2), (d, width / 2), (0, width / 2)],
-                             closed=True, fill=True, fc="0.93", ec="0.3", lw=1.5, zorder=0))
-        mask, xy = cop[side]
-        for ph in range(4):
-            m = mask & (phase == ph)
-            if m.any():
-                ax.plot(xy[m, 0], xy[m, 1], ".", ms=5, label=PHASES[ph], color=colours[ph])
-        ax.plot([0], [0], "k^", ms=7, label="heel")
-        ax.plot([d], [0], "ks", ms=5, label="toe joint")
-        ax.set_xlim(x_lo, x_hi)
-        ax.set_ylim(-y_lim, y_lim)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x from heel [m]")
-        ax.set_ylabel("y from heel [m] (left +)")
-        ax.set_title(f"{side} foot, top view: outline {d * 100:.1f} x {width * 100:.1f} cm; "
-                     f"CoP outside on {100 * outside[side]:.0f}% of contact ticks", fontsize=9)
-        ax.legend(loc="upper left", fontsize=7, ncol=3)
+    fig, axes = plt.subplots(4, 1, figsize=(11, 12), gridspec_kw={"height_ratios": [1.3, 1, 1, 1]})
+    top = axes[0]
+    for _, a, _ in phase_runs(phase):
+        for i, side in enumerate(SIDES):
+            if np.isfinite(c[a, i, 0]):
+                corners = rectangle_from_row(c[a, i]).corners()[:, :2]
+                top.add_patch(Polygon(corners, closed=True, fill=False, ec=SIDE_COLOURS[side], lw=1.0))
+    for i in range(2):
+        m = np.isfinite(c[:, i, 0])
+        ok = m & (c[:, i, 6] == 0)
+        bad = m & (c[:, i, 6] > 0)
+        top.plot(c[ok, i, 1], c[ok, i, 2], ".", ms=3, color="tab:green", label="CoP, feasible" if i == 0 else None)
+        top.plot(c[bad, i, 1], c[bad, i, 2], ".", ms=3, color="tab:red", label="CoP, infeasible" if i == 0 else None)
+    top.set_aspect("equal")
+    top.autoscale_view()
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m] (left +)")
+    top.set_title("support areas (blue left, red right) and centres of pressure, top view", fontsize=9)
+    top.legend(loc="upper left", fontsize=7)
+    top.grid(alpha=0.3)
+    panels = ((axes[1], 3, 1000.0, "CoP margin [mm] (< 0: outside)", 0.0),
+              (axes[2], None, 1.0, "demand (friction -, yaw --) [1 = bound]", 1.0),
+              (axes[3], 0, 1.0 / body_weight, "normal force [BW]", None))
+    for ax, col, scale, label, line in panels:
+        shade_phases(ax, t, phase, label=ax is axes[1])
+        for i, side in enumerate(SIDES):
+            if col is None:
+                ax.plot(t, np.minimum(c[:, i, 4], 3.0), "-", color=SIDE_COLOURS[side], lw=1, label=f"{side} friction")
+                ax.plot(t, np.minimum(c[:, i, 5], 3.0), "--", color=SIDE_COLOURS[side], lw=1, label=f"{side} yaw")
+            else:
+                ax.plot(t, c[:, i, col] * scale, color=SIDE_COLOURS[side], lw=1.2, label=side)
+        if line is not None:
+            ax.axhline(line, color="k", lw=0.8)
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(loc="upper right", fontsize=7, ncol=4)
         ax.grid(alpha=0.3)
-        ax2 = axes[1, col]
-        ax2.add_patch(Polygon([(0, p.a_ankle), (0, 0), (d, 0)], closed=True, fill=False,
-                              ec=SIDE_COLOURS[side], lw=1.5))
-        ax2.text(0.0, p.a_ankle, " ankle", fontsize=7, va="bottom")
-        ax2.text(0.0, -0.004, "heel ", fontsize=7, va="top", ha="right")
-        ax2.text(d, -0.004, " toe joint", fontsize=7, va="top", ha="left")
-        for ph in range(4):
-            m = mask & (phase == ph)
-            if m.any():
-                ax2.plot(xy[m, 0], np.full(m.sum(), -0.015), "|", ms=9, color=colours[ph])
-        ax2.axhline(0.0, color="0.5", lw=0.6)
-        ax2.set_xlim(x_lo, x_hi)
-        ax2.set_ylim(-0.03, p.a_ankle + 0.02)
-        ax2.set_aspect("equal")
-        ax2.set_yticks([0.0, p.a_ankle])
-        ax2.set_xlabel("x from heel [m]")
-        ax2.set_title(f"{side} foot, sagittal view: triangle ankle-heel-toe joint, CoP x (coloured "
-                      "by phase)", fontsize=9)
-    fig.suptitle("Centre of pressure against the foot outline (heel of the footprint = toe joint - d10 x)")
+    axes[2].set_ylim(0.0, 3.05)
+    axes[3].set_xlabel("t [s]")
+    fig.suptitle("Contact with the ground: support areas, CoP margins, friction and yaw demands, loads")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -391,7 +356,7 @@ def write_figures(rows, model, outdir, cycle: int = 2, snapshot_interval: float 
     for num, ph in GRF_FIGURES:
         jobs.append((f"fig5_{num:02d}_ground_forces_{PHASES[ph]}",
                      lambda p, f=ph, n=num: ground_force_figure(rows, f, n, p, cycle)))
-    jobs.append(("fig_cop_foot", lambda p: cop_figure(rows, model, p)))
+    jobs.append(("fig_contact", lambda p: contact_figure(rows, p, model.params.weight)))
     paths = {}
     for i, (name, make) in enumerate(jobs):
         path = make(out / f"{name}.png")

@@ -3,7 +3,7 @@ runs, from the bags alone (no rclpy; humanoid_gait.bag.rows reads the arrays and
 
     humanoid-gait analyze BAG [--out DIR] [--no-gif]
         DIR (default: BAG without .mcap + "-analysis"): metrics.json, metrics.csv (metric,value),
-        ticks.csv (every per-tick signal), fig5_01 ... fig5_18 and fig_cop_foot.png
+        ticks.csv (every per-tick signal), fig5_01 ... fig5_18 and fig_contact.png
         (humanoid_gait.analysis.figures), gait.gif unless --no-gif (humanoid_gait.analysis.animation)
     humanoid-gait compare BAG_A BAG_B [--out DIR]
         a side-by-side table of the main metrics (printed; compare.md, compare.json) and overlaid
@@ -26,6 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.human_gait import comparison_text, walker_figures
+from ..dynamics.contact import summarize_contacts
+from ..model.phases import PHASES
+from ..runner.metrics import contact_lines
 from .reader import BagError
 from .rows import BagConfigWarning, BagRun, read_run
 
@@ -55,6 +59,9 @@ def run_metrics(run: BagRun) -> dict:
     from humanoid_gait.analysis.metrics import compute_metrics
     p = run.model.params
     metrics = compute_metrics(run.rows, p.total_mass, p.gravity, last_run_complete=run.last_run_complete)
+    if "contact" in run.rows:
+        metrics["contact"] = summarize_contacts(run.rows["phase"], run.rows["contact"], p.weight, PHASES)
+    metrics["human_gait"] = walker_figures(run.rows, p.total_mass, p.gravity, p.height)
     metrics.update(bag=str(run.path), controller=run.controller, stop_reason=run.stop_reason,
                    config_from_bag=run.config_from_bag, walker_height_m=float(p.height),
                    bag_complete=not run.damage, bag_read=run.damage or None, notes=list(run.notes))
@@ -310,6 +317,9 @@ def analyze_main(argv: list[str] | None = None) -> int:
     work = (m.get("work") or {}).get("mechanical_work_J")
     print(f"{m['ticks']} ticks, {m['distance_m']:.3f} m at {m['speed_m_s'] or 0:.3f} m/s, controller "
           f"{m.get('controller') or '?'}" + (f", mechanical work {work:.1f} J" if work is not None else ""))
+    if m.get("contact"):
+        print("contact: " + contact_lines(m["contact"]))
+    print(comparison_text(m["human_gait"]))
     return 0
 
 
