@@ -314,7 +314,7 @@ class Supervisor:
         self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)
-        from humanoid_gait.nodes.base import FAULT          # faults
+        from humanoid_gait.nodes.faults import FAULT
         self.node.create_subscription(c.CONTROL_TYPE, FAULT, self.faults.on_fault, c.LATCHED_QOS)
         self.node.create_timer(0.05, self._heartbeat, clock=wall_clock())
         self.executor = make_executor()

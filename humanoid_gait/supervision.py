@@ -85,7 +85,7 @@ def validate_plan(plan) -> None:
     tick_period = simulation.dt. Normalises the node parameters in place. Raises ConfigError (or the
     core's StartPostureError) with one message."""
     from humanoid_gait.config import load_config
-    from humanoid_gait.nodes.base import split_parameters
+    from humanoid_gait.nodes.parameters import split_parameters
     from humanoid_gait.sim import build_stages
     rt_priority = getattr(plan.args, "rt_priority", None)
     if rt_priority is not None and not plan.tuned:

@@ -11,7 +11,8 @@ from std_msgs.msg import Float64MultiArray
 from humanoid_gait.config import ConfigError
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
-from humanoid_gait.nodes.base import LockstepError, TickInputs, check_node_parameter, split_parameters
+from humanoid_gait.nodes.lockstep import LockstepError, TickInputs
+from humanoid_gait.nodes.parameters import check_node_parameter, split_parameters
 from humanoid_gait.nodes.codec import BadMessage
 
 JOINTS = codec.joint_names()
