@@ -19,17 +19,25 @@ What happens (see README, "Faults and shutdown"):
 from __future__ import annotations
 
 import errno
+import fcntl
 import hashlib
 import json
 import os
 import random
 import signal
+import socket
+import subprocess
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
+
+from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
+from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
+from humanoid_gait.sim import build_stages
 
 STALL_GRACE = 1.0          # wall s without a new stall claim before deciding who holds up the loop
 ABORT_DEADLINE = 15.0      # wall s for the reports and the bag after an abort, then children are ended
@@ -39,8 +47,7 @@ _HELD_LOCKS: dict[str, int] = {}
 
 
 # --- configuration checks (before any process starts) -----------------------------------------------
-def config_error(text: str):
-    from humanoid_gait.config import ConfigError
+def config_error(text: str) -> ConfigError:
     return ConfigError(text)
 
 
@@ -84,9 +91,6 @@ def validate_plan(plan) -> None:
     with its overrides (load_config), the stages built from it (starting posture, controller spec) and
     tick_period = simulation.dt. Normalises the node parameters in place. Raises ConfigError (or the
     core's StartPostureError) with one message."""
-    from humanoid_gait.config import load_config
-    from humanoid_gait.nodes.parameters import split_parameters
-    from humanoid_gait.sim import build_stages
     rt_priority = getattr(plan.args, "rt_priority", None)
     if rt_priority is not None and not plan.tuned:
         raise config_error(f"--rt-priority {rt_priority}: applies with the real-time tuning only "
@@ -126,7 +130,6 @@ def _lock(name: str, note: str) -> str | None:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError:
         return None                     # cannot lock (permissions): do not block the run on it
-    import fcntl
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError as error:
@@ -148,19 +151,42 @@ def run_note(run_name: str) -> str:
     return f"humanoid_gait run {run_name} (bringup pid {os.getpid()})"
 
 
+def default_domain_id() -> int:
+    """The ROS convention, for bringup and replay alike: ROS_DOMAIN_ID from the environment, else 0."""
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return 0
+    try:
+        return int(text)
+    except ValueError:
+        raise config_error(f"ROS_DOMAIN_ID = {text!r}: expected a whole number (a ROS domain id)") from None
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """Whether some DDS participant already holds the first unicast discovery port of the domain
+    (RTPS port mapping: 7400 + 250 d + 10 for participant 0)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("0.0.0.0", 7400 + 250 * domain_id + 10))
+        except OSError:
+            return True
+    return False
+
+
 def claim_domain(domain_id: int, note: str) -> None:
     holder = _lock(f"domain-{domain_id}", note)
     if holder is not None:
         raise config_error(f"ROS domain {domain_id} is in use by {holder}; two graphs in one domain "
-                           f"would mix their messages: pass another --domain-id (or leave it to bringup)")
+                           f"would mix their messages: pass another --domain-id (or --domain-id auto)")
 
 
-def claim_free_domain(in_use, note: str = "") -> int:
-    """A random domain in 1..101 that no participant on this host uses and no other bringup holds."""
+def claim_free_domain(note: str = "") -> int:
+    """A random domain in 1..101 (valid with the default port mapping; 0, the common default, avoided)
+    that no participant on this host uses and no other bringup holds (locked for this process's life)."""
     note = note or f"humanoid_gait bringup pid {os.getpid()}"
     candidates = random.sample(range(1, 102), 101)
     for domain in candidates:
-        if not in_use(domain) and _lock(f"domain-{domain}", note) is None:
+        if not domain_in_use(domain) and _lock(f"domain-{domain}", note) is None:
             return domain
     return candidates[0]
 
@@ -194,10 +220,22 @@ def process_state(pid: int) -> str:
             "R": "running", "S": "sleeping"}.get(state, state)
 
 
+class SupervisorView(Protocol):
+    """What the fault monitor uses of bringup's Supervisor."""
+    plan: Any                                  # the RunPlan: node names, parameters, log directory
+    children: dict[str, subprocess.Popen]      # node name -> its process (none composed)
+    reports: dict[str, dict]                   # node name -> its end report
+
+    def say(self, text: str) -> None: ...              # one progress line
+    def record_failure(self, text: str) -> None: ...   # the run's failure, if it has none yet
+    def publish_stop(self, body: dict) -> None: ...    # on /humanoid_gait/stop
+    def finish(self) -> None: ...                      # end the run now
+
+
 class FaultMonitor:
     """Part of bringup's Supervisor: follows /humanoid_gait/fault, child processes and deadlines."""
 
-    def __init__(self, sup):
+    def __init__(self, sup: SupervisorView):
         self.sup = sup
         self.lost: set[str] = set()          # dead or hung nodes: they will not report
         self.faults: list[dict] = []         # every fault message (bounded), for the summary
@@ -219,7 +257,7 @@ class FaultMonitor:
             # the decision waits until no new claim has come in for STALL_GRACE: a waiting node whose
             # watchdog fires late must not look like the one that holds up the loop
             self.last_claim = time.monotonic()
-            self.sup._say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
+            self.sup.say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
                           f"(from {', '.join(body.get('publishers', []))}) for {body.get('waited_s')} s")
         elif kind == "resumed":
             self.stalls.pop(node, None)
@@ -233,16 +271,15 @@ class FaultMonitor:
         node = body.get("node")
         if body.get("failure"):
             self.fail(node, body["failure"])
-        if node == "plant" and self.plant_report_at is None:
+        if node == PLANT and self.plant_report_at is None:
             self.plant_report_at = time.monotonic()
 
     def fail(self, node: str, text: str) -> None:
         if node in self.failures:
             return
         self.failures[node] = text
-        if not self.sup.failure:
-            self.sup.failure = f"{node}: {text}"
-        self.sup._say(f"FAULT {node}: {text}")
+        self.sup.record_failure(f"{node}: {text}")
+        self.sup.say(f"FAULT {node}: {text}")
 
     # decisions, from the supervisor's heartbeat
     def check(self, now_wall: float) -> None:
@@ -258,19 +295,19 @@ class FaultMonitor:
         if self.stalls and not self.aborted and now - self.last_claim >= STALL_GRACE:
             self._decide_stall()
         if self.aborted and self.finished():
-            sup._finish()
+            sup.finish()
         if self.abort_deadline is not None and now > self.abort_deadline:
-            sup._say(f"no complete end {ABORT_DEADLINE:g} s after the abort: ending the processes")
-            sup._finish()
+            sup.say(f"no complete end {ABORT_DEADLINE:g} s after the abort: ending the processes")
+            sup.finish()
         if sup.plan.record and self.plant_report_at is not None and not self.aborted:
             # the visualizer may drain first (its own drain_timeout), then the recorder
-            limit = 2 * float(sup.plan.parameters.get("recorder", {}).get("drain_timeout", 10.0)) + END_GRACE
+            limit = 2 * float(sup.plan.parameters.get(RECORDER, {}).get("drain_timeout", NODE_PARAMETERS["drain_timeout"])) + END_GRACE
             if now - self.plant_report_at > limit:
                 missing = sorted(set(sup.plan.node_names) - set(sup.reports) - self.lost)
                 states = ", ".join(f"{n} {self._state(n)}".strip() for n in missing)
                 self.fail(missing[0] if missing else "bringup",
                           f"no end report {limit:g} s after the plant's (from: {states})")
-                sup._finish()
+                sup.finish()
 
     def finished(self) -> bool:
         """Every node that can still report has, and the recorder (if it lives) has finalised."""
@@ -288,8 +325,7 @@ class FaultMonitor:
         """Follow the claims 'I wait for topic X of publisher P' to the node that claims nothing: it holds
         up the loop (hung, or stuck in a callback) and is ended (SIGKILL). If every blamed node claims
         too, a message was lost (a cycle of waits): the run is aborted with every node alive."""
-        from humanoid_gait.nodes.contract import TOPIC
-        timeout = float(self.sup.plan.parameters.get("plant", {}).get("tick_timeout", 5.0))
+        timeout = float(self.sup.plan.parameters.get(PLANT, {}).get("tick_timeout", NODE_PARAMETERS["tick_timeout"]))
         claims = {n: set(b.get("publishers", [])) for n, b in self.stalls.items()}
         culprits = sorted({p for blamed in claims.values() for p in blamed if p not in claims})
         if not culprits:
@@ -309,7 +345,7 @@ class FaultMonitor:
                                f"for tick {tick} within tick_timeout = {timeout:g} s (noticed by {', '.join(noticed)})")
             proc = self.sup.children.get(culprit)
             if proc is not None and proc.poll() is None:
-                self.sup._say(f"killing hung {culprit} (pid {proc.pid})")
+                self.sup.say(f"killing hung {culprit} (pid {proc.pid})")
                 proc.kill()                  # SIGKILL: a hung (or SIGSTOPped) process cannot exit by itself
             self.lost.add(culprit)
         self.abort(f"{', '.join(culprits)} hung")
@@ -320,10 +356,10 @@ class FaultMonitor:
         first = not self.aborted
         self.aborted = self.aborted or reason
         body = {"reason": self.aborted, "abort": True, "lost": sorted(self.lost)}
-        self.sup.stop_pub.publish(self.sup.c.CONTROL_TYPE(data=json.dumps(body)))
+        self.sup.publish_stop(body)
         if first:
             self.abort_deadline = time.monotonic() + ABORT_DEADLINE
-            self.sup._say(f"aborting the run: {reason}")
+            self.sup.say(f"aborting the run: {reason}")
 
     def summary(self) -> dict[str, Any]:
         return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures}

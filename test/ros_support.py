@@ -16,7 +16,7 @@ _used_domains: set[int] = set()
 
 def private_domain_id() -> int:
     """A ROS domain id for one run (102..230: above the usual 0..101, below the Linux port limit)."""
-    from humanoid_gait.bringup import domain_in_use
+    from humanoid_gait.supervision import domain_in_use
     rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
     while True:
         domain = rng.randint(102, 230)

@@ -37,8 +37,9 @@ def test_bringup_live_streams_the_walker(tmp_path):
     from rclpy.serialization import deserialize_message
     from visualization_msgs.msg import MarkerArray
     # real time (implied by --live), 20 s of sim time at most: ended by SIGTERM once a marker came
+    # --no-bag writes nothing into the bag directory: the summary goes where --summary-json says
     proc = start_bringup(tmp_path, "live", "--composed", "--live", "--live-port", "0", "--no-bag",
-                         "--cycles", "0", "--seconds", "20")
+                         "--summary-json", str(tmp_path / "live.summary.json"), "--cycles", "0", "--seconds", "20")
     deadline = time.monotonic() + DEADLINE
     try:
         url = read_until(proc, r"live: Foxglove WebSocket server on ws://127\.0\.0\.1:(\d+)", deadline)

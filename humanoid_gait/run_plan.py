@@ -1,0 +1,247 @@
+"""bringup's options and its run plan: the command line (options, key:=value overrides, --ros-args),
+the parameter files, and everything a run needs to know, resolved once (RunPlan)."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+try:
+    from ament_index_python.packages import get_package_share_directory
+except ImportError:                        # an install without ament: config/ is found by the other paths
+    get_package_share_directory = None
+
+from humanoid_gait.config import ConfigError, flatten
+from humanoid_gait.nodes.contract import RECORDER, STAGE_NODES, VISUALIZER
+from humanoid_gait.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
+from humanoid_gait.supervision import claim_free_domain, default_domain_id
+from humanoid_gait.version import package_version
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+NODE_PARAMETER_FILE = "nodes.yaml"
+LIVE_DEFAULT_PORT = 8765
+LIVE_DEFAULT_HOST = "127.0.0.1"
+RUN_NAME_FORMAT = "run-%Y%m%d-%H%M%S"      # then -<bringup's pid>
+DESCRIPTION = "Start the humanoid_gait graph, run it for N gait cycles (or seconds), record a bag, print a summary."
+
+
+def config_dir() -> Path:
+    """config/ of a source checkout, else share/humanoid_gait/config of the install."""
+    source = PACKAGE_DIR.parent / "config"
+    if source.is_dir():
+        return source
+    try:
+        return Path(get_package_share_directory("humanoid_gait")) / "config"
+    except Exception:                       # not installed with ament (or no ament at all)
+        return Path(sys.prefix) / "share" / "humanoid_gait" / "config"
+
+
+def parse_value(text: str) -> Any:
+    """A command-line parameter value, typed as ROS 2 types it (YAML)."""
+    return yaml.safe_load(text) if text != "" else ""
+
+
+def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:
+    """Parameters of a ROS 2 parameter file that apply to `node` ('/**' then the node's own section)."""
+    doc = yaml.safe_load(Path(path).read_text()) or {}
+    params: dict[str, Any] = {}
+    for scope in ("/**", "**", node, f"/{node}" if node else None):
+        if scope and isinstance(doc.get(scope), dict):
+            params.update(flatten(doc[scope].get("ros__parameters", {}) or {}))
+    return params
+
+
+def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """`key:=value` items and `--ros-args -p key:=value --params-file f` into (overrides, files)."""
+    overrides, files, i = {}, [], 0
+    while i < len(items):
+        item = items[i]
+        if item in ("--ros-args", "--"):
+            i += 1
+            continue
+        if item in ("-p", "--param") and i + 1 < len(items):
+            item = items[i + 1]
+            i += 1
+        elif item == "--params-file" and i + 1 < len(items):
+            files.append(items[i + 1])
+            i += 2
+            continue
+        if ":=" not in item:
+            raise ConfigError(f"command-line parameter {item!r}: expected key:=value")
+        key, value = item.split(":=", 1)
+        overrides[key] = parse_value(value)
+        i += 1
+    return overrides, files
+
+
+
+def domain_arg(text: str) -> int | str:
+    """--domain-id: a whole number 0..232, or "auto"."""
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a ROS domain id (0..232) or auto, got {text!r}") from None
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"expected a ROS domain id (0..232) or auto, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="humanoid-gait bringup", description=DESCRIPTION,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
+    p.add_argument("--composed", action="store_true", help="run all nodes in this process (one executor)")
+    p.add_argument("--cycles", type=int, default=None, help="gait cycles to run (default 2)")
+    p.add_argument("--seconds", type=float, default=None, help="sim seconds to run instead of cycles")
+    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
+    p.add_argument("--real-time", action="store_true", help="pace the plant to the wall clock (100 Hz)")
+    p.add_argument("--bag-dir", default="bags", help="directory of the recorded bag (default bags/)")
+    p.add_argument("--run-name", default=None,
+                   help="bag name without .mcap (default run-YYYYmmdd-HHMMSS-PID: start time and bringup's pid)")
+    p.add_argument("--no-bag", action="store_true",
+                   help="run without the recorder; writes no file into --bag-dir (the summary is printed, and "
+                        "written only to --summary-json; the nodes' logs go to a temporary directory)")
+    p.add_argument("--walker-config", default=None, help="core config file (default config/walker.yaml)")
+    p.add_argument("--params-file", action="append", default=[], help="extra ROS 2 parameter file")
+    p.add_argument("--domain-id", type=domain_arg, default=None, metavar="ID",
+                   help="ROS domain of the run (default: $ROS_DOMAIN_ID, else 0, as every ROS 2 tool); 'auto': "
+                        "a free one in 1..101 that no other participant or bringup on this host uses")
+    p.add_argument("--startup-timeout", type=float, default=120.0, help="wall s to wait for every node to be ready (default 120)")
+    p.add_argument("--summary-json", default=None,
+                   help="where to write the summary (default <bag-dir>/<run-name>.summary.json; with --no-bag, "
+                        "not written unless given)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-viz", action="store_true", help="run without the visualizer node (/viz/*)")
+    p.add_argument("--controller", default=None,
+                   help="control law: opc (default), resolved_acceleration, package.module:Class, or an "
+                        "entry-point name of group humanoid_gait.controllers (same as controller:=SPEC)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the run over the Foxglove WebSocket protocol (implies --real-time)")
+    p.add_argument("--live-port", type=int, default=LIVE_DEFAULT_PORT,
+                   help=f"port of the live server (default {LIVE_DEFAULT_PORT}; 0 = any free port)")
+    p.add_argument("--live-host", default=LIVE_DEFAULT_HOST,
+                   help=f"interface of the live server (default {LIVE_DEFAULT_HOST}, loopback only)")
+    p.add_argument("--no-real-time", action="store_true", help="with --live: run flat out, not at 100 Hz")
+    p.add_argument("--rt-tuning", action=argparse.BooleanOptionalAction, default=None,
+                   help="hold the CPUs' wake-up latency at 0 µs and run the plant and the stages at SCHED_FIFO, "
+                        "where permitted (default: on with --real-time, off otherwise; also speeds up a "
+                        "lockstep run); see humanoid_gait.realtime")
+    p.add_argument("--rt-priority", type=int, default=None, metavar="P",
+                   help="with the tuning: SCHED_FIFO priority of the loop's processes (default 10; 0 = normal "
+                        "scheduling)")
+    p.add_argument("--no-low-latency", action="store_true",
+                   help="with the tuning: do not hold the CPUs' wake-up latency at 0 µs (/dev/cpu_dma_latency)")
+    p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
+    return p
+
+
+def parse_args(argv: list[str]) -> tuple[argparse.Namespace, dict[str, Any], list[str]]:
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        cut = argv.index("--ros-args")
+        argv, ros_args = argv[:cut], argv[cut:]
+    args = build_parser().parse_args(argv)
+    overrides, files = split_cli_overrides(list(args.overrides) + ros_args)
+    return args, overrides, list(args.params_file) + files
+
+
+class RunPlan:
+    """Everything a run needs to know, resolved once: parameters per node, paths, environment."""
+
+    def __init__(self, args: argparse.Namespace, overrides: dict[str, Any], param_files: list[str]):
+        self.args = args
+        self.composed = args.composed
+        self.record = not args.no_bag
+        if args.domain_id == "auto":
+            self.domain_id = claim_free_domain()
+        else:
+            self.domain_id = default_domain_id() if args.domain_id is None else args.domain_id
+        self.run_name = args.run_name or time.strftime(RUN_NAME_FORMAT) + f"-{os.getpid()}"
+        self.bag_dir = Path(args.bag_dir).resolve()
+        self.bag_path = self.bag_dir / f"{self.run_name}.mcap"
+        # without a bag nothing goes into the bag directory: the summary only where asked for, the
+        # nodes' logs (and parameter files) into a temporary directory
+        self.summary_path = Path(args.summary_json) if args.summary_json else (
+            self.bag_dir / f"{self.run_name}.summary.json" if self.record else None)
+        self.log_dir = self.bag_dir / f"{self.run_name}.logs" if self.record else \
+            Path(tempfile.gettempdir()) / f"humanoid_gait-{self.run_name}.logs"
+        cfg_dir = config_dir()
+        walker = args.walker_config or (cfg_dir / "walker.yaml")
+        # node parameters: config/nodes.yaml, then the given files; the core's own files
+        # (walker.yaml and any others) are read by the core's load_config
+        self.files = [f for f in [cfg_dir / NODE_PARAMETER_FILE] if f.is_file()] + [Path(f) for f in param_files]
+        common: dict[str, Any] = {}
+        if Path(walker).is_file():
+            common["walker_config"] = str(Path(walker).resolve())
+        run_limits = {"cycles": args.cycles, "seconds": args.seconds, "max_ticks": args.max_ticks}
+        if args.seconds is not None and args.cycles is None:
+            run_limits["cycles"] = 0
+        common.update({k: v for k, v in run_limits.items() if v is not None})
+        self.visualize = not getattr(args, "no_viz", False)
+        self.live = bool(getattr(args, "live", False))
+        self.real_time = bool(args.real_time or (self.live and not getattr(args, "no_real_time", False)))
+        if self.real_time:
+            common["real_time"] = True
+        common["expect_visualizer"] = self.visualize
+        common["record_viz"] = self.visualize and self.record
+        if getattr(args, "controller", None):
+            common["controller"] = args.controller
+        # real-time tuning (humanoid_gait.realtime): what is asked for; Supervisor.start decides
+        tuning = getattr(args, "rt_tuning", None)
+        self.tuned = self.real_time if tuning is None else bool(tuning)
+        self.rt_priority = 0 if not self.tuned else (
+            DEFAULT_RT_PRIORITY if args.rt_priority is None else int(args.rt_priority))
+        self.low_latency = self.tuned and not getattr(args, "no_low_latency", False)
+        common["expect_recorder"] = self.record
+        common["bag_path"] = str(self.bag_path)
+        self.node_names = list(STAGE_NODES) + ([VISUALIZER] if self.visualize else []) \
+            + ([RECORDER] if self.record else [])
+        self.parameters: dict[str, dict[str, Any]] = {}
+        for node in self.node_names:
+            params: dict[str, Any] = {}
+            for f in self.files:
+                params.update(read_parameter_file(f, node))
+            params.update(common)
+            params.update(overrides)
+            self.parameters[node] = params
+
+    def environment(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(PACKAGE_DIR / "nodes" / "fastdds_fast_discovery.xml"))
+        env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+        env["PYTHONUNBUFFERED"] = "1"
+        # one BLAS thread per node process: six processes share two cores, and idle BLAS
+        # worker threads spinning on them would starve the loop
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, "1")
+        return env
+
+    def write_parameter_file(self, node: str) -> Path:
+        """The node's resolved parameters as a ROS 2 parameter file for its process."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        path = self.log_dir / f"{node}.params.yaml"
+        path.write_text(yaml.safe_dump({node: {"ros__parameters": ros_parameter_values(self.parameters[node])}},
+                                       sort_keys=True))
+        return path
+
+
+def ros_parameter_values(params: dict[str, Any]) -> dict[str, Any]:
+    """Values as ROS 2 parameters accept them: homogeneous lists (ints promoted to floats)."""
+    out = {}
+    for key, value in params.items():
+        if isinstance(value, (list, tuple)) and any(isinstance(v, float) for v in value):
+            value = [float(v) for v in value]
+        out[key] = value
+    return out
+
+
