@@ -4,31 +4,41 @@ Compiles the numba source (dynamics/jit_kernels.py, control/jit_kernels.py) with
 the CPython extension `_aot_kernels` (one exported function per kernel, for the argument types a
 run uses: those compiled.warm() leaves in the JIT dispatchers) and writes `_aot_kernels.sha256`,
 the hash of the source it was built from (kernel_backend refuses a stale module). Needs numba and a
-C compiler at build time only. ≈ 1–2 min on 2 cores.
+C compiler at build time only. ≈ 1–2 min on 2 cores; a line per step says how far it is.
 """
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 import time
 from pathlib import Path
 
+STEPS = 3
+
+
+def say(text: str) -> None:
+    print(f"[build_kernels] {text}", flush=True)
+
 
 def build(out_dir: Path, verbose: bool = False) -> Path:
-    os.environ["HUMANOID_GAIT_KERNELS"] = "jit"       # the types come from the JIT dispatchers
+    # imported here, not at the top: the argument types come from the JIT dispatchers, so the kernel
+    # backend must be told "jit" before the core's kernel modules are first imported
+    os.environ["HUMANOID_GAIT_KERNELS"] = "jit"
     from numba.pycc import CC
 
-    from . import compiled
-    from .kernel_backend import HASH_FILE, MODULES, kernel_names, source_hash
+    from humanoid_gait import compiled
+    from humanoid_gait.kernel_backend import HASH_FILE, MODULES, kernel_names, source_hash
 
     t0 = time.perf_counter()
+    say("building compiled kernels (about 1-2 min on 2 cores)...")
+    say(f"step 1/{STEPS}: compiling the kernels with numba JIT to learn their argument types")
     compiled.warm()
     cc = CC("_aot_kernels")
     cc.output_dir = str(out_dir)
     cc.target_cpu = os.environ.get("HUMANOID_GAIT_AOT_CPU", "host")   # the machine it runs on
     cc.verbose = verbose
-    import importlib
     count = 0
     for part, module_name in MODULES.items():
         module = importlib.import_module(module_name)
@@ -40,13 +50,14 @@ def build(out_dir: Path, verbose: bool = False) -> Path:
                                    f"the AOT build exports exactly one per kernel")
             cc.export(f"{part}__{name}", sigs[0].signature)(dispatcher.py_func)
             count += 1
-    print(f"[build_kernels] {count} kernels, types from warm() in {time.perf_counter() - t0:.1f} s; "
-          f"compiling to {out_dir} ...", flush=True)
+    say(f"step 2/{STEPS}: compiling {count} kernels ahead of time into {out_dir} "
+        f"(the longest step; {time.perf_counter() - t0:.0f} s so far)")
     out_dir.mkdir(parents=True, exist_ok=True)
     cc.compile()
+    say(f"step 3/{STEPS}: writing the source hash ({HASH_FILE})")
     (out_dir / HASH_FILE).write_text(source_hash() + "\n")
     built = next(out_dir.glob("_aot_kernels*.so"))
-    print(f"[build_kernels] {built.name} in {time.perf_counter() - t0:.1f} s", flush=True)
+    say(f"done: {built.name} in {time.perf_counter() - t0:.1f} s")
     return built
 
 
@@ -54,7 +65,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m humanoid_gait.build_kernels", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
                     help="directory for _aot_kernels*.so and its source hash (default: the package)")
-    ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--verbose", action="store_true", help="numba.pycc's own output (the C compiler's commands)")
     a = ap.parse_args(argv)
     try:
         build(a.out, a.verbose)

@@ -9,7 +9,10 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+
+from humanoid_gait.version import package_version
 
 COMMANDS = {
     "bringup": ("humanoid_gait.bringup", "run the ROS 2 graph and record a bag (see bringup --help)"),
@@ -21,18 +24,23 @@ COMMANDS = {
 
 
 def _entry(target: str):
-    import importlib
+    """The command's main function; its module is imported only when the command runs (start-up cost)."""
     module, _, attr = target.partition(":")
     return getattr(importlib.import_module(module), attr or "main")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = argparse.ArgumentParser(prog="humanoid-gait", description="3-D humanoid gait simulation and control")
+    parser = argparse.ArgumentParser(prog="humanoid-gait", description="3-D humanoid gait simulation and control",
+                                     epilog="COMMAND --help describes each command; exit codes: 0 ok, 1 the run "
+                                            "failed, 2 a usage or configuration mistake (nothing started)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, add_help=False, help=help_text)
-    if not argv or argv[0] in ("-h", "--help"):
+    if not argv or argv[0] in ("-h", "--help", "--version"):
+        if argv and argv[0] == "--version":
+            parser.parse_args(argv)               # prints the version and exits 0
         parser.print_help()
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]

@@ -33,6 +33,19 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import rclpy
+from mcap.reader import make_reader
+from rclpy.duration import Duration
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from humanoid_gait.bag.reader import BagError, partial_read, raw_messages
+from humanoid_gait.bag.schema import schema_text
+from humanoid_gait.config import ConfigError
+from humanoid_gait.live.foxglove_server import FoxgloveLive
+from humanoid_gait.nodes.contract import DATA_QOS
+from humanoid_gait.supervision import default_domain_id
+
 ACK_TIMEOUT = 5.0           # s for the subscribers to acknowledge the last messages
 POLL = 0.02                 # s between subscriber-matching checks
 
@@ -50,7 +63,6 @@ def message_class(type_name: str):
 def bag_channels(path: Path) -> tuple[dict[str, str], dict[str, int], tuple[int, int]]:
     """({topic: type name}, {topic: message count}, (first, last) log time ns) from the summary;
     ValueError if the file has none (a damaged file: Replayer reads it with humanoid_gait.bag.reader)."""
-    from mcap.reader import make_reader
     try:
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
@@ -70,7 +82,6 @@ def bag_channels(path: Path) -> tuple[dict[str, str], dict[str, int], tuple[int,
 def bag_schemas(path: Path) -> dict[str, str]:
     """{topic: schema text} from the summary ({} without one)."""
     try:
-        from mcap.reader import make_reader
         with open(path, "rb") as f:
             summary = make_reader(f).get_summary()
     except Exception:
@@ -86,7 +97,6 @@ def bag_schemas(path: Path) -> dict[str, str]:
 
 class Replayer:
     def __init__(self, args: argparse.Namespace):
-        from humanoid_gait.bag.reader import partial_read, raw_messages
         self.args = args
         self.path = Path(args.bag)
         self.stop_reason = ""
@@ -108,8 +118,9 @@ class Replayer:
         self.schemas = bag_schemas(self.path)
         wanted = set(args.topics) if args.topics else set(types)
         unknown = wanted - set(types)
-        if unknown:
-            raise ValueError(f"topics not in the bag: {sorted(unknown)} (it has {sorted(types)})")
+        if unknown:                        # a usage mistake: ConfigError, exit 2
+            raise ConfigError(f"--topics: not in the bag: {' '.join(sorted(unknown))} "
+                              f"(it has {' '.join(sorted(types))})")
         if not args.no_clock and "/clock" in types:
             wanted.add("/clock")
         elif args.no_clock:
@@ -123,7 +134,6 @@ class Replayer:
         """The channel's schema text: the bag's, else generated from the installed message files."""
         if topic not in self.schemas:
             try:
-                from humanoid_gait.bag.schema import schema_text
                 self.schemas[topic] = schema_text(self.types[topic])
             except Exception:
                 self.schemas[topic] = ""
@@ -137,17 +147,12 @@ class Replayer:
             print(f"[replay] {text}", file=sys.stderr, flush=True)
 
     def run(self) -> dict:
-        import rclpy
-        from rclpy.parameter import Parameter
-        from rclpy.signals import SignalHandlerOptions
-        from humanoid_gait.nodes.contract import DATA_QOS
-
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
                               str(Path(__file__).resolve().parent / "nodes" / "fastdds_fast_discovery.xml"))
-        domain = self.args.domain_id if self.args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0"))
+        domain = self.args.domain_id
         rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("replay", start_parameter_services=False, enable_rosout=False,
                                  parameter_overrides=[Parameter("start_type_description_service", value=False)])
@@ -157,7 +162,6 @@ class Replayer:
                 self.publishers[topic] = node.create_publisher(message_class(type_name), topic, DATA_QOS)
                 self.sent[topic] = 0
             if self.args.live:
-                from humanoid_gait.live.foxglove_server import FoxgloveLive
                 self.live = FoxgloveLive(port=self.args.live_port, host=self.args.live_host)
                 for topic, type_name in self.types.items():      # every channel before any message
                     self.live.channel(topic, type_name, self.schema_of(topic))
@@ -258,7 +262,6 @@ class Replayer:
     def _flush(self) -> None:
         """Give reliable subscribers the time to acknowledge what was sent (bounded)."""
         deadline = time.monotonic() + ACK_TIMEOUT
-        from rclpy.duration import Duration
         for pub in self.publishers.values():
             remaining = max(deadline - time.monotonic(), 0.0)
             try:
@@ -275,10 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=None, metavar="T", help="only these topics (and /clock)")
     p.add_argument("--no-clock", action="store_true", help="do not republish /clock")
-    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, else 0)")
+    p.add_argument("--domain-id", type=int, default=None, metavar="ID",
+                   help="ROS domain to publish in (default: $ROS_DOMAIN_ID, else 0, as bringup and every ROS 2 tool)")
     p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
                    help="before the first message, wait until every publisher has N subscribers")
-    p.add_argument("--wait-timeout", type=float, default=30.0, help="s to wait for them (then publish anyway)")
+    p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
+                   help="wall s to wait for them, then publish anyway (default 30)")
     p.add_argument("--live", action="store_true", help="also serve the bag over the Foxglove WebSocket protocol")
     p.add_argument("--live-port", type=int, default=8765, help="port of the live server (0 = any free port)")
     p.add_argument("--live-host", default="127.0.0.1", help="interface of the live server (default loopback)")
@@ -286,23 +291,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--live-linger", type=float, default=2.0, metavar="S",
                    help="with --live: after the last message, serve until the subscribed clients have gone, "
                         "at most S seconds (default 2), so they receive the end of the bag")
-    p.add_argument("--summary-json", default=None, help="write what was published (per topic) to this file")
+    p.add_argument("--summary-json", default=None, metavar="FILE",
+                   help="write what was published (per topic) to this file")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    """0: replayed; 2: a usage mistake (an option, a topic not in the bag, no readable bag), nothing
+    published; 1: the replay failed."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    if args.rate < 0:
-        print("replay: --rate must be >= 0", file=sys.stderr)
+    if not args.rate >= 0:
+        print(f"replay: --rate must be >= 0, got {args.rate}", file=sys.stderr)
         return 2
     if not args.live_linger >= 0:
         print(f"replay: --live-linger must be >= 0 s, got {args.live_linger}", file=sys.stderr)
         return 2
-    from humanoid_gait.bag.reader import BagError
     try:
+        if args.domain_id is None:
+            args.domain_id = default_domain_id()
         replayer = Replayer(args)
-    except BagError as error:              # no bag, or nothing readable in it: one plain line
+    except (BagError, ConfigError) as error:   # no bag, nothing readable in it, a bad option: one line
         print(f"replay: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     except (OSError, ValueError) as error:

@@ -171,3 +171,10 @@ def test_replay_refuses_bad_timing_options(short_bag, capsys, args, fragment):
     from humanoid_gait.replay import main
     assert main([str(short_bag[0]), *args]) == 2
     assert fragment in capsys.readouterr().err
+
+
+def test_replay_refuses_topics_not_in_the_bag(short_bag, capsys):
+    from humanoid_gait.replay import main
+    assert main([str(short_bag[0]), "--topics", "/no/such/topic"]) == 2         # usage: nothing published
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("replay: --topics: not in the bag: /no/such/topic"), err

@@ -292,10 +292,13 @@ def analyze_main(argv: list[str] | None = None) -> int:
     p.add_argument("--gif", dest="gif", action="store_true", default=True,
                    help="write the gait.gif animation (the default)")
     p.add_argument("--no-gif", dest="gif", action="store_false", help="skip the animation")
-    p.add_argument("--fps", type=int, default=20)
-    p.add_argument("--ticks-per-frame", type=int, default=5)
+    p.add_argument("--fps", type=int, default=20, help="frames per second of gait.gif (default 20)")
+    p.add_argument("--ticks-per-frame", type=int, default=5,
+                   help="ticks drawn per frame of gait.gif: 5 ticks of 10 ms at 20 fps is real time (default 5)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
+    if a.fps < 1 or a.ticks_per_frame < 1:
+        p.error("--fps and --ticks-per-frame must be >= 1")       # exit 2, one line
     try:
         paths = analyze(a.bag, a.out, gif=a.gif, quiet=a.quiet, fps=a.fps, ticks_per_frame=a.ticks_per_frame)
     except BagError as error:              # no bag, or nothing readable in it: one plain line
@@ -315,8 +318,8 @@ def analyze_main(argv: list[str] | None = None) -> int:
 
 def compare_main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="humanoid-gait compare", description="Compare two recorded runs")
-    p.add_argument("bag_a")
-    p.add_argument("bag_b")
+    p.add_argument("bag_a", metavar="BAG_A", help="the first run's .mcap (the reference)")
+    p.add_argument("bag_b", metavar="BAG_B", help="the second run's .mcap, compared with BAG_A")
     p.add_argument("--out", default=None, help="output directory (default: compare-<a>-vs-<b> next to BAG_A)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
