@@ -134,6 +134,24 @@ def test_node_parameters_are_checked():
 # (the `ros` fixture, rclpy initialised in a private domain, is in conftest.py)
 
 
+def test_node_parameters_are_declared_with_their_rules(ros):
+    """rclpy holds the rules too: type, range and read-only in each parameter's descriptor; an int given
+    for a float parameter arrives as a float; use_sim_time keeps the node's default unless given."""
+    from rclpy.parameter import Parameter
+    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
+    node = ComputedTorqueNode(parameters={"tick_period": 0.01, "tick_timeout": 3})
+    try:
+        assert node.get_parameter("tick_timeout").value == 3.0
+        described = node.describe_parameter("tick_timeout")
+        assert described.read_only and described.additional_constraints == "a number > 0"
+        assert 0 < described.floating_point_range[0].from_value < 1e-300
+        assert node.describe_parameter("cycles").integer_range[0].from_value == 0
+        assert not node.set_parameters([Parameter("cycles", value=3)])[0].successful
+        assert node.get_parameter("use_sim_time").value is True
+    finally:
+        node.destroy_node()
+
+
 def feed(node, topic: str):
     """The node's (guarded) subscription callback of `topic`."""
     return next(s.callback for s in node.subscriptions if s.topic_name == topic)

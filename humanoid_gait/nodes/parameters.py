@@ -39,13 +39,19 @@ class NodeParameter:
     def kind(self) -> type:
         return type(self.default)
 
+    @property
+    def bound(self) -> str:
+        """The bound as the error messages and `ros2 param describe` say it ("" without one)."""
+        if self.low is None:
+            return ""
+        what = "a whole number" if self.kind is int else "a number"
+        return f"{what} {'>=' if self.low_inclusive else '>'} {self.low:g}"
+
     def descriptor(self) -> ParameterDescriptor:
         """Read-only: a node reads its parameters once, when it is built."""
         d = ParameterDescriptor(name=self.name, type=Parameter.Type.from_parameter_value(self.default).value,
                                 description=self.description, read_only=True)
-        if self.low is not None:
-            what = "a whole number" if self.kind is int else "a number"
-            d.additional_constraints = f"{what} {'>=' if self.low_inclusive else '>'} {self.low:g}"
+        d.additional_constraints = self.bound
         if self.kind is float and self.low is not None:
             low = POSITIVE_MIN if self.low == 0 and not self.low_inclusive else float(self.low)
             d.floating_point_range = [FloatingPointRange(from_value=low, to_value=sys.float_info.max, step=0.0)]
@@ -114,7 +120,7 @@ def check_node_parameter(key: str, value: Any) -> Any:
         value = float(value)
     low = rule.low
     if low is not None and (value < low or (value == low and not rule.low_inclusive)):
-        fail(rule.descriptor().additional_constraints)
+        fail(rule.bound)
     return value
 
 
