@@ -14,6 +14,11 @@ goes through the same end; a second signal, or a deadline, ends the children by 
 The visualizer (/viz/walker, /viz/tracking) runs by default and is recorded (`--no-viz` leaves it
 out); `controller:=<spec>` picks the control law (opc, resolved_acceleration, package.module:Class or
 an entry point of humanoid_gait.controllers); `--live` serves the run to Foxglove over WebSocket.
+
+The run's ROS domain is $ROS_DOMAIN_ID, else 0, as for replay and every ROS 2 tool (`--domain-id auto`:
+a free one). The options and the run plan are in humanoid_gait.run_plan, the fault handling in
+humanoid_gait.supervision, the summary in humanoid_gait.run_summary. Exit codes: 0 the run ended
+cleanly, 1 it failed (a fault, a stop before the end), 2 a configuration mistake (nothing started).
 """
 from __future__ import annotations
 
