@@ -60,6 +60,11 @@ from humanoid_gait.run_plan import (NODE_PARAMETER_FILE, RunPlan, config_dir, pa
                                     ros_parameter_values)
 from humanoid_gait.run_summary import print_summary, summarise
 
+# names the benchmarks take from bringup; their owners are realtime, run_plan and supervision
+from humanoid_gait.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY  # noqa: E402,F401
+from humanoid_gait.run_plan import build_parser, read_parameter_file  # noqa: E402,F401
+from humanoid_gait.supervision import domain_in_use  # noqa: E402,F401
+
 STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop request
 EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
 REPORT_GRACE = 10.0        # s to wait for the other nodes' reports after the plant's (no recorder)
