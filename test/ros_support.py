@@ -81,7 +81,7 @@ def pid_alive(pid: int) -> bool:
         return False
 
 
-# --- faults: reading bringup's output against deadlines, its children, clean-up -------------------------
+# --- reading bringup's output against deadlines, its children, clean-up -------------------------------
 class OutputReader:
     """Collects a process's output lines on a thread, so a test can wait for a line with a deadline
     (a plain readline() would block past it)."""

@@ -6,14 +6,20 @@ import math
 
 import numpy as np
 import pytest
-from std_msgs.msg import Float64MultiArray
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from humanoid_gait.config import ConfigError
+from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.errors import NumericalFailure
+from humanoid_gait.gait.reference import SS_LABELS, Reference
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
+from humanoid_gait.nodes.codec import BadMessage
+from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
 from humanoid_gait.nodes.lockstep import LockstepError, TickInputs
 from humanoid_gait.nodes.parameters import check_node_parameter, split_parameters
-from humanoid_gait.nodes.codec import BadMessage
+from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
+from humanoid_gait.sim import build_stages
 
 JOINTS = codec.joint_names()
 
@@ -24,7 +30,6 @@ def vector_msg(tick, values, t=None, labels=JOINTS):
 
 def raw_array(data, dims, offset=2):
     """A Float64MultiArray built by hand (whatever a foreign publisher might send)."""
-    from std_msgs.msg import MultiArrayDimension
     msg = Float64MultiArray()
     msg.layout.data_offset = offset
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=size) for label, size in dims]
@@ -84,7 +89,6 @@ def test_bad_joint_states_and_references_are_rejected():
     with pytest.raises(BadMessage, match="not on the 10000000 ns tick grid"):
         joints.decode(msg)
 
-    from humanoid_gait.gait.reference import SS_LABELS, Reference
     ref = Reference(phase=1, labels=SS_LABELS, p_des=np.zeros(9), v_des=np.zeros(9), dt=0.02)
     ok = codec.ReferenceCodec().encode(5, 0.05, ref)
     assert codec.ReferenceCodec.decode(ok)[2].labels == tuple(SS_LABELS)
@@ -137,8 +141,6 @@ def test_node_parameters_are_checked():
 def test_node_parameters_are_declared_with_their_rules(ros):
     """rclpy holds the rules too: type, range and read-only in each parameter's descriptor; an int given
     for a float parameter arrives as a float; use_sim_time keeps the node's default unless given."""
-    from rclpy.parameter import Parameter
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={"tick_period": 0.01, "tick_timeout": 3})
     try:
         assert node.get_parameter("tick_timeout").value == 3.0
@@ -158,7 +160,6 @@ def feed(node, topic: str):
 
 
 def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
-    from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
     plant = PlantNode(parameters={"tick_period": 0.01, "cycles": 0})
     try:
         plant.started = True
@@ -190,15 +191,12 @@ def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
 
 
 def stage_inputs(tick=0):
-    from humanoid_gait.config import load_config
-    from humanoid_gait.sim import build_stages
     plant = build_stages(load_config()).plant
     joints = codec.JointStateCodec(c.TickClock(0.01)).encode(tick, plant.q, plant.qd)
     return codec.phase_codec().encode(tick, tick * 0.01, [0]), joints
 
 
 def test_a_stage_never_passes_a_rejected_message_on(ros):
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={"tick_period": 0.01})
     try:
         faults = []
@@ -222,8 +220,6 @@ def test_a_stage_never_passes_a_rejected_message_on(ros):
 
 
 def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
-    from humanoid_gait.errors import NumericalFailure
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={"tick_period": 0.01})
     try:
         faults = []

@@ -9,10 +9,19 @@ import signal
 import time
 
 import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph_msgs.msg import Clock
 
-from ros_support import OutputReader, end_process, kill_leftovers, pid_alive, private_domain_id, start_bringup
+from ros_support import (REPO, OutputReader, end_process, kill_leftovers, pid_alive, private_domain_id, ros_env,
+                         start_bringup)
 
 from humanoid_gait.bag.reader import joint_positions, read_bag
+from humanoid_gait.config import load_config
+from humanoid_gait.nodes import codec
+from humanoid_gait.nodes import contract as c
+from humanoid_gait.sim import Simulation
 
 TICK_NS = 10_000_000
 STAGES = {"plant", "phase_selector", "reference_generator", "opc_controller", "computed_torque", "recorder"}
@@ -28,8 +37,6 @@ def assert_no_orphans(pids: dict[str, int]) -> None:
 
 
 def in_process_q(ticks: int, **overrides):
-    from humanoid_gait.config import load_config
-    from humanoid_gait.sim import Simulation
     return Simulation(load_config(None, overrides)).run(cycles=None, duration=ticks * 0.01)
 
 
@@ -65,7 +72,6 @@ def test_a_numerical_failure_stops_the_run_with_tick_phase_and_reason(tmp_path):
 def test_a_stage_that_fails_ends_the_run_with_a_complete_bag(tmp_path):
     """The controller's system turns singular at tick 30 (a test control law, composed): the stage
     reports the failure, publishes nothing for that tick, bringup aborts; the plant stops in tick 30."""
-    from ros_support import REPO, ros_env
     domain = private_domain_id()
     env = ros_env(domain)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO / "test"), env.get("PYTHONPATH", "")])
@@ -170,13 +176,7 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
     """A foreign publisher sends, at the current tick, torques with a NaN and of the wrong size, an unknown
     phase, and a well-formed phase of the previous tick. Every receiving stage rejects and counts each one;
     the run goes on exactly as the in-process runner (the plant waits for the valid torques)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
 
-    from humanoid_gait.nodes import codec
-    from humanoid_gait.nodes import contract as c
 
     domain = private_domain_id()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

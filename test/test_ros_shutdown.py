@@ -6,9 +6,9 @@ import re
 import signal
 import time
 
-from ros_support import end_process, pid_alive, start_bringup
+from ros_support import OutputReader, end_process, kill_leftovers, pid_alive, start_bringup
 
-from humanoid_gait.bag.reader import read_messages
+from humanoid_gait.bag.reader import read_bag, read_messages
 
 
 def _wait_for_line(proc, pattern: str, deadline_s: float) -> list[str]:
@@ -50,7 +50,7 @@ def test_sigterm_mid_run_finalises_bag_and_leaves_no_orphans(tmp_path):
     assert len(msgs["/joint_states"]) == summary["ticks"]
 
 
-# --- faults: a signal at other moments --------------------------------------------------------------------
+# --- a signal at other moments ---------------------------------------------------------------------------
 def _stopped_run_is_complete(tmp_path, name: str, signame: str) -> dict:
     """Exit 0, stop reason = the signal, the bag finalised and holding exactly what the nodes report
     they published."""
@@ -58,7 +58,6 @@ def _stopped_run_is_complete(tmp_path, name: str, signame: str) -> dict:
     assert summary["ok"] and summary["stop_reason"] == signame, summary
     bag = tmp_path / f"{name}.mcap"
     assert bag.exists() and not (tmp_path / f"{name}.mcap.part").exists()
-    from humanoid_gait.bag.reader import read_bag
     contents = read_bag(bag)
     assert contents.check.ok, contents.check.describe()
     recorded = {topic: len(items) for topic, items in contents.messages.items()}
@@ -72,7 +71,6 @@ def test_sigterm_during_start_up_before_tick_0(tmp_path):
     comes up, sees the latched stop and ends; the bag holds exactly what was published. Usually that
     is nothing; when the latched stop reaches the plant only after it has begun tick 0, the run
     stops at the next tick boundary (a tick or two)."""
-    from ros_support import OutputReader, kill_leftovers
     proc = start_bringup(tmp_path, "early", "--no-viz")
     out = OutputReader(proc)
     try:
@@ -89,7 +87,6 @@ def test_sigterm_during_start_up_before_tick_0(tmp_path):
 
 
 def test_ctrl_c_mid_run_composed(tmp_path):
-    from ros_support import OutputReader
     proc = start_bringup(tmp_path, "ctrlc", "--composed", "--cycles", "0", "--seconds", "600")
     out = OutputReader(proc)
     try:
