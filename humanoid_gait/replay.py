@@ -42,7 +42,7 @@ from rclpy.signals import SignalHandlerOptions
 from humanoid_gait.bag.reader import BagError, partial_read, raw_messages
 from humanoid_gait.bag.schema import schema_text
 from humanoid_gait.config import ConfigError
-from humanoid_gait.live.foxglove_server import FoxgloveLive
+from humanoid_gait.live.foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
 from humanoid_gait.nodes.contract import DATA_QOS
 from humanoid_gait.supervision import default_domain_id
 
@@ -285,8 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="wall s to wait for them, then publish anyway (default 30)")
     p.add_argument("--live", action="store_true", help="also serve the bag over the Foxglove WebSocket protocol")
-    p.add_argument("--live-port", type=int, default=8765, help="port of the live server (0 = any free port)")
-    p.add_argument("--live-host", default="127.0.0.1", help="interface of the live server (default loopback)")
+    p.add_argument("--live-port", type=int, default=DEFAULT_PORT,
+                   help=f"port of the live server (default {DEFAULT_PORT}; 0 = any free port)")
+    p.add_argument("--live-host", default=DEFAULT_HOST,
+                   help=f"interface of the live server (default {DEFAULT_HOST}, loopback only)")
     p.add_argument("--live-wait", action="store_true", help="with --live: start once a Foxglove client subscribes")
     p.add_argument("--live-linger", type=float, default=2.0, metavar="S",
                    help="with --live: after the last message, serve until the subscribed clients have gone, "

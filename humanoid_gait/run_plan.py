@@ -18,6 +18,8 @@ except ImportError:                        # an install without ament: config/ i
     get_package_share_directory = None
 
 from humanoid_gait.config import ConfigError, flatten
+from humanoid_gait.live.foxglove_server import DEFAULT_HOST as LIVE_DEFAULT_HOST
+from humanoid_gait.live.foxglove_server import DEFAULT_PORT as LIVE_DEFAULT_PORT
 from humanoid_gait.nodes.contract import RECORDER, STAGE_NODES, VISUALIZER
 from humanoid_gait.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 from humanoid_gait.supervision import claim_free_domain, default_domain_id
@@ -25,8 +27,6 @@ from humanoid_gait.version import package_version
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 NODE_PARAMETER_FILE = "nodes.yaml"
-LIVE_DEFAULT_PORT = 8765
-LIVE_DEFAULT_HOST = "127.0.0.1"
 RUN_NAME_FORMAT = "run-%Y%m%d-%H%M%S"      # then -<bringup's pid>
 DESCRIPTION = "Start the humanoid_gait graph, run it for N gait cycles (or seconds), record a bag, print a summary."
 
