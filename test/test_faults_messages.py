@@ -6,15 +6,22 @@ import math
 
 import numpy as np
 import pytest
-from std_msgs.msg import Float64MultiArray
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from humanoid_gait import topics as T
-from humanoid_gait.config import ConfigError
+from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.errors import NumericalFailure
+from humanoid_gait.gait.reference import SS_LABELS, Reference
 from humanoid_gait.model.names import JOINT_NAMES
 from humanoid_gait.nodes import codec
 from humanoid_gait.nodes import contract as c
-from humanoid_gait.nodes.base import LockstepError, TickInputs, check_node_parameter, split_parameters
 from humanoid_gait.nodes.codec import BadMessage
+from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
+from humanoid_gait.nodes.lockstep import LockstepError, TickInputs
+from humanoid_gait.nodes.parameters import check_node_parameter, split_parameters
+from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
+from humanoid_gait.sim import build_stages
 
 JOINTS = JOINT_NAMES
 
@@ -25,7 +32,6 @@ def vector_msg(tick, values, t=None, labels=JOINTS):
 
 def raw_array(data, dims, offset=2):
     """A Float64MultiArray built by hand (whatever a foreign publisher might send)."""
-    from std_msgs.msg import MultiArrayDimension
     msg = Float64MultiArray()
     msg.layout.data_offset = offset
     msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=size) for label, size in dims]
@@ -85,7 +91,6 @@ def test_bad_joint_states_and_references_are_rejected():
     with pytest.raises(BadMessage, match="not on the 10000000 ns tick grid"):
         joints.decode(msg)
 
-    from humanoid_gait.gait.reference import SS_LABELS, Reference
     ref = Reference(phase=1, labels=SS_LABELS, p_des=np.zeros(9), v_des=np.zeros(9), dt=0.02)
     ok = codec.ReferenceCodec().encode(5, 0.05, ref)
     assert codec.ReferenceCodec.decode(ok)[2].labels == tuple(SS_LABELS)
@@ -135,6 +140,22 @@ def test_node_parameters_are_checked():
 # (the `ros` fixture, rclpy initialised in a private domain, is in conftest.py)
 
 
+def test_node_parameters_are_declared_with_their_rules(ros):
+    """rclpy holds the rules too: type, range and read-only in each parameter's descriptor; an int given
+    for a float parameter arrives as a float; use_sim_time keeps the node's default unless given."""
+    node = ComputedTorqueNode(parameters={"tick_timeout": 3})
+    try:
+        assert node.get_parameter("tick_timeout").value == 3.0
+        described = node.describe_parameter("tick_timeout")
+        assert described.read_only and described.additional_constraints == "a number > 0"
+        assert 0 < described.floating_point_range[0].from_value < 1e-300
+        assert node.describe_parameter("cycles").integer_range[0].from_value == 0
+        assert not node.set_parameters([Parameter("cycles", value=3)])[0].successful
+        assert node.get_parameter("use_sim_time").value is True
+    finally:
+        node.destroy_node()
+
+
 def feed(node, topic: str):
     """The node's (guarded) subscription callback of `topic`."""
     return next(s.callback for s in node.subscriptions if s.topic_name == topic)
@@ -142,7 +163,6 @@ def feed(node, topic: str):
 
 @pytest.mark.ros
 def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
-    from humanoid_gait.nodes.plant import WAIT_TORQUES, PlantNode
     plant = PlantNode(parameters={"cycles": 0})
     try:
         plant.started = True
@@ -174,8 +194,6 @@ def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
 
 
 def stage_inputs(tick=0):
-    from humanoid_gait.config import load_config
-    from humanoid_gait.sim import build_stages
     plant = build_stages(load_config()).plant
     joints = codec.JointStateCodec(c.TickClock(0.01)).encode(tick, plant.q, plant.qd)
     return codec.ArrayCodec(T.PHASE_LAYOUT).encode(tick, tick * 0.01, [0]), joints
@@ -183,7 +201,6 @@ def stage_inputs(tick=0):
 
 @pytest.mark.ros
 def test_a_stage_never_passes_a_rejected_message_on(ros):
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={})
     try:
         faults = []
@@ -208,8 +225,6 @@ def test_a_stage_never_passes_a_rejected_message_on(ros):
 
 @pytest.mark.ros
 def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
-    from humanoid_gait.errors import NumericalFailure
-    from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
     node = ComputedTorqueNode(parameters={})
     try:
         faults = []

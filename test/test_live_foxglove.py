@@ -7,6 +7,8 @@ import random
 import time
 
 import numpy as np
+
+from humanoid_gait.dynamics.contact import contact_rows
 import pytest
 
 pytest.importorskip("foxglove")
@@ -44,7 +46,8 @@ def skeleton_cdr(cfg):
             if g is not None:
                 cop[i] = g.cop
                 scenes.put(k, f"wrench:{side}", g.force)
-        for kind, value in (("phase", phase), ("joints", q), ("points", pts), ("reference", ref), ("cop", cop)):
+        for kind, value in (("phase", phase), ("joints", q), ("points", pts), ("reference", ref), ("cop", cop),
+                            ("contact", contact_rows(out.contacts))):
             done += scenes.put(k, kind, value)
     assert [s.tick for s in done] == [0, 1, 2, 3]
     return serialize_message(MarkerBuilder().build(done[-1])), 30_000_000
