@@ -24,6 +24,7 @@ import json
 import os
 import random
 import signal
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -327,3 +328,24 @@ class FaultMonitor:
 
     def summary(self) -> dict[str, Any]:
         return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures}
+
+
+# --- ending child processes -------------------------------------------------------------------------
+def end_processes(procs: dict[str, subprocess.Popen], grace: float, say=None) -> list[str]:
+    """End child processes by PID: SIGINT to each, `grace` s for all of them to exit, then SIGKILL for
+    any still running (`say` is told which). Returns the names of the killed ones."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    killed = []
+    for name, proc in procs.items():
+        try:
+            proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+        except subprocess.TimeoutExpired:
+            if say is not None:
+                say(f"{name} (pid {proc.pid}) did not exit in {grace} s: killing it")
+            proc.kill()
+            proc.wait()
+            killed.append(name)
+    return killed
