@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 COMMANDS = {
     "bringup": ("humanoid_gait.bringup", "run the ROS 2 graph and record a bag (see bringup --help)"),
     "replay": ("humanoid_gait.replay", "republish a bag on ROS 2 topics with its timing (and --live: Foxglove)"),
     "analyze": ("humanoid_gait.bag.report:analyze_main", "thesis figures, metrics JSON/CSV and gait.gif of a bag"),
     "compare": ("humanoid_gait.bag.report:compare_main", "compare the metrics and signals of two bags"),
-    "bench": ("humanoid_gait.bench", "benchmarks of the core and the ROS graph"),
+    "bench": ("humanoid_gait.cli:bench_main", "benchmarks of the core and the ROS graph (from a source checkout)"),
 }
 
 
@@ -24,6 +25,19 @@ def _entry(target: str):
     import importlib
     module, _, attr = target.partition(":")
     return getattr(importlib.import_module(module), attr or "main")
+
+
+def bench_main(argv: list[str]) -> int:
+    """`humanoid-gait bench`: the benchmarks (benchmarks/ beside this package in a checkout; they are
+    not installed with it)."""
+    checkout = Path(__file__).resolve().parents[1]
+    if not (checkout / "benchmarks" / "cli.py").is_file():
+        print("humanoid-gait bench: the benchmarks ship with the source tree, not with the installed package: "
+              "run `python -m benchmarks` in a checkout", file=sys.stderr)
+        return 2
+    sys.path.insert(0, str(checkout))
+    from benchmarks.cli import main as run_bench     # importable only once the checkout is on the path
+    return run_bench(argv)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,12 +1,21 @@
-"""Smoke test of `humanoid-gait bench --quick`: the JSON it writes has the expected keys and finite
-numbers. Nothing about speed is asserted (the figures and their targets are for people to read)."""
+"""Smoke test of `humanoid-gait bench --quick` (benchmarks/ of the checkout): the JSON it writes has the
+expected keys and finite numbers. Nothing about speed is asserted (the figures and their targets are for
+people to read)."""
 import importlib.util
 import json
 import math
+import shutil
+import sys
 
 import pytest
 
-from humanoid_gait import bench
+from humanoid_gait import cli
+from ros_support import REPO
+
+sys.path.insert(0, str(REPO))               # benchmarks/ ships with the checkout, not the package
+from benchmarks import cli as bench  # noqa: E402
+from benchmarks.common import SCHEMA  # noqa: E402
+from benchmarks.graph_runs import bringup_available  # noqa: E402
 
 CORE_KEYS = (
     "core.ticks", "core.cycles", "core.sim_s", "core.wall_s", "core.real_time_factor",
@@ -56,7 +65,7 @@ def _run(tmp_path, sections):
     rc = bench.main(["--quick", "--sections", sections, "--output", str(out), "--work-dir", str(tmp_path / "work")])
     assert rc == 0
     data = json.loads(out.read_text())
-    assert data["schema"] == bench.SCHEMA and data["quick"] is True
+    assert data["schema"] == SCHEMA and data["quick"] is True
     for key in ("cpu_model", "logical_cpus", "python", "numpy"):
         assert data["machine"][key], key
     return data
@@ -74,8 +83,8 @@ def test_quick_core_and_pinocchio(tmp_path):
     _assert_table(data)
 
 
-def test_quick_ros_sections(tmp_path):
-    available, reason = bench.bringup_available()
+def test_quick_ros_sections(tmp_path, cfg):
+    available, reason = bringup_available()
     if not available:
         pytest.skip(f"ROS sections need the bringup: {reason}")
     data = _run(tmp_path, "ros,realtime")
@@ -84,7 +93,8 @@ def test_quick_ros_sections(tmp_path):
     assert data["realtime"]["status"] == "ok", data["realtime"].get("message")
     _assert_finite(data, REALTIME_KEYS)
     floor = data["realtime_delivery_floor"]          # the probe saw every /clock of the floor's run
-    assert floor["status"] == "ok" and floor["probe_ticks"] == round(data["settings"]["rt_seconds"] / 0.01), floor
+    ticks = round(data["settings"]["rt_seconds"] / cfg["simulation"]["dt"])
+    assert floor["status"] == "ok" and floor["probe_ticks"] == ticks, floor
     # every tick after the first (unpaced: the schedule starts after it) is started on the schedule
     assert 0 < data["realtime"]["start_lateness_s"]["n"] < data["realtime"]["ticks"]
     _assert_finite(data, FOOTPRINT_KEYS)
@@ -98,21 +108,37 @@ def test_quick_ros_sections(tmp_path):
 
 
 @pytest.mark.parametrize("typed", [False, True])
-def test_the_two_floors_publish_and_take_what_they_say(ros, typed):
+def test_the_two_floors_publish_and_take_what_they_say(ros, cfg, typed):
     """The empty pipeline's stages take serialized CDR (the strict floor) or rclpy message objects
     (the message-object floor), and a tick round-trips through either."""
-    from std_msgs.msg import Float64MultiArray
-    pipe = bench.EmptyPipeline(5, ("computed_torque",), 10.0, typed=typed)
+    from std_msgs.msg import Float64MultiArray               # rclpy: only the ROS tests load it
+    from benchmarks.empty_pipeline import EmptyPipeline
+    pipe = EmptyPipeline(5, ("computed_torque",), 10.0, cfg["simulation"]["dt"], typed=typed)
     node = pipe.nodes[0]
     try:
         subs = [s for s in node.node.subscriptions if s.topic_name == "/control/command_accel"]
         assert len(subs) == 1 and subs[0].raw is (not typed)
         _, kind, template = node.pubs["/control/torques"]
         assert isinstance(template[0], Float64MultiArray) == typed
-        if typed:
-            msg = node._stamp_typed(kind, template[0], 7)
-        else:
-            msg = node._stamp(kind, template, 7)
-        assert node._tick_of(kind, msg, template[1] if not typed else 4) == 7
+        msg = node.stamp(kind, template, 7)
+        assert node.tick_of(kind, msg, template[1] if not typed else 4) == 7
     finally:
         node.node.destroy_node()
+
+
+def test_humanoid_gait_bench_runs_the_checkouts_benchmarks(capsys):
+    assert cli.main(["bench", "--sections", "nothing"]) == 2          # benchmarks.cli's usage error
+    assert "unknown section" in capsys.readouterr().err
+
+
+def test_humanoid_gait_bench_without_a_checkout_says_so(tmp_path, capsys):
+    """An installed package (no benchmarks/ beside it): one line on stderr, exit 2."""
+    package = tmp_path / "humanoid_gait"
+    package.mkdir()
+    shutil.copy(REPO / "humanoid_gait" / "cli.py", package / "cli.py")
+    spec = importlib.util.spec_from_file_location("installed_cli", package / "cli.py")
+    installed = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(installed)
+    assert installed.bench_main(["--quick"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "source tree" in err, err

@@ -357,20 +357,6 @@ class Plant:
         return out
 
 
-def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, rtol: float = 1e-9):
-    """The plant's own direct dynamics (kernels.plant_step without integrating): (ok, qdd over the
-    chain, [qdd; every reaction], rcond, joint moments, ground rows). The benchmark's figure."""
-    chain = model.chain(phase)
-    geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
-    act = chain.active
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    out = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
-                             origin, model.params.gravity, np.asarray(torques, dtype=float),
-                             0.01, 0, False, 1e-12, rtol, 20)
-    return out[:6]
-
-
 KEY_POINT_BODIES = (1, 1, 10, 11, 10, 11)      # O1, G1, A10, A11, O12, O13 (KEY_POINTS order)
 
 

@@ -1,0 +1,193 @@
+"""The core section: every tick of the in-process runner timed, per phase type and per stage."""
+from __future__ import annotations
+
+import cProfile
+import pstats
+import sys
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+from humanoid_gait.errors import GaitError
+from humanoid_gait.sim import build_stages, tick_once
+
+from .common import SS_PHASES, stats
+
+
+def _timed(bound, name: str, current: dict):
+    clock = time.perf_counter
+
+    def call(*args, **kwargs):
+        t0 = clock()
+        try:
+            return bound(*args, **kwargs)
+        finally:
+            current[name] += clock() - t0
+    return call
+
+
+class _TimedStage:
+    """A stage object (one that refuses new attributes, e.g. a frozen dataclass) seen through a
+    proxy whose timed methods are its own attributes; anything else reads through."""
+
+    def __init__(self, stage, timed: dict, current: dict):
+        object.__setattr__(self, "_stage", stage)
+        for method, name in timed.items():
+            object.__setattr__(self, method, _timed(getattr(stage, method), name, current))
+
+    def __getattr__(self, name):
+        return getattr(self._stage, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._stage, name, value)
+
+
+class StageTimer:
+    """Times the stage calls of `sim.tick_once` (and the plant's step) and sums them per tick: the
+    methods are shadowed on the stage instance (the plant, whose attributes tick_once also reads), or
+    the stage is put behind a proxy (frozen stages, only called). About 0.4 us per timed call, 8
+    calls per tick."""
+
+    TIMED = {"selector": {"select": "select"},
+             "plant": {"set_phase": "set_phase", "key_points": "key_points",
+                       "key_point_velocities": "key_points", "step": "plant_step"},
+             "reference": {"update": "reference"}, "controller": {"command": "opc"},
+             "torque": {"compute": "computed_torque"}}
+    NAMES = ("select", "set_phase", "key_points", "reference", "opc", "computed_torque", "plant_step")
+
+    def __init__(self, stages):
+        self.current = dict.fromkeys(self.NAMES, 0.0)
+        self.samples: dict[str, dict[str, list]] = {n: {"SS": [], "DS": []} for n in self.NAMES}
+        self.stages = SimpleNamespace(**vars(stages))
+        for attr, timed in self.TIMED.items():
+            stage = getattr(stages, attr)
+            wrappers = {m: _timed(getattr(stage, m), name, self.current) for m, name in timed.items()}
+            try:
+                for method, wrapper in wrappers.items():
+                    setattr(stage, method, wrapper)
+            except AttributeError:            # frozen: a proxy instead
+                for method in wrappers:
+                    stage.__dict__.pop(method, None)
+                stage = _TimedStage(stage, timed, self.current)
+            setattr(self.stages, attr, stage)
+
+    def begin(self) -> None:
+        for name in self.NAMES:
+            self.current[name] = 0.0
+
+    def commit(self, phase_type: str) -> None:
+        for name in self.NAMES:
+            self.samples[name][phase_type].append(self.current[name])
+
+
+def _core_pass(cfg: dict, cycles: int, collect_states: bool) -> dict:
+    """One in-process run of `cycles` gait cycles, every tick timed (see run_core)."""
+    raw = build_stages(cfg)
+    timer = StageTimer(raw)
+    st = timer.stages                   # the same stages, their calls timed
+    plant = raw.plant
+    start_phase = previous = plant.phase
+    completed = 0
+    max_duration = 4.0 * max(cycles, 1) + 2.0
+    walls, types, switched, states = [], [], [], []
+    status, message = "ok", ""
+    clock = time.perf_counter
+    try:
+        while True:
+            if plant.t > max_duration:
+                status, message = "stalled", f"{cycles} gait cycles not completed within {max_duration:.1f} s"
+                break
+            phase_before = plant.phase
+            timer.begin()
+            t0 = clock()
+            phase, _pts, _vel, _ref, _u, torques = tick_once(st)
+            t1 = clock()
+            if phase == start_phase and previous != start_phase:
+                completed += 1
+                if completed >= cycles:
+                    break                       # as the runner: this tick is not stepped
+            previous = phase
+            if collect_states:
+                state = (int(phase), plant.q.copy(), plant.qd.copy(), plant.root_origin.copy(),
+                         np.array(torques, dtype=float))
+            t2 = clock()
+            st.plant.step(torques)
+            t3 = clock()
+            kind = "SS" if phase in SS_PHASES else "DS"
+            walls.append((t1 - t0) + (t3 - t2))
+            types.append(kind)
+            switched.append(phase != phase_before)
+            timer.commit(kind)
+            if collect_states:
+                states.append(state)
+    except GaitError as exc:
+        status, message = "failed", str(exc)
+    return {"walls": np.asarray(walls), "types": np.asarray(types), "switched": np.asarray(switched, dtype=bool),
+            "states": states, "status": status, "message": message, "cycles": completed, "timer": timer,
+            "dt": plant.dt, "integrator": plant.integrator, "substeps": plant.substeps}
+
+
+def run_core(cfg: dict, cycles: int, collect_states: bool = True, passes: int = 1) -> tuple[dict, list]:
+    """Run `cycles` gait cycles tick by tick, `passes` times; time each tick. The run is
+    deterministic, so tick i is the same work in every pass: the figures use each tick's fastest
+    pass (timeit's best-of-N, which takes out this VM's run-to-run drift of up to 2x); every pass's
+    own real-time factor is kept beside them. Returns (result, states), states =
+    [(phase, q, qd, root_origin, torques)] at the moment of each plant step (first pass)."""
+    runs = [_core_pass(cfg, cycles, collect_states and i == 0) for i in range(max(passes, 1))]
+    first = runs[0]
+    same = all(len(r["walls"]) == len(first["walls"]) and np.array_equal(r["types"], first["types"]) for r in runs)
+    walls_a = np.min(np.vstack([r["walls"] for r in runs]), axis=0) if same else first["walls"]
+    best = min(runs, key=lambda r: float(r["walls"].sum())) if same else first
+    types_a, switched_a, dt = first["types"], first["switched"], first["dt"]
+    total = float(walls_a.sum()) if walls_a.size else float("nan")
+    timer = best["timer"]
+    result = {
+        "status": first["status"], "message": first["message"], "cycles": first["cycles"],
+        "ticks": int(walls_a.size), "passes": len(runs), "per_tick_best_of_passes": same,
+        "sim_s": walls_a.size * dt, "wall_s": total,
+        "real_time_factor": walls_a.size * dt / total if walls_a.size else float("nan"),
+        "pass_real_time_factors": [float(len(r["walls"]) * dt / r["walls"].sum()) if len(r["walls"]) else None
+                                   for r in runs],
+        "tick_s": {"all": stats(walls_a), "SS": stats(walls_a[types_a == "SS"]),
+                   "DS": stats(walls_a[types_a == "DS"]), "switch": stats(walls_a[switched_a])},
+        "stage_median_s": {name: {k: (float(np.median(v)) if v else None) for k, v in by_type.items()}
+                           for name, by_type in timer.samples.items()},
+        "stage_mean_s": {name: float(np.mean(by_type["SS"] + by_type["DS"])) if by_type["SS"] + by_type["DS"] else None
+                         for name, by_type in timer.samples.items()},
+        "integrator": first["integrator"], "substeps": first["substeps"],
+        "note": "tick = sim.tick_once (selector, set_phase, key points, reference, OPC, computed torque) "
+                "+ plant.step (direct dynamics with all reactions, integration, loop projection); "
+                "recording excluded",
+    }
+    return result, first["states"]
+
+
+def profile_core(cfg: dict, cycles: int, top: int = 25) -> dict:
+    """cProfile of the core ticks (`cycles` gait cycles); the top functions by own time."""
+    prof = cProfile.Profile()
+    prof.enable()
+    res, _ = run_core(cfg, cycles, collect_states=False)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    ticks = max(res["ticks"], 1)
+    rows = []
+    for (path, line, func), (cc, nc, tt, ct, _callers) in stats.stats.items():
+        rows.append({"function": func, "where": f"{_short_path(path)}:{line}", "calls": nc,
+                     "calls_per_tick": nc / ticks, "own_s": tt, "cumulative_s": ct,
+                     "own_us_per_tick": 1e6 * tt / ticks, "cumulative_us_per_tick": 1e6 * ct / ticks})
+    total = sum(r["own_s"] for r in rows)
+    by_own = sorted(rows, key=lambda r: -r["own_s"])[:top]
+    by_cum = sorted((r for r in rows if "humanoid_gait" in r["where"] and "benchmarks/" not in r["where"]),
+                    key=lambda r: -r["cumulative_s"])[:top]
+    for r in by_own:
+        r["own_share"] = r["own_s"] / total if total else None
+    return {"ticks": res["ticks"], "profiled_wall_s": total, "top_own": by_own, "top_cumulative_core": by_cum,
+            "note": "cProfile adds per-call overhead; shares, not absolute times, are the point"}
+
+
+def _short_path(path: str) -> str:
+    marker = "humanoid_gait"
+    if marker in path:
+        return path[path.rindex(marker):]
+    return path.replace(sys.prefix, "<prefix>") if path.startswith(sys.prefix) else path
