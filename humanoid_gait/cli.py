@@ -35,9 +35,8 @@ def bench_main(argv: list[str]) -> int:
         print("humanoid-gait bench: the benchmarks ship with the source tree, not with the installed package: "
               "run `python -m benchmarks` in a checkout", file=sys.stderr)
         return 2
-    sys.path.insert(0, str(checkout))
-    from benchmarks.cli import main as run_bench     # importable only once the checkout is on the path
-    return run_bench(argv)
+    sys.path.insert(0, str(checkout))          # benchmarks/ is importable once its checkout is on the path
+    return _entry("benchmarks.cli")(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
