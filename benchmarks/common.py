@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from humanoid_gait.model.names import is_double_support
+
 REPO = Path(__file__).resolve().parents[1]          # the checkout the benchmark ships with
 SCHEMA = "humanoid_gait.bench/1"
 SECTIONS = ("core", "pinocchio", "ros", "realtime")
-SS_PHASES, DS_PHASES = (1, 3), (0, 2)          # LSS, RSS / LDS, RDS (names.PHASES order)
 NS_PER_S = 1_000_000_000
 
 # Targets (printed beside the figures, never asserted).
@@ -31,6 +32,11 @@ TARGET_BAG_B_PER_SIM_S = 1e6
 def tick_period(cfg: dict) -> float:
     """The graph's tick, s: the core's simulation.dt."""
     return float(cfg["simulation"]["dt"])
+
+
+def support_kind(phase) -> str:
+    """'DS' or 'SS': the figures are grouped by phase type."""
+    return "DS" if is_double_support(phase) else "SS"
 
 
 def stats(values) -> dict:

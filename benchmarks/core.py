@@ -12,7 +12,7 @@ import numpy as np
 from humanoid_gait.errors import GaitError
 from humanoid_gait.sim import build_stages, tick_once
 
-from .common import SS_PHASES, stats
+from .common import stats, support_kind
 
 
 def _timed(bound, name: str, current: dict):
@@ -114,7 +114,7 @@ def _core_pass(cfg: dict, cycles: int, collect_states: bool) -> dict:
             t2 = clock()
             st.plant.step(torques)
             t3 = clock()
-            kind = "SS" if phase in SS_PHASES else "DS"
+            kind = support_kind(phase)
             walls.append((t1 - t0) + (t3 - t2))
             types.append(kind)
             switched.append(phase != phase_before)

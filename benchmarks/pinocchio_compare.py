@@ -15,7 +15,7 @@ from humanoid_gait.model.names import PHASES
 from humanoid_gait.model.tree import WalkerModel
 from humanoid_gait.sim import build_model
 
-from .common import DS_PHASES, SS_PHASES, stats, tick_period
+from .common import stats, support_kind, tick_period
 
 
 def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, dt: float, rtol: float = 1e-9):
@@ -150,8 +150,8 @@ def run_pinocchio(cfg: dict, states: list, repeats: int = 2) -> dict:
         return (pp.solve_kkt if kkt else pp.solve)(q[idx], qd[idx], T[idx])
 
     out = {"status": "ok", "states": len(states), "pinocchio": pinocchio.__version__, "repeats": repeats}
-    for kind, phases in (("SS", SS_PHASES), ("DS", DS_PHASES)):
-        sel = [st for st in states if st[0] in phases]
+    for kind in ("SS", "DS"):
+        sel = [st for st in states if support_kind(st[0]) == kind]
         if not sel:
             out[kind] = {"ours_s": stats([]), "pinocchio_s": stats([]), "ratio_median": None}
             continue
