@@ -114,7 +114,7 @@ def run(opts) -> int:
                     res[key] = {"status": "skipped", "message": reason}
             res["footprint"] = {"notes": [f"ROS sections skipped: {reason}"]}
         else:
-            work = Path(opts.work_dir) if opts.work_dir else Path(tempfile.mkdtemp(prefix="humanoid-gait-bench-"))
+            work = Path(opts.work_dir or tempfile.mkdtemp(prefix="humanoid-gait-bench-")).resolve()
             work.mkdir(parents=True, exist_ok=True)
             run_ros_sections(opts, sections, work, res, tick_period(cfg))
     res["bench_wall_s"] = time.perf_counter() - wall0

@@ -20,7 +20,7 @@ import numpy as np
 from humanoid_gait import realtime
 from humanoid_gait.bringup import DEFAULT_RT_PRIORITY, build_parser as bringup_parser
 
-from .common import NS_PER_S, stats
+from .common import NS_PER_S, REPO, stats
 from .processes import (CLOCK_MODULE, EMPTY_PIPELINE_MODULE, PROBE_READY, ProcessTree, end, fifo_env,
                         pick_domain_id, ros_environment, tail, wait_all)
 
@@ -82,7 +82,7 @@ class RosBench:
         probe_log = self.work / f"{name}.probe.log"
         with open(probe_log, "wb") as log:
             pp = subprocess.Popen([sys.executable, "-m", CLOCK_MODULE, "probe", str(probe_path),
-                                   "--timeout", f"{budget:g}"], env=fifo_env(env, fifo),
+                                   "--timeout", f"{budget:g}"], env=fifo_env(env, fifo), cwd=REPO,
                                   stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
         limit = time.monotonic() + 60.0
         while PROBE_READY.encode() not in (probe_log.read_bytes() if probe_log.exists() else b""):
@@ -117,7 +117,7 @@ class RosBench:
                 launch = time.monotonic()
                 pub = subprocess.Popen([sys.executable, "-m", CLOCK_MODULE, "publisher", f"{seconds:g}",
                                         "--tick-period", repr(self.dt), "--result", str(out)],
-                                       env=fifo_env(env, fifo),
+                                       env=fifo_env(env, fifo), cwd=REPO,
                                        stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT)
             tree = ProcessTree([pub.pid, pp.pid])
             finished = wait_all([pub, pp], tree, launch + budget)
@@ -253,8 +253,8 @@ class RosBench:
                     [sys.executable, "-m", EMPTY_PIPELINE_MODULE, role, "--ticks", str(ticks),
                      "--tick-period", repr(self.dt), "--result", str(paths[role]),
                      "--startup-timeout", f"{self.opts.startup_timeout:g}"] + (["--typed"] if typed else []),
-                    env=fifo_env(env, fifo if role != RECORDER else 0), stdin=subprocess.DEVNULL, stdout=log,
-                    stderr=subprocess.STDOUT))
+                    env=fifo_env(env, fifo if role != RECORDER else 0), cwd=REPO, stdin=subprocess.DEVNULL,
+                    stdout=log, stderr=subprocess.STDOUT))
         tree = ProcessTree([p.pid for p in procs])
         budget = self.opts.startup_timeout + ticks / 20.0 + 30.0
         try:

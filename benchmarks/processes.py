@@ -41,7 +41,7 @@ def pick_domain_id() -> int:
 
 def ros_environment(domain_id: int, executor: str | None) -> dict[str, str]:
     """A child's environment: its domain on loopback, the graph's discovery profile, and the checkout
-    on the path (the children run `python -m benchmarks.<module>`)."""
+    on the path (the bench's own children run `python -m benchmarks.<module>` in the checkout)."""
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
