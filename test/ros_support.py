@@ -13,7 +13,7 @@ import threading
 import time
 from pathlib import Path
 
-from humanoid_gait.bringup import domain_in_use
+from humanoid_gait.supervision import domain_in_use
 
 REPO = Path(__file__).resolve().parents[1]
 _used_domains: set[int] = set()
