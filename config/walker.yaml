@@ -34,19 +34,32 @@
       reference_height: 1.60
       scale_with_height: true
       start_phase: LDS
-      o1_height: 0.80         # O1 reference line height [m]
+      # reference: preview (default; the feasible gait, gait/zmp_reference.py, docs/contact.md:
+      # whole-body CoM from ZMP preview control over the footsteps, swing foot kept flat) |
+      # thesis (section 4.2 as gait/reference.py; config/thesis.yaml restores the thesis's numbers)
+      reference: preview
+      t_ss: 0.50              # preview: single-support duration [s]
+      t_ds: 0.25              # preview: double-support duration [s]
+      footstep_length: 0.30   # preview: heel-to-heel step length (stance heel -> landing heel) [m]
+      zmp_heel: 0.30          # preview: SS ZMP starts this far along the sole (fraction of d10) ...
+      zmp_toe: 1.05           # ... and ends here (> 1: on the toe pad the trailing foot stands on in DS)
+      ds_zmp_settle: 0.80     # preview: the DS ZMP reaches the leading foot at this fraction of t_ds
+      preview_time: 1.6       # preview: horizon of the ZMP preview [s]
+      preview_r: 1.0e-6       # preview: weight of the CoM jerk (ZMP error weight 1)
+      swing_flat_by: 0.6      # preview: the swing foot is flat (pitch, roll 0) from this fraction of the swing
+      o1_height: 0.74         # O1 reference line height [m]
       speed_ss: 0.2           # O1/G1 reference speed in single support [m/s]
       speed_ds: 0.6           # ... in double support [m/s]
       step_length: 0.4        # swing-heel travel along x in one swing [m]
       swing_height: 0.06      # maximum swing-heel height [m]
       swing_advance: 0.09     # pelvis advance u = X_O1 over which the swing completes [m]
       touchdown_depth: 0.0005 # the heel path ends this far below ground, so contact is reached [m]
-      heel_rise: 0.03         # double support: the pivoting heel is lifted towards this height [m]
+      heel_rise: 0.06         # double support: the pivoting heel is lifted towards this height [m]
       heel_rise_time: 0.25    # ... within this time [s]
       speed_blend_time: 0.15  # reference speed blends to the phase's speed within this time [s]
-      start_speed: 0.3        # O1 forward speed in the starting posture [m/s]
+      start_speed: 0.45       # O1 forward speed in the starting posture [m/s]
       stance_half_width: 0.08   # |y| of each heel in the starting posture [m]
-      start_stride: 0.2       # heel-to-heel distance in the starting LDS posture [m]
+      start_stride: 0.3       # heel-to-heel distance in the starting LDS posture [m]
       start_o1_behind_heel: 0.10  # front heel ahead of O1 at the start [m]
     phase_selector:
       heel_contact_height: 0.001   # heel on the ground when z <= this [m]
@@ -63,6 +76,13 @@
       s_ds: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]
       s_ds_pivot: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]   # pivot leg (loop-completed)
       ds_mode: constrained     # constrained (default, see control/opc.py) | thesis (literal 3.4.2)
+      # the feasible gait's outputs (gait.reference: preview; gait/zmp_reference.py), same s:
+      # SS: com x y, O1 z, hat x y (G1 - O1), swing heel xyz, swing foot pitch, roll; DS: the first five,
+      h_ss_zmp: [1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+      r_ss_zmp: [0.1, 0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.2, 0.2]
+      # DS last: the pivoting heel's height (low weight, as h_ds_heel)
+      h_ds_zmp: [1.0, 1.0, 1.0, 1.0, 1.0, 0.05]
+      r_ds_zmp: [0.1, 0.1, 0.1, 0.1, 0.1, 0.005]
       h_ds_heel: 0.05          # push-off: weight of the pivot-heel height term
       r_ds_heel: 0.005
     resolved_acceleration:

@@ -42,6 +42,10 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     """One stage of build_stages (a node needs only its own: the plant alone solves the starting
     posture, the controller alone loads a plug-in)."""
     if name == "selector":
+        if cfg["gait"].get("reference", "thesis") == "preview":
+            # the DS -> SS rule fits the plan's double-support duration (gait/zmp_reference.py)
+            from .gait.zmp_reference import preview_selector
+            return preview_selector(cfg, model or build_model(cfg))
         return PhaseSelector.from_config(cfg["phase_selector"])
     if name in ("plant", "torque", "controller"):
         from .kernel_backend import prime
@@ -51,6 +55,9 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     if name == "plant":
         return Plant(model, cfg["simulation"], gait, cfg.get("contact"))
     if name == "reference":
+        if gait.get("reference", "thesis") == "preview":
+            from .gait.zmp_reference import build_preview_reference
+            return build_preview_reference(cfg, model, gait)
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":
         return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
@@ -110,8 +117,9 @@ REF_LABELS = tuple(f"{p}.{a}" for p in ("O1", "heel", "G1") for a in "xyz")
 def padded_reference(ref):
     """Reference -> (p, v) in the fixed 9-layout; entries a phase does not control are NaN."""
     p, v = np.full(9, np.nan), np.full(9, np.nan)
-    idx = [REF_LABELS.index(lab) for lab in ref.labels]
-    p[idx], v[idx] = ref.p_des, ref.v_des
+    idx = [REF_LABELS.index(lab) for lab in ref.labels if lab in REF_LABELS]
+    keep = [i for i, lab in enumerate(ref.labels) if lab in REF_LABELS]   # feasible gait: O1.z, heel
+    p[idx], v[idx] = np.asarray(ref.p_des)[keep], np.asarray(ref.v_des)[keep]
     return p, v
 
 

@@ -114,6 +114,34 @@ def command(forward, is_x, axes, offsets, q, qd, root, m, local, rows, p_des, v_
     return _minimise_constrained(G, K, Phi, rhs, rtol)
 
 
+@njit(**_OPTS)
+def _combined_outputs(R, P, W, O, m, local, C):
+    """Outputs y = C x (k,) and their Jacobian C J (k, n), x the stacked world coordinates (3P,) of
+    the body-frame points local (P, 3) of chain bodies m: mass centres, differences of points."""
+    X = body_points(R, P, m, local)
+    J = point_jacobians(W, O, m, X)
+    n = W.shape[0]
+    npts = X.shape[0]
+    return C @ X.reshape(3 * npts), C @ np.ascontiguousarray(J).reshape(3 * npts, n)
+
+
+@njit(**_OPTS)
+def command_combined(forward, is_x, axes, offsets, q, qd, root, m, local, C, p_des, v_des,
+                     h, r, s, dt, closed, rtol):
+    """As `command`, for outputs that are linear combinations C x of point coordinates (the
+    feasible gait's whole-body mass centre, HAT tilt, swing-foot pitch and roll; control/opc.py)."""
+    R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
+    p_now, J = _combined_outputs(R, P, W, O, m, local, C)
+    Rp, Pp, Wp, Op = frames(forward, is_x, axes, offsets, q + qd * dt, root)
+    _, Jp = _combined_outputs(Rp, Pp, Wp, Op, m, local, C)
+    G, K = _predictive_normal_equations(J, Jp, p_now, p_des, v_des, qd, h, r, s, dt)
+    if not closed:
+        return _minimise(G, K)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
+    return _minimise_constrained(G, K, Phi, rhs, rtol)
+
+
 def warm() -> None:
     n = 3
     J = np.ones((2, n))
@@ -130,3 +158,6 @@ def warm() -> None:
         command(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1), np.zeros(3),
                 m, np.zeros((3, 3)), rows, np.zeros(7), np.zeros(7), np.ones(7), np.ones(7), np.ones(n),
                 0.01, closed, 1e-9)
+        command_combined(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1),
+                         np.zeros(3), m, np.zeros((3, 3)), np.ones((2, 9)), np.zeros(2), np.zeros(2),
+                         np.ones(2), np.ones(2), np.ones(n), 0.01, closed, 1e-9)

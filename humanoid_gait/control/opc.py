@@ -59,6 +59,53 @@ def _controlled_spec(model: WalkerModel, chain, ds: bool) -> tuple:
     return spec
 
 
+def _combined_spec(model: WalkerModel, chain, ds: bool) -> tuple:
+    """The feasible gait's outputs (gait/zmp_reference.py: SS_LABELS, DS_LABELS) as C x over body
+    points: (bodies (P,), body-frame points (P, 3), C (k, 3P)). The whole-body mass centre is the
+    mass-weighted mean of the bodies' mass centres (its Jacobian the same mean of theirs)."""
+    spec = chain.__dict__.get("_combined_spec")
+    if spec is None:
+        p = model.params
+        massive = [b for b in chain.bodies if model.bodies[b].mass > 0.0]
+        total = sum(model.bodies[b].mass for b in massive)
+        bodies = massive + [1, 1]
+        local = [model.bodies[b].com for b in massive] + [np.zeros(3), model.bodies[1].com]
+        i_o1, i_g1 = len(massive), len(massive) + 1
+        if ds:
+            bodies.append(chain.steps[-2].to_body)                 # the pivoting foot's heel
+            local.append(np.array([0.0, 0.0, -p.a_ankle]))
+        else:
+            foot = chain.end
+            bodies += [foot, foot, foot]
+            local += [np.array([0.0, 0.0, -p.a_ankle]), np.array([p.d_foot, 0.0, -p.a_ankle]),
+                      np.array([0.0, p.d_foot, -p.a_ankle])]
+        P = len(bodies)
+        rows = []
+
+        def row(pairs):
+            r = np.zeros(3 * P)
+            for point, axis, w in pairs:
+                r[3 * point + axis] += w
+            rows.append(r)
+        for axis in (0, 1):                                        # com.x, com.y
+            row([(i, axis, model.bodies[b].mass / total) for i, b in enumerate(massive)])
+        row([(i_o1, 2, 1.0)])                                      # O1.z
+        for axis in (0, 1):                                        # hat.x, hat.y = G1 - O1
+            row([(i_g1, axis, 1.0), (i_o1, axis, -1.0)])
+        if ds:
+            row([(P - 1, 2, 1.0)])                                 # heel.z (pivot heel)
+        else:
+            heel, toe, side = P - 3, P - 2, P - 1
+            for axis in (0, 1, 2):                                 # heel.x, .y, .z
+                row([(heel, axis, 1.0)])
+            row([(toe, 2, 1.0), (heel, 2, -1.0)])                  # foot.pitch
+            row([(side, 2, 1.0), (heel, 2, -1.0)])                 # foot.roll
+        spec = (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
+                np.array(local, dtype=float), np.array(rows))
+        object.__setattr__(chain, "_combined_spec", spec)
+    return spec
+
+
 def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
     """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
     m, local, rows = _controlled_spec(model, kin.chain, ds)
@@ -91,6 +138,13 @@ class OptimalPredictiveController:
         self.ds_mode = str(opc.get("ds_mode", "constrained"))
         if self.ds_mode not in ("constrained", "thesis"):
             raise ValueError(f"opc.ds_mode = {self.ds_mode!r}: expected 'constrained' or 'thesis'")
+        # the feasible gait's outputs (gait/zmp_reference.py), the same joint weights s
+        self.weights["ss_zmp"] = (np.asarray(opc["h_ss_zmp"], dtype=float),
+                                  np.asarray(opc["r_ss_zmp"], dtype=float), self.weights["ss"][2])
+        self.weights["ds_zmp"] = (np.asarray(opc["h_ds_zmp"], dtype=float),
+                                  np.asarray(opc["r_ds_zmp"], dtype=float),
+                                  np.concatenate([self.weights["ds"][2],
+                                                  np.asarray(opc["s_ds_pivot"], dtype=float)]))
         h, r, s = self.weights["ds"]
         self.weights["ds"] = (np.append(h, float(opc["h_ds_heel"])),
                               np.append(r, float(opc["r_ds_heel"])),
@@ -104,6 +158,17 @@ class OptimalPredictiveController:
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
         dt = ref.dt
+        if ref.labels[0] == "com.x":
+            geo = _geometry(self.model, chain)
+            m, local, C = _combined_spec(self.model, chain, ds)
+            h, r, s = self.weights["ds_zmp" if ds else "ss_zmp"]
+            qdd = kernels.command_combined(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
+                                           qd[chain.active], root, m, local, C,
+                                           np.asarray(ref.p_des, dtype=float),
+                                           np.asarray(ref.v_des, dtype=float), h, r, s, dt, ds, self.rtol)
+            u = np.zeros(12)
+            u[chain.active] = qdd
+            return u
         h, r, s = self.weights["ds" if ds else "ss"]
         if not (ds and self.ds_mode == "thesis"):
             geo = _geometry(self.model, chain)

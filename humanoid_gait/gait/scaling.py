@@ -10,9 +10,10 @@ from __future__ import annotations
 import math
 
 LENGTHS = ("o1_height", "step_length", "swing_height", "swing_advance", "touchdown_depth",
-           "heel_rise", "stance_half_width", "start_stride", "start_o1_behind_heel")
+           "heel_rise", "stance_half_width", "start_stride", "start_o1_behind_heel",
+           "footstep_length")
 SPEEDS = ("speed_ss", "speed_ds", "start_speed")
-TIMES = ("heel_rise_time", "speed_blend_time")
+TIMES = ("heel_rise_time", "speed_blend_time", "t_ss", "t_ds", "preview_time")
 
 
 def scaled_gait(gait: dict, height: float) -> dict:

@@ -1,0 +1,198 @@
+"""The feasible gait's references (`gait.reference: preview`; docs/contact.md, "Single support
+and transitions").
+
+The whole-body mass centre follows the cart-table preview trajectory (gait/preview.py) over the
+ZMP plan of the footsteps; the stance foot's CoP is then the ZMP of the motion, which the plan
+keeps inside the sole. Outputs (labels; the OPC builds their Jacobians, control/opc.py):
+
+  SS: com.x com.y O1.z hat.x hat.y heel.x heel.y heel.z foot.pitch foot.roll      (10 = joints)
+  DS: com.x com.y O1.z hat.x hat.y heel.z                                        (5 DoF + 1)
+
+com = the whole-body mass centre; O1.z the pelvis height (`o1_height`); hat = G1 - O1 in x, y
+(0: HAT upright); heel = the swing heel (DS: the pivoting heel's height, a low-weight term as in
+the thesis gait: at zero roll angles the pivot leg has one more degree of freedom, its heel rise,
+that the other outputs leave free, see docs/contact.md); foot.pitch = z(toe joint) - z(heel) and foot.roll =
+z(heel + d10 y_foot) - z(heel) of the swing foot (0 = flat, so it lands flat).
+
+The preview trajectory is re-planned at every phase start from the cart state of that tick (so
+the CoM reference is continuous whatever tick the selector switches on) and the feet where they
+are: the swing heel lands `step_length` ahead of the stance heel, on its lift-off y, after
+`t_ss`. Its path is the thesis-style path of gait/reference.py in time, s = tau / t_ss.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.names import KEY_POINTS, is_double_support, phase_id
+from .phase_selector import PhaseSelector
+from .preview import CartTablePreview, ds_exit_gap, nominal_segments, zmp_plan
+from .scaling import scaled_gait
+from .reference import BUMP_MAX, HEEL, REACH_END, Reference, rise, smoothstep
+
+SS_LABELS = ("com.x", "com.y", "O1.z", "hat.x", "hat.y", "heel.x", "heel.y", "heel.z",
+             "foot.pitch", "foot.roll")
+DS_LABELS = ("com.x", "com.y", "O1.z", "hat.x", "hat.y", "heel.z")
+FLAT_HEEL = {0: KEY_POINTS.index("A10"), 1: KEY_POINTS.index("A10"),
+             2: KEY_POINTS.index("A11"), 3: KEY_POINTS.index("A11")}
+TOE = {0: KEY_POINTS.index("O13"), 1: KEY_POINTS.index("O13"),
+       2: KEY_POINTS.index("O12"), 3: KEY_POINTS.index("O12")}   # swing/pivot foot's toe joint
+I_O1 = KEY_POINTS.index("O1")
+
+
+def start_mass_centre(model, simulation: dict, gait: dict):
+    """(position, velocity) of the whole-body mass centre in the plant's starting posture."""
+    from ..dynamics.plant import Plant
+    plant = Plant(model, simulation, gait)
+    kin = plant.kinematics()
+    M = 0.0
+    c = np.zeros(3)
+    v = np.zeros(3)
+    for b in model.chain(plant.phase).bodies:
+        body = model.bodies[b]
+        if body.mass > 0.0:
+            x = kin.point(b, body.com)
+            c += body.mass * x
+            v += body.mass * kin.point_velocity(b, x)
+            M += body.mass
+    return c / M, v / M
+
+
+class PreviewReferenceGenerator:
+    """Same interface as gait.reference.ReferenceGenerator (update, desired_now, reset)."""
+
+    def __init__(self, gait: dict, opc: dict, dt: float, d10: float, gravity: float,
+                 start_com, start_com_velocity):
+        self.dt = float(dt)
+        self.dt_ss = float(opc["dt_ss"])
+        self.dt_ds = float(opc["dt_ds"])
+        self.o1_height = float(gait["o1_height"])
+        self.swing_height = float(gait["swing_height"])
+        self.touchdown_depth = float(gait["touchdown_depth"])
+        self.flat_by = float(gait["swing_flat_by"])
+        self.heel_rise = float(gait["heel_rise"])
+        self.plan = {"t_ss": float(gait["t_ss"]), "t_ds": float(gait["t_ds"]),
+                     "step_length": float(gait["footstep_length"]), "d10": float(d10),
+                     "zmp_heel": float(gait["zmp_heel"]), "zmp_toe": float(gait["zmp_toe"]),
+                     "ds_zmp_settle": float(gait["ds_zmp_settle"])}
+        self.start_com = np.array(start_com, float)
+        self.start_com_velocity = np.array(start_com_velocity, float)
+        self.preview = CartTablePreview(float(self.start_com[2]), gravity, self.dt,
+                                        float(gait["preview_time"]), 1.0, float(gait["preview_r"]))
+        # the horizon of one phase's trajectory: three planned phases (the selector ends a phase
+        # within a tick or two of its plan; beyond this the reference holds its last sample)
+        self.horizon = int(round(3 * max(self.plan["t_ss"], self.plan["t_ds"]) / self.dt)) + 10
+        self.reset()
+
+    def reset(self):
+        self.phase = None
+        self.t0 = 0.0
+        self.traj = None
+        self.start = None
+        self.start_velocity = None
+
+    def _cart_state(self, t: float) -> np.ndarray:
+        """(3, 2) cart state (c, c', c'') of x and y at tick time t."""
+        if self.traj is None:
+            x = np.zeros((3, 2))
+            x[0] = self.start_com[:2]
+            x[1] = self.start_com_velocity[:2]
+            return x
+        k = min(int(round((t - self.t0) / self.dt)), self.traj.shape[0] - 1)
+        return self.traj[k].copy()
+
+    def _replan(self, t: float, phase: int, points: np.ndarray) -> None:
+        x0 = self._cart_state(t)
+        flat = points[FLAT_HEEL[phase]]
+        other = points[HEEL[phase]]
+        # the new plan starts where the old one is at this tick (the cart's own ZMP at the start)
+        z0 = self.preview.zmp(x0.T) if self.traj is None else self.planned_zmp(t)
+        segs = nominal_segments(flat, other, t, is_double_support(phase), z0, self.plan)
+        n = self.horizon + self.preview.N + 1
+        plan = zmp_plan(t + self.dt * np.arange(n), segs)
+        self.traj = self.preview.run(x0, plan, self.horizon)
+        self.zmp_plan = plan[:self.horizon + 1]
+        self.t0 = float(t)
+
+    def update(self, t: float, phase, points: np.ndarray, velocities: np.ndarray) -> Reference:
+        ph = phase_id(phase)
+        if ph != self.phase:
+            self._replan(float(t), ph, np.asarray(points, float))
+            self.phase = ph
+            self.start = np.array(points, dtype=float)
+            self.start_velocity = np.array(velocities, dtype=float)
+        return self.evaluate(float(t) - self.t0, ph, self.start, self.start_velocity)
+
+    def desired_now(self, t: float) -> Reference:
+        dt = self.dt_ds if is_double_support(self.phase) else self.dt_ss
+        return self.evaluate(float(t) - self.t0 - dt, self.phase, self.start, self.start_velocity)
+
+    def planned_zmp(self, t: float) -> np.ndarray:
+        """The ZMP plan (x, y) at tick time t of the current phase."""
+        k = min(max(int(round((t - self.t0) / self.dt)), 0), self.zmp_plan.shape[0] - 1)
+        return self.zmp_plan[k]
+
+    def evaluate(self, tau: float, phase: int, start: np.ndarray, start_velocity: np.ndarray) -> Reference:
+        ds = is_double_support(phase)
+        dt = self.dt_ds if ds else self.dt_ss
+        tp = tau + dt
+        k = min(max(int(round(tp / self.dt)), 0), self.traj.shape[0] - 1)
+        c = self.traj[k]
+        common_p = [c[0, 0], c[0, 1], self.o1_height, 0.0, 0.0]
+        common_v = [c[1, 0], c[1, 1], 0.0, 0.0, 0.0]
+        if ds:
+            T = self.plan["t_ds"]
+            sr = min(max(tp / T, 0.0), 1.0)
+            sig, dsig = smoothstep(sr)
+            z0 = float(start[HEEL[phase], 2])
+            heel_z = z0 + (self.heel_rise - z0) * sig
+            heel_vz = (self.heel_rise - z0) * dsig / T if tp < T else 0.0
+            return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
+                             np.array(common_v + [heel_vz]), dt)
+        T = self.plan["t_ss"]
+        h0 = start[HEEL[phase]].tolist()
+        rate = 1.0 / T                                    # ds/dt
+        hv0 = [v / rate for v in start_velocity[HEEL[phase]].tolist()]   # lift-off velocity in d/ds
+        s_raw = tp * rate
+        s = min(max(s_raw, 0.0), 1.0)
+        ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
+        L = float(start[FLAT_HEEL[phase], 0]) + self.plan["step_length"] - h0[0]
+        sx = min(s / REACH_END, 1.0)
+        sig, dsig = smoothstep(sx)
+        dsig = dsig / REACH_END if s < REACH_END else 0.0
+        R, dR = rise(s)
+        fade, dfade = s * (1 - R), (1 - R) - s * dR
+        keep, dkeep = 1 - R, -dR
+        H = self.swing_height / BUMP_MAX
+        bump, dbump = R * (1 - s) ** 4, dR * (1 - s) ** 4 - 4 * R * (1 - s) ** 3
+        d = self.touchdown_depth
+        heel = (h0[0] + L * sig + hv0[0] * fade,
+                h0[1] + hv0[1] * fade,
+                h0[2] * keep + hv0[2] * fade + H * bump - d * sig)
+        heel_v = (ds_dt * (L * dsig + hv0[0] * dfade),
+                  ds_dt * (hv0[1] * dfade),
+                  ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig))
+        # the swing foot turns flat by s = flat_by and stays flat (it lands flat)
+        pitch0 = float(start[TOE[phase], 2] - start[HEEL[phase], 2])
+        sf = min(s / self.flat_by, 1.0)
+        w, dw = smoothstep(sf)
+        dw = dw / self.flat_by * ds_dt if s < self.flat_by else 0.0
+        pitch, dpitch = pitch0 * (1.0 - w), -pitch0 * dw
+        return Reference(phase, SS_LABELS,
+                         np.array(common_p + list(heel) + [pitch, 0.0]),
+                         np.array(common_v + list(heel_v) + [dpitch, 0.0]), dt)
+
+
+def preview_selector(cfg: dict, model) -> PhaseSelector:
+    """The phase selector of the feasible gait: the thesis's rules, with the DS -> SS distance
+    heel - O1 <= d taken from the plan (the leading heel minus the mass centre at the planned end
+    of double support, ds_exit_gap) instead of phase_selector.heel_o1_distance."""
+    gait = scaled_gait(cfg["gait"], model.params.height)
+    ref = build_preview_reference(cfg, model, gait)
+    d = ds_exit_gap(ref.preview, ref.plan, float(gait["stance_half_width"]))
+    return PhaseSelector(float(cfg["phase_selector"]["heel_contact_height"]), d)
+
+
+def build_preview_reference(cfg: dict, model, gait: dict) -> "PreviewReferenceGenerator":
+    com, com_v = start_mass_centre(model, cfg["simulation"], gait)
+    return PreviewReferenceGenerator(gait, cfg["opc"], float(cfg["simulation"]["dt"]),
+                                     model.params.d_foot, model.params.gravity, com, com_v)

@@ -1,0 +1,116 @@
+"""The feasible gait's reference generator (gait/preview.py, gait/zmp_reference.py) and the thesis
+preset (config/thesis.yaml)."""
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from humanoid_gait.config import load_config
+from humanoid_gait.gait.preview import CartTablePreview, ds_exit_gap, nominal_segments, zmp_plan
+from humanoid_gait.gait.reference import ReferenceGenerator
+from humanoid_gait.gait.zmp_reference import DS_LABELS, SS_LABELS, PreviewReferenceGenerator
+from humanoid_gait.sim import build_stage
+
+REPO = Path(__file__).resolve().parents[1]
+PLAN = {"t_ss": 0.4, "t_ds": 0.2, "step_length": 0.4, "d10": 0.2432, "zmp_heel": 0.3,
+        "zmp_toe": 1.05, "ds_zmp_settle": 0.8}
+
+
+def _walk(preview, steps=10):
+    segs = nominal_segments(np.array([0.1, 0.08]), np.array([-0.3, -0.08]), 0.0, True,
+                            np.array([0.0, 0.0]), PLAN, steps)
+    n = int(round(steps * 0.6 / preview.dt))
+    plan = zmp_plan(preview.dt * np.arange(n + preview.N + 1), segs)
+    x0 = np.zeros((3, 2))
+    x0[1, 0] = 0.68
+    traj = preview.run(x0, plan, n)
+    return plan[:n + 1], traj
+
+
+def test_cart_table_zmp_tracks_its_plan():
+    pc = CartTablePreview(0.79, 9.81, 0.01, 1.6)
+    plan, traj = _walk(pc)
+    zmp = pc.zmp(np.moveaxis(traj, 1, -1))
+    err = np.abs(zmp - plan)[100:]               # after the start transient (1 s)
+    assert err.max() < 0.01, err.max()
+    # the mass centre walks at a near-constant speed (no 0.2 <-> 0.6 m/s swings)
+    v = traj[100:, 1, 0]
+    assert 0.55 < v.min() and v.max() < 0.8
+    assert abs(v.mean() - PLAN["step_length"] / 0.6) < 0.02
+
+
+def test_preview_gains_hold_a_constant_reference_anywhere():
+    pc = CartTablePreview(0.8, 9.81, 0.01, 1.6)
+    x0 = np.zeros((3, 1))
+    x0[0] = 5.0
+    traj = pc.run(x0, np.full((400, 1), 5.0), 200)
+    assert np.abs(traj[:, 0, 0] - 5.0).max() < 1e-9   # the truncated tail is in the last gain
+
+
+def test_zmp_plan_stays_on_the_feet():
+    segs = nominal_segments(np.array([0.0, 0.08]), np.array([-0.4, -0.08]), 0.0, False,
+                            np.array([0.3 * 0.2432, 0.08]), PLAN, 4)
+    t = np.arange(0.0, 2.0, 0.01)
+    z = zmp_plan(t, segs)
+    ss = (t % 0.6) < 0.4 - 1e-9
+    foot_x = 0.4 * np.floor(t / 0.6 + 1e-9)
+    rel = z[ss, 0] - foot_x[ss]
+    assert rel.min() >= 0.3 * 0.2432 - 1e-12 and rel.max() <= 1.05 * 0.2432 + 1e-12
+    assert np.allclose(np.abs(z[ss, 1]), 0.08)
+
+
+def test_ds_exit_gap_is_the_mass_centre_past_the_heel():
+    pc = CartTablePreview(0.79, 9.81, 0.01, 1.6)
+    d = ds_exit_gap(pc, PLAN, 0.08)
+    assert -0.1 < d < 0.0          # the CoM has passed the leading heel when the trailing foot lifts
+
+
+def test_preview_reference_outputs_and_continuity():
+    cfg = load_config()
+    ref = build_stage(cfg, "reference")
+    plant = build_stage(cfg, "plant")
+    assert isinstance(ref, PreviewReferenceGenerator)
+    pts, vel = plant.key_points(), plant.key_point_velocities()
+    r0 = ref.update(0.0, 0, pts, vel)
+    assert r0.labels == DS_LABELS and np.isfinite(r0.p_des).all()
+    r1 = ref.update(0.01, 0, pts, vel)
+    r2 = ref.update(0.02, 1, pts, vel)             # a phase switch re-plans from the cart state
+    assert r2.labels == SS_LABELS
+    assert abs(r2.p_des[0] - r1.p_des[0]) < 0.02 and abs(r2.p_des[1] - r1.p_des[1]) < 0.01
+
+
+def _digest(cfg):
+    from humanoid_gait.sim import Simulation
+    rec = Simulation(cfg).run(cycles=2)
+    h = hashlib.sha256()
+    for k in sorted(rec.rows):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(rec.rows[k]).tobytes())
+    return rec, h.hexdigest()
+
+
+def test_thesis_preset_selects_the_thesis_reference():
+    cfg = load_config(REPO / "config" / "thesis.yaml")
+    assert isinstance(build_stage(cfg, "reference"), ReferenceGenerator)
+    assert cfg["gait"]["o1_height"] == 0.80 and cfg["gait"]["speed_ss"] == 0.2
+
+
+def test_thesis_preset_reproduces_the_old_defaults_bit_for_bit():
+    """10 cycles, Euler: the digest of every recorded signal taken at 31aea39 (before the feasible
+    gait) with the then-default config/walker.yaml."""
+    from humanoid_gait.sim import Simulation
+    rec = Simulation(load_config(REPO / "config" / "thesis.yaml")).run(cycles=10)
+    h = hashlib.sha256()
+    for k in sorted(rec.rows):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(rec.rows[k]).tobytes())
+    assert rec.n_ticks == 1109 and h.hexdigest()[:16] == "06d992766ae39a52"
+
+
+def test_feasible_gait_two_cycles_in_order():
+    rec, _ = _digest(load_config())
+    assert rec.status == "ok" and rec.cycles == 2
+    ph = rec["phase"]
+    changes = [b for a, b in zip(ph[:-1], ph[1:]) if a != b]
+    assert all((b - a) % 4 == 1 for a, b in zip([ph[0]] + changes[:-1], changes))
+    assert np.abs(rec["points"][:, 0, 2] - load_config()["gait"]["o1_height"]).max() < 0.03
