@@ -9,3 +9,6 @@
       start_speed: 0.3
       start_stride: 0.2
       heel_rise: 0.03
+      heel_strike: reinit
+    opc:
+      dt_ss: 0.02

@@ -46,6 +46,8 @@
       ds_zmp_settle: 0.80     # preview: the DS ZMP reaches the leading foot at this fraction of t_ds
       preview_time: 1.6       # preview: horizon of the ZMP preview [s]
       preview_r: 1.0e-6       # preview: weight of the CoM jerk (ZMP error weight 1)
+      heel_strike: impact     # DS entry velocities: impact (plastic impact of the landing foot, gait/impact.py:
+                              # never adds energy) | reinit (the thesis's pseudo-inverse of the HAT twist)
       swing_flat_by: 0.6      # preview: the swing foot is flat (pitch, roll 0) from this fraction of the swing
       o1_height: 0.74         # O1 reference line height [m]
       speed_ss: 0.2           # O1/G1 reference speed in single support [m/s]
@@ -65,7 +67,7 @@
       heel_contact_height: 0.001   # heel on the ground when z <= this [m]
       heel_o1_distance: 0.02       # DS->SS when heel - O1 (x) <= this [m]
     opc:
-      dt_ss: 0.02              # prediction range in single support [s]
+      dt_ss: 0.06              # prediction range in single support [s]
       dt_ds: 0.05              # ... in double support [s]
       # H = diag(h), R = dt^2 diag(r), S = 4 dt^4 diag(s)  (eqs. 3.136-3.149)
       h_ss: [1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0]   # O1 xyz, swing heel xyz, G1 xyz

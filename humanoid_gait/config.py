@@ -52,7 +52,8 @@ NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds"
                                            for p in ("ss", "ds")}
 POSITIVE_LISTS = {"computed_torque.weights"}
 CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrained", "thesis"),
-           "gait.start_phase": ("LDS", "RDS"), "gait.reference": ("preview", "thesis")}
+           "gait.start_phase": ("LDS", "RDS"), "gait.reference": ("preview", "thesis"),
+           "gait.heel_strike": ("impact", "reinit")}
 RANGES = {"simulation.substeps": (1, 1000)}
 
 

@@ -47,7 +47,9 @@ def check_gait(rec, cfg, cycles, label):
     # forward progress per full gait cycle (LDS start to LDS start)
     lds = [a for ph, a, b in runs if ph == 0]
     per_cycle = np.diff(pts[lds, 0, 0])
-    assert np.all(np.abs(per_cycle - 0.4 * k) < 0.1 * k), per_cycle
+    g = cfg["gait"]
+    stride = 2 * g["footstep_length"] if g["reference"] == "preview" else g["step_length"]
+    assert np.all(np.abs(per_cycle - stride * k) < 0.1 * k), per_cycle
     dt = cfg["simulation"]["dt"]
     two = (lds[2] - lds[0]) * dt if len(lds) > 2 else float("nan")
     peak = np.abs(rec["torques"]).max(axis=0)

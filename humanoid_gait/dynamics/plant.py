@@ -198,10 +198,15 @@ class Plant:
             o1 = kin.origin(1)
             v_o1 = kin.point_velocity(1, o1)
             omega1 = kin.angular_velocity(1)
+            rates = None
+            if self.gait is not None and self.gait.get("heel_strike") == "impact":
+                from ..gait.impact import plastic_impact     # the feasible gait: heel strike dissipates
+                rates = np.zeros(12)
+                rates[kin.chain.active] = plastic_impact(self.model, kin, self.qd[kin.chain.active], self.rtol)
             try:
                 q, qd, root, toe, err = reinitialise(
                     self.model, new, o1, hat_roll(kin.rotation(1)), flat_heel, pivot_heel,
-                    v_o1, omega1, self.rtol, self.loop_tol)
+                    v_o1, omega1, self.rtol, self.loop_tol, rates)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 raise PhaseTransitionError(f"entering {PHASES[new]} failed: {exc}",
                                            self.tick, PHASES[old]) from exc

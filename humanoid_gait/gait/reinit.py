@@ -84,9 +84,10 @@ def hat_roll(R1: np.ndarray) -> float:
 
 
 def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o1, omega1,
-                 rtol: float = 1e-9, tol: float = 1e-12):
-    """Double-support initial state: posture by IK, velocities by pseudo-inverse + loop.
-    Returns (q, qd, root_origin, toe_anchor, loop position error)."""
+                 rtol: float = 1e-9, tol: float = 1e-12, joint_rates=None):
+    """Double-support initial state: posture by IK, velocities by pseudo-inverse + loop, or, with
+    `joint_rates` (12,) given (the feasible gait's plastic impact, gait/impact.py), those rates
+    projected onto the loop. Returns (q, qd, root_origin, toe_anchor, loop position error)."""
     p = model.params
     ph = phase_id(phase)
     chain = model.chain(ph)
@@ -104,5 +105,7 @@ def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o
     Phi = closure_jacobian(kin)
     qd_chain[5:] = -pinv(Phi[:, 5:], rtol) @ (Phi[:, :5] @ qd_chain[:5])
     qd[idx] = qd_chain
+    if joint_rates is not None:
+        qd = np.array(joint_rates, dtype=float)
     q, qd, err, _ = project(model, chain, q, qd, root_origin, toe_anchor, tol, rtol)
     return q, qd, root_origin, toe_anchor, err

@@ -172,11 +172,15 @@ class PreviewReferenceGenerator:
                   ds_dt * (hv0[1] * dfade),
                   ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig))
         # the swing foot turns flat by s = flat_by and stays flat (it lands flat)
+        # from its lift-off value and rate (in d/ds, so the foot's turning does not stop in one tick)
         pitch0 = float(start[TOE[phase], 2] - start[HEEL[phase], 2])
+        rate0 = float(start_velocity[TOE[phase], 2] - start_velocity[HEEL[phase], 2]) / rate
         sf = min(s / self.flat_by, 1.0)
         w, dw = smoothstep(sf)
-        dw = dw / self.flat_by * ds_dt if s < self.flat_by else 0.0
-        pitch, dpitch = pitch0 * (1.0 - w), -pitch0 * dw
+        dw = dw / self.flat_by if s < self.flat_by else 0.0
+        base = pitch0 + rate0 * s
+        pitch = base * (1.0 - w)
+        dpitch = ds_dt * (rate0 * (1.0 - w) - base * dw)
         return Reference(phase, SS_LABELS,
                          np.array(common_p + list(heel) + [pitch, 0.0]),
                          np.array(common_v + list(heel_v) + [dpitch, 0.0]), dt)

@@ -1,0 +1,51 @@
+"""Heel strike as a plastic impact (the feasible gait; docs/contact.md, "Single support and transitions").
+
+Entering double support, the landing foot stops. The thesis re-initialises the velocities from the
+HAT twist by a pseudo-inverse (gait/reinit.py). That choice has no energy argument: on the feasible
+gait it raised the kinetic energy at every touchdown by 0.04-0.06 J, because the swing thigh speeds up.
+Here the post-impact joint rates are those of a perfectly plastic impact: the impulse acts at the
+landing foot and the motion after it keeps that foot still, so
+
+    qd+ = argmin (qd+ - qd-)' M (qd+ - qd-)  subject to  J_f qd+ = 0
+        = qd- - M^-1 J_f' (J_f M^-1 J_f')^+ J_f qd-
+
+M is the mass matrix of the single-support chain (stance foot welded) and J_f the landing foot's
+6 x n twist Jacobian (angular; linear at its heel). qd+ is the M-orthogonal projection of qd- onto
+the constraint's null space, so KE+ = KE- - 1/2 |qd- - qd+|_M^2 <= KE-: the impact only dissipates.
+Joint rates are physical (the same theta_k whichever foot is the chain's root), so qd+ serves the
+double-support chain directly (toe rate 0: both feet flat at the impact). loop.project then puts it
+on the loop's tangent at the re-initialised posture.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..dynamics.kinematics import ChainKinematics
+
+
+def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
+    """M (n x n) of the chain: sum over bodies of m Jv' Jv + Jw' R I R' Jw (at the mass centres)."""
+    n = kin.chain.n
+    M = np.zeros((n, n))
+    for b in kin.chain.bodies:
+        body = model.bodies[b]
+        if body.mass <= 0.0:
+            continue
+        x = kin.point(b, body.com)
+        Jv = kin.point_jacobian(b, x)
+        Jw = kin.angular_jacobian(b)
+        R = kin.rotation(b)
+        Iw = (R * body.inertia) @ R.T
+        M += body.mass * Jv.T @ Jv + Jw.T @ Iw @ Jw
+    return M
+
+
+def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """qd+ (over the chain's joints) after the swing foot (the chain's end) strikes and sticks."""
+    foot = kin.chain.end
+    heel = kin.point(foot, (0.0, 0.0, -model.params.a_ankle))
+    J = np.vstack([kin.angular_jacobian(foot), kin.point_jacobian(foot, heel)])
+    M = mass_matrix(model, kin)
+    Minv_Jt = np.linalg.solve(M, J.T)
+    impulse = np.linalg.pinv(J @ Minv_Jt, rcond=rtol) @ (J @ qd_chain)
+    return qd_chain - Minv_Jt @ impulse
