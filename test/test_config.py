@@ -1,5 +1,7 @@
 """Configuration is validated before anything moves: one message naming key, value and what
 was expected."""
+from pathlib import Path
+
 import pytest
 
 from humanoid_gait.config import ConfigError, load_config, parse_override
@@ -11,7 +13,10 @@ def test_defaults_load_and_are_the_thesis_values():
     cfg = load_config()
     assert cfg["walker"]["mass"] == 56.0 and cfg["walker"]["height"] == 1.60
     assert cfg["simulation"]["dt"] == 0.01 and cfg["simulation"]["integrator"] == "euler"
-    assert cfg["opc"]["dt_ss"] == 0.02 and cfg["opc"]["dt_ds"] == 0.05
+    assert cfg["gait"]["reference"] == "preview" and cfg["opc"]["dt_ss"] == 0.06
+    thesis = load_config(Path(__file__).resolve().parents[1] / "config" / "thesis.yaml")
+    assert thesis["gait"]["reference"] == "thesis" and thesis["gait"]["heel_strike"] == "reinit"
+    assert thesis["opc"]["dt_ss"] == 0.02 and thesis["opc"]["dt_ds"] == 0.05
     assert cfg["phase_selector"] == {"heel_contact_height": 0.001, "heel_o1_distance": 0.02}
 
 

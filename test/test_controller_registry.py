@@ -85,9 +85,9 @@ def test_entry_point_controller_runs_in_the_loop(plugin_dir, model, cfg):
     assert "tiny" in available_controllers()
     ctl = load_controller("tiny", model, cfg)
     assert type(ctl).__name__ == "TinyController" and ctl.name == "tiny"
-    rec = Simulation(cfg, controller=ctl).run(duration=0.3)
+    rec = Simulation(cfg, controller=ctl).run(duration=0.4)      # the first LDS lasts 0.31 s
     assert rec.status == "ok", rec.message
-    assert rec.n_ticks == 30 == len(ctl.commands)
+    assert rec.n_ticks == 40 == len(ctl.commands)
     np.testing.assert_array_equal(rec["u"], np.array(ctl.commands))
     assert len(set(rec["phase"].tolist())) >= 2          # LDS and at least LSS
 

@@ -239,7 +239,7 @@ def test_step_output_joint_wrenches_balance_each_body(cfg, model):
     from humanoid_gait.sim import Simulation
 
     sim = Simulation(cfg)
-    sim.run(cycles=None, duration=0.3)                 # into single support
+    sim.run(cycles=None, duration=0.4)                 # into single support
     plant = sim.stages.plant
     q, qd, phase = plant.q.copy(), plant.qd.copy(), plant.phase
     kin = ChainKinematics(model, model.chain(phase), q, qd, plant.root_origin)

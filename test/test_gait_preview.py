@@ -114,3 +114,28 @@ def test_feasible_gait_two_cycles_in_order():
     changes = [b for a, b in zip(ph[:-1], ph[1:]) if a != b]
     assert all((b - a) % 4 == 1 for a, b in zip([ph[0]] + changes[:-1], changes))
     assert np.abs(rec["points"][:, 0, 2] - load_config()["gait"]["o1_height"]).max() < 0.03
+
+
+def test_plastic_impact_stops_the_foot_and_only_dissipates():
+    from humanoid_gait.dynamics.kinematics import ChainKinematics
+    from humanoid_gait.gait.impact import energy_capped, mass_matrix, plastic_impact
+    from humanoid_gait.sim import Simulation
+    sim = Simulation(load_config())
+    sim.run(cycles=None, duration=0.5)                # into single support
+    plant, model = sim.stages.plant, sim.stages.model
+    assert plant.phase in (1, 3)
+    chain = model.chain(plant.phase)
+    kin = ChainKinematics(model, chain, plant.q, None, plant.root_origin)
+    rng = np.random.default_rng(3)
+    M = mass_matrix(model, kin)
+    for _ in range(5):
+        qd = rng.normal(size=chain.n)
+        qd_plus, e_plus = plastic_impact(model, kin, qd)
+        foot = chain.end
+        heel = kin.point(foot, (0.0, 0.0, -model.params.a_ankle))
+        J = np.vstack([kin.angular_jacobian(foot), kin.point_jacobian(foot, heel)])
+        assert np.abs(J @ qd_plus).max() < 1e-9                 # the landing foot stands still
+        assert e_plus <= 0.5 * qd @ M @ qd + 1e-12               # and energy was lost, not gained
+        assert np.isclose(e_plus, 0.5 * qd_plus @ M @ qd_plus)
+        capped = energy_capped(model, kin, qd, 0.5 * e_plus)
+        assert np.isclose(0.5 * capped @ M @ capped, 0.5 * e_plus)

@@ -201,8 +201,9 @@ class Plant:
             rates = None
             if self.gait is not None and self.gait.get("heel_strike") == "impact":
                 from ..gait.impact import plastic_impact     # the feasible gait: heel strike dissipates
-                rates = np.zeros(12)
-                rates[kin.chain.active] = plastic_impact(self.model, kin, self.qd[kin.chain.active], self.rtol)
+                qd_plus, energy = plastic_impact(self.model, kin, self.qd[kin.chain.active], self.rtol)
+                rates = (np.zeros(12), energy)
+                rates[0][kin.chain.active] = qd_plus
             try:
                 q, qd, root, toe, err = reinitialise(
                     self.model, new, o1, hat_roll(kin.rotation(1)), flat_heel, pivot_heel,

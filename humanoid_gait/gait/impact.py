@@ -13,8 +13,13 @@ M is the mass matrix of the single-support chain (stance foot welded) and J_f th
 6 x n twist Jacobian (angular; linear at its heel). qd+ is the M-orthogonal projection of qd- onto
 the constraint's null space, so KE+ = KE- - 1/2 |qd- - qd+|_M^2 <= KE-: the impact only dissipates.
 Joint rates are physical (the same theta_k whichever foot is the chain's root), so qd+ serves the
-double-support chain directly (toe rate 0: both feet flat at the impact). loop.project then puts it
-on the loop's tangent at the re-initialised posture.
+double-support chain directly (toe rate 0: both feet flat at the impact). At the re-initialised
+posture (IK, a few mrad away) they are put on the loop's tangent by the same M-weighted projection
+(loop_tangent), not the Euclidean one of loop.project, which can add energy. The posture change
+itself (the HAT's pitch dropped, the heel put at z = 0) changes M(q) by a few mJ (RK4, 56 kg: +8 mJ
+against the impact's loss of a few mJ); `energy_capped` scales the rates, which keeps them on the
+loop's tangent, so that the kinetic energy after re-initialisation does not exceed the post-impact
+energy 1/2 qd+' M qd+ at the touchdown posture.
 """
 from __future__ import annotations
 
@@ -40,12 +45,34 @@ def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
     return M
 
 
-def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
-    """qd+ (over the chain's joints) after the swing foot (the chain's end) strikes and sticks."""
+def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9):
+    """(qd+ over the chain's joints, its kinetic energy [J]) after the swing foot (the chain's end)
+    strikes and sticks."""
     foot = kin.chain.end
     heel = kin.point(foot, (0.0, 0.0, -model.params.a_ankle))
     J = np.vstack([kin.angular_jacobian(foot), kin.point_jacobian(foot, heel)])
     M = mass_matrix(model, kin)
     Minv_Jt = np.linalg.solve(M, J.T)
     impulse = np.linalg.pinv(J @ Minv_Jt, rcond=rtol) @ (J @ qd_chain)
-    return qd_chain - Minv_Jt @ impulse
+    qd_plus = qd_chain - Minv_Jt @ impulse
+    return qd_plus, 0.5 * float(qd_plus @ M @ qd_plus)
+
+
+def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """argmin (qd - qd_chain)' M (qd - qd_chain) subject to Phi qd = 0 (the double-support loop)."""
+    from ..dynamics.loop import closure_jacobian
+    # over a basis N of null(Phi): qd = N z, z = (N'MN)^-1 N'M qd_chain. (M itself is singular: the
+    # massless toe's column is zero; N'MN is not, as no loop motion is free of kinetic energy.)
+    Phi = closure_jacobian(kin)
+    M = mass_matrix(model, kin)
+    _, sv, Vt = np.linalg.svd(Phi)
+    rank = int(np.sum(sv > rtol * sv[0]))
+    N = Vt[rank:].T
+    MN = M @ N
+    return N @ np.linalg.solve(N.T @ MN, MN.T @ qd_chain)
+
+
+def energy_capped(model, kin: ChainKinematics, qd_chain: np.ndarray, cap: float) -> np.ndarray:
+    """qd_chain scaled down so that 1/2 qd' M qd <= cap (unchanged when it already is)."""
+    e = 0.5 * float(qd_chain @ mass_matrix(model, kin) @ qd_chain)
+    return qd_chain * np.sqrt(cap / e) if e > cap > 0.0 else qd_chain

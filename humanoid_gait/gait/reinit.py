@@ -86,8 +86,9 @@ def hat_roll(R1: np.ndarray) -> float:
 def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o1, omega1,
                  rtol: float = 1e-9, tol: float = 1e-12, joint_rates=None):
     """Double-support initial state: posture by IK, velocities by pseudo-inverse + loop, or, with
-    `joint_rates` (12,) given (the feasible gait's plastic impact, gait/impact.py), those rates
-    projected onto the loop. Returns (q, qd, root_origin, toe_anchor, loop position error)."""
+    `joint_rates` = (rates (12,), their kinetic energy) given (the feasible gait's plastic impact,
+    gait/impact.py), those rates projected onto the loop, their energy not exceeding it.
+    Returns (q, qd, root_origin, toe_anchor, loop position error)."""
     p = model.params
     ph = phase_id(phase)
     chain = model.chain(ph)
@@ -105,7 +106,11 @@ def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o
     Phi = closure_jacobian(kin)
     qd_chain[5:] = -pinv(Phi[:, 5:], rtol) @ (Phi[:, :5] @ qd_chain[:5])
     qd[idx] = qd_chain
-    if joint_rates is not None:
-        qd = np.array(joint_rates, dtype=float)
     q, qd, err, _ = project(model, chain, q, qd, root_origin, toe_anchor, tol, rtol)
+    if joint_rates is not None:                 # the plastic impact's rates, M-weighted onto the loop
+        from .impact import energy_capped, loop_tangent
+        rates, energy = joint_rates
+        qd = np.array(rates, dtype=float)
+        kin_new = ChainKinematics(model, chain, q, None, root_origin)
+        qd[idx] = energy_capped(model, kin_new, loop_tangent(model, kin_new, qd[idx], rtol), energy)
     return q, qd, root_origin, toe_anchor, err
