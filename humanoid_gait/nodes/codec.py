@@ -145,7 +145,7 @@ class ReferenceCodec:
         Float64MultiArray or its serialized form."""
         if isinstance(msg, (bytes, bytearray, memoryview)):
             msg = bytes(msg)
-            for name in ("reference_ss", "reference_ds"):
+            for name in REFERENCE_KINDS:
                 decoder = array_decoder(name)
                 got = decoder.fast(msg)
                 if got is None:
@@ -171,9 +171,15 @@ class ReferenceCodec:
         return tick, t, make_reference(phase, labels, payload[0].copy(), payload[1].copy(), dt)
 
 
+REFERENCE_KINDS = ("reference_ss", "reference_ds", "reference_ss_preview", "reference_ds_preview")
+"""The label sets a reference may carry: the thesis gait's (gait/reference.py) and the feasible
+gait's (gait/zmp_reference.py), single and double support, in this order."""
+
+
 def reference_labels() -> tuple[tuple[str, ...], ...]:
-    from humanoid_gait.gait.reference import DS_LABELS, SS_LABELS
-    return (tuple(SS_LABELS), tuple(DS_LABELS))
+    from humanoid_gait.gait import reference, zmp_reference
+    return (tuple(reference.SS_LABELS), tuple(reference.DS_LABELS),
+            tuple(zmp_reference.SS_LABELS), tuple(zmp_reference.DS_LABELS))
 
 
 def make_reference(phase, labels, p_des, v_des, dt):
@@ -310,8 +316,8 @@ def array_decoder(name: str) -> ArrayDecoder:
         return ArrayDecoder((("position", "velocity"), key_point_names(), ("x", "y", "z")))
     if name == "joint_vector":
         return ArrayDecoder((joint_names(),))
-    if name in ("reference_ss", "reference_ds"):
-        labels = reference_labels()[0 if name == "reference_ss" else 1]
+    if name in REFERENCE_KINDS:
+        labels = reference_labels()[REFERENCE_KINDS.index(name)]
         return ArrayDecoder((("p_des", "v_des"), labels), extra_header=2)
     raise KeyError(name)
 
