@@ -69,12 +69,16 @@ class CartTablePreview:
         if plan.shape[0] < steps + self.N + 1:
             pad = np.repeat(plan[-1:], steps + self.N + 1 - plan.shape[0], axis=0)
             plan = np.concatenate([plan, pad])
+        # the preview terms of every step at once (a correlation of the plan with f), then the
+        # closed loop x_{k+1} = (A - BK) x_k + B w_k
+        windows = np.lib.stride_tricks.sliding_window_view(plan[1:steps + self.N], self.N, axis=0)
+        w = windows @ self.f                                  # (steps, m)
+        Ac = self.A - np.outer(self.B, self.K)
         x = np.array(x0, dtype=float)
         out = np.empty((steps + 1,) + x.shape)
         out[0] = x
         for k in range(steps):
-            u = -(self.K @ x) + self.f @ plan[k + 1:k + 1 + self.N]
-            x = self.A @ x + np.outer(self.B, u)
+            x = Ac @ x + np.outer(self.B, w[k])
             out[k + 1] = x
         return out
 
