@@ -148,7 +148,9 @@ class PreviewReferenceGenerator:
             heel_vz = (self.heel_rise - z0) * dsig / T if tp < T else 0.0
             return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
                              np.array(common_v + [heel_vz]), dt)
-        T = self.plan["t_ss"]
+        # the OPC tracks the path dt ahead, so it is stretched over t_ss + dt: the heel lands at
+        # about t_ss, as the ZMP plan has it (over t_ss it landed dt = 6 ticks early)
+        T = self.plan["t_ss"] + dt
         h0 = start[HEEL[phase]].tolist()
         rate = 1.0 / T                                    # ds/dt
         hv0 = [v / rate for v in start_velocity[HEEL[phase]].tolist()]   # lift-off velocity in d/ds
