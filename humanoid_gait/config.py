@@ -42,7 +42,7 @@ POSITIVE = {
     "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
     "gait.t_ss", "gait.t_ds", "gait.footstep_length", "gait.preview_time", "gait.preview_r",
 }
-FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by"}      # in (0, 1]
+FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by", "gait.swing_ramp"}      # in (0, 1]
 NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",

@@ -57,6 +57,30 @@ def start_mass_centre(model, simulation: dict, gait: dict):
     return c / M, v / M
 
 
+def reach(s: float, ramp: float):
+    """Forward travel of the swing heel, a fraction of the step, and its d/ds: complete by
+    s = REACH_END (the heel then comes straight down). Its speed rises by sigma over the first `ramp`
+    of the travel, holds, and falls by sigma over the last `ramp`. The peak speed is 1 / (1 - ramp)
+    times the mean, against 1.875 for sigma alone (ramp = 0.5), which swings the leg, and so the
+    pelvis against the CoM, hardest. Zero speed and acceleration at both ends."""
+    u = min(max(s / REACH_END, 0.0), 1.0)
+    if u >= 1.0:
+        return 1.0, 0.0
+    a = min(max(ramp, 1e-6), 0.5)
+    c = 1.0 / (1.0 - a)
+
+    def ramp_area(v):                      # integral of sigma(t / a) dt from 0 to v (v <= a)
+        w = v / a
+        return a * w ** 4 * (2.5 - 3.0 * w + w * w)
+    if u < a:
+        x, v = c * ramp_area(u), c * smoothstep(u / a)[0]
+    elif u <= 1.0 - a:
+        x, v = c * (0.5 * a + (u - a)), c
+    else:
+        x, v = 1.0 - c * ramp_area(1.0 - u), c * smoothstep((1.0 - u) / a)[0]
+    return x, v / REACH_END
+
+
 class PreviewReferenceGenerator:
     """Same interface as gait.reference.ReferenceGenerator (update, desired_now, reset)."""
 
@@ -70,6 +94,7 @@ class PreviewReferenceGenerator:
         self.touchdown_depth = float(gait["touchdown_depth"])
         self.flat_by = float(gait["swing_flat_by"])
         self.heel_rise = float(gait["heel_rise"])
+        self.swing_ramp = float(gait["swing_ramp"])
         self.plan = {"t_ss": float(gait["t_ss"]), "t_ds": float(gait["t_ds"]),
                      "step_length": float(gait["footstep_length"]), "d10": float(d10),
                      "zmp_heel": float(gait["zmp_heel"]), "zmp_toe": float(gait["zmp_toe"]),
@@ -158,9 +183,7 @@ class PreviewReferenceGenerator:
         s = min(max(s_raw, 0.0), 1.0)
         ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
         L = float(start[FLAT_HEEL[phase], 0]) + self.plan["step_length"] - h0[0]
-        sx = min(s / REACH_END, 1.0)
-        sig, dsig = smoothstep(sx)
-        dsig = dsig / REACH_END if s < REACH_END else 0.0
+        sig, dsig = reach(s, self.swing_ramp)
         R, dR = rise(s)
         fade, dfade = s * (1 - R), (1 - R) - s * dR
         keep, dkeep = 1 - R, -dR
