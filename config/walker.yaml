@@ -48,6 +48,7 @@
       preview_r: 1.0e-6       # preview: weight of the CoM jerk (ZMP error weight 1)
       heel_strike: impact     # DS entry velocities: impact (plastic impact of the landing foot, gait/impact.py:
                               # never adds energy) | reinit (the thesis's pseudo-inverse of the HAT twist)
+      swing_zmp_gain: 1.0     # preview: the swing leg's ZMP share in the plan (1 = the pendulum estimate; 0 = cart-table only)
       swing_ramp: 0.3         # preview: the swing heel's forward speed ramps up and down over this fraction of its travel
       swing_flat_by: 0.6      # preview: the swing foot is flat (pitch, roll 0) from this fraction of the swing
       o1_height: 0.74         # O1 reference line height [m]

@@ -46,7 +46,7 @@ FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by", "gait.swing_ramp"}     
 NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",
-                "gait.zmp_heel", "gait.zmp_toe"}
+                "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
                       "opc.s_ds_pivot", "opc.h_ss_zmp", "opc.r_ss_zmp", "opc.h_ds_zmp", "opc.r_ds_zmp"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
                                            for p in ("ss", "ds")}

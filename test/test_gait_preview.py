@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from humanoid_gait.config import load_config
-from humanoid_gait.gait.preview import CartTablePreview, ds_exit_gap, nominal_segments, zmp_plan
+from humanoid_gait.gait.preview import CartTablePreview, nominal_segments, zmp_plan
 from humanoid_gait.gait.reference import ReferenceGenerator
 from humanoid_gait.gait.zmp_reference import DS_LABELS, SS_LABELS, PreviewReferenceGenerator
 from humanoid_gait.sim import build_stage
@@ -59,10 +59,21 @@ def test_zmp_plan_stays_on_the_feet():
     assert np.allclose(np.abs(z[ss, 1]), 0.08)
 
 
-def test_ds_exit_gap_is_the_mass_centre_past_the_heel():
-    pc = CartTablePreview(0.79, 9.81, 0.01, 1.6)
-    d = ds_exit_gap(pc, PLAN, 0.08)
+def test_selector_fits_the_planned_phase_durations():
+    """The DS -> SS distance comes from the plan (nominal_exit_gap), the swing path's duration from
+    the touchdown height: on a run the phases last what the plan says (to a tick or two)."""
+    from humanoid_gait.sim import Simulation
+    cfg = load_config()
+    sim = Simulation(cfg)
+    d = sim.stages.selector.heel_o1_distance
     assert -0.1 < d < 0.0          # the CoM has passed the leading heel when the trailing foot lifts
+    rec = sim.run(cycles=3)
+    ph = rec["phase"]
+    runs = np.diff(np.r_[0, np.flatnonzero(np.diff(ph)) + 1, len(ph)])[2:-1]   # after the start
+    steps = [int(round(cfg["gait"]["t_ss"] / 0.01)), int(round(cfg["gait"]["t_ds"] / 0.01))]
+    first = ph[np.r_[0, np.flatnonzero(np.diff(ph)) + 1]][2:-1]
+    for phase, n in zip(first, runs):
+        assert abs(n - steps[0 if phase % 2 else 1]) <= 3, (phase, n)
 
 
 def test_preview_reference_outputs_and_continuity():

@@ -134,22 +134,3 @@ def nominal_segments(first_flat_heel, other_heel, t_start, phase_is_ds, zmp_star
         ss_start = foot + (a, 0.0)
     return segs
 
-
-def ds_exit_gap(preview: CartTablePreview, p: dict, half_width: float, steps: int = 6) -> float:
-    """heel - x_com at the planned end of double support in steady walking: the phase selector's
-    DS -> SS distance for this plan (gait/phase_selector.py). Measured on the nominal plan (feet
-    `step_length` apart on y = +-half_width) after `steps` steps, when the start has died out."""
-    L = p["step_length"]
-    first = np.array([0.0, half_width])
-    segs = nominal_segments(first, np.array([-L, -half_width]), 0.0, True, np.array([-L + p["zmp_toe"] * p["d10"], -half_width]),
-                            p, steps + 2)
-    period = p["t_ss"] + p["t_ds"]
-    n = int(round((steps * period + p["t_ds"]) / preview.dt))
-    times = preview.dt * np.arange(n + preview.N + 1)
-    plan = zmp_plan(times, segs)
-    # start in the steady state's neighbourhood: the cart at rest over its ZMP, moving at L / period
-    x0 = np.zeros((3, 2))
-    x0[0] = plan[0]
-    x0[1, 0] = L / period
-    traj = preview.run(x0, plan, n)
-    return float(steps * L - traj[-1, 0, 0])

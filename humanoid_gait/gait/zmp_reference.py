@@ -25,9 +25,9 @@ import numpy as np
 
 from ..model.names import KEY_POINTS, is_double_support, phase_id
 from .phase_selector import PhaseSelector
-from .preview import CartTablePreview, ds_exit_gap, nominal_segments, zmp_plan
+from .preview import CartTablePreview, nominal_segments, zmp_plan
 from .scaling import scaled_gait
-from .reference import BUMP_MAX, HEEL, REACH_END, Reference, rise, smoothstep
+from .reference import BUMP_MAX, HEEL, REACH_END, RISE_END, Reference, rise, smoothstep
 
 SS_LABELS = ("com.x", "com.y", "O1.z", "hat.x", "hat.y", "heel.x", "heel.y", "heel.z",
              "foot.pitch", "foot.roll")
@@ -85,7 +85,8 @@ class PreviewReferenceGenerator:
     """Same interface as gait.reference.ReferenceGenerator (update, desired_now, reset)."""
 
     def __init__(self, gait: dict, opc: dict, dt: float, d10: float, gravity: float,
-                 start_com, start_com_velocity):
+                 start_com, start_com_velocity, swing_zmp_gain: float = 0.0,
+                 contact_height: float = 0.001):
         self.dt = float(dt)
         self.dt_ss = float(opc["dt_ss"])
         self.dt_ds = float(opc["dt_ds"])
@@ -93,8 +94,8 @@ class PreviewReferenceGenerator:
         self.swing_height = float(gait["swing_height"])
         self.touchdown_depth = float(gait["touchdown_depth"])
         self.flat_by = float(gait["swing_flat_by"])
-        self.heel_rise = float(gait["heel_rise"])
         self.swing_ramp = float(gait["swing_ramp"])
+        self.heel_rise = float(gait["heel_rise"])
         self.plan = {"t_ss": float(gait["t_ss"]), "t_ds": float(gait["t_ds"]),
                      "step_length": float(gait["footstep_length"]), "d10": float(d10),
                      "zmp_heel": float(gait["zmp_heel"]), "zmp_toe": float(gait["zmp_toe"]),
@@ -106,7 +107,29 @@ class PreviewReferenceGenerator:
         # the horizon of one phase's trajectory: three planned phases (the selector ends a phase
         # within a tick or two of its plan; beyond this the reference holds its last sample)
         self.horizon = int(round(3 * max(self.plan["t_ss"], self.plan["t_ds"]) / self.dt)) + 10
+        # the swing leg's share of the ZMP (the cart-table leaves it out): -k a_heel,x, with the
+        # nominal swing's heel acceleration over single support (see swing_zmp_gain)
+        self.swing_zmp_gain = float(swing_zmp_gain)
+        self.s_touchdown = self._touchdown_s(float(contact_height))
+        self.swing_accel = self._nominal_swing_acceleration(float(opc["dt_ss"]))
         self.reset()
+
+    def _touchdown_s(self, contact_height: float) -> float:
+        """s at which the swing heel's path comes down through `contact_height` (past the rise, the
+        path's height is H (1 - s)^4 - delta reach(s))."""
+        H = self.swing_height / BUMP_MAX
+        grid = np.linspace(RISE_END, 1.0, 20001)
+        z = H * (1 - grid) ** 4 - self.touchdown_depth * np.array([reach(g, self.swing_ramp)[0] for g in grid])
+        below = np.flatnonzero(z <= contact_height)
+        return float(grid[below[0]]) if below.size else 1.0
+
+    def _nominal_swing_acceleration(self, dt_ss: float) -> np.ndarray:
+        """Heel x acceleration of the nominal swing (2 footstep lengths, from rest) per tick of SS."""
+        T = self.plan["t_ss"] / self.s_touchdown
+        n = int(round(T / self.dt)) + 1
+        L = 2.0 * self.plan["step_length"]
+        x = np.array([L * reach(min(k * self.dt / T, 1.0), self.swing_ramp)[0] for k in range(-1, n + 2)])
+        return (x[2:] - 2.0 * x[1:-1] + x[:-2]) / self.dt ** 2          # at k = 0 .. n
 
     def reset(self):
         self.phase = None
@@ -133,8 +156,21 @@ class PreviewReferenceGenerator:
         z0 = self.preview.zmp(x0.T) if self.traj is None else self.planned_zmp(t)
         segs = nominal_segments(flat, other, t, is_double_support(phase), z0, self.plan)
         n = self.horizon + self.preview.N + 1
-        plan = zmp_plan(t + self.dt * np.arange(n), segs)
-        self.traj = self.preview.run(x0, plan, self.horizon)
+        times = t + self.dt * np.arange(n)
+        plan = zmp_plan(times, segs)
+        zmp = plan
+        if self.swing_zmp_gain:
+            # the cart must put its ZMP ahead by k a_heel so the body's ZMP (cart minus the
+            # swing leg's angular momentum rate / M g) lands on the plan
+            zmp = plan.copy()
+            for t0, _, _, _, kind, _ in segs:
+                if kind != "linear":
+                    continue
+                k0 = int(round((t0 - t) / self.dt))
+                lo, hi = max(k0, 0), min(k0 + self.swing_accel.shape[0], n)
+                if lo < hi:
+                    zmp[lo:hi, 0] -= self.swing_zmp_gain * self.swing_accel[lo - k0:hi - k0]
+        self.traj = self.preview.run(x0, zmp, self.horizon)
         self.zmp_plan = plan[:self.horizon + 1]
         self.t0 = float(t)
 
@@ -173,9 +209,11 @@ class PreviewReferenceGenerator:
             heel_vz = (self.heel_rise - z0) * dsig / T if tp < T else 0.0
             return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
                              np.array(common_v + [heel_vz]), dt)
-        # the OPC tracks the path dt ahead, so it is stretched over t_ss + dt: the heel lands at
-        # about t_ss, as the ZMP plan has it (over t_ss it landed dt = 6 ticks early)
-        T = self.plan["t_ss"] + dt
+        # the path's duration T: the selector sees touchdown when the heel passes the contact height,
+        # at s = s_td (about 0.74), and the heel follows the path in time (the OPC reaches p(t + dt)
+        # at t + dt), so T = t_ss / s_td lands it at t_ss, as the ZMP plan has it (T = t_ss: 13
+        # ticks early)
+        T = self.plan["t_ss"] / self.s_touchdown
         h0 = start[HEEL[phase]].tolist()
         rate = 1.0 / T                                    # ds/dt
         hv0 = [v / rate for v in start_velocity[HEEL[phase]].tolist()]   # lift-off velocity in d/ds
@@ -217,11 +255,60 @@ def preview_selector(cfg: dict, model) -> PhaseSelector:
     of double support, ds_exit_gap) instead of phase_selector.heel_o1_distance."""
     gait = scaled_gait(cfg["gait"], model.params.height)
     ref = build_preview_reference(cfg, model, gait)
-    d = ds_exit_gap(ref.preview, ref.plan, float(gait["stance_half_width"]))
+    d = nominal_exit_gap(ref, float(gait["stance_half_width"]))
     return PhaseSelector(float(cfg["phase_selector"]["heel_contact_height"]), d)
+
+
+def nominal_exit_gap(ref: "PreviewReferenceGenerator", half_width: float, steps: int = 8) -> float:
+    """heel - x_com at the planned end of double support, from the reference generator itself run on
+    the nominal gait (feet where the plan puts them, phases switched at their planned times, so its
+    own re-planning and swing term are included), after `steps` steps; plus half a tick's advance,
+    so the rule heel - O1 <= d fires on the tick nearest the planned end."""
+    p = ref.plan
+    L, dt = p["step_length"], ref.dt
+    n_ds, n_ss = int(round(p["t_ds"] / dt)), int(round(p["t_ss"] / dt))
+    pts = np.zeros((6, 3))
+    i_left, i_right = KEY_POINTS.index("A10"), KEY_POINTS.index("A11")
+    pts[i_left] = (0.0, half_width, 0.0)
+    pts[i_right] = (-L, -half_width, 0.0)
+    vel = np.zeros((6, 3))
+    ref.reset()
+    t, gap = 0.0, 0.0
+    for k in range(steps):
+        lead = i_left if k % 2 == 0 else i_right
+        ds_phase = 0 if k % 2 == 0 else 2
+        ref.update(t, ds_phase, pts, vel)
+        t_end = t + n_ds * dt
+        gap = float(pts[lead, 0] - ref._cart_state(t_end)[0, 0])
+        t = t_end
+        ref.update(t, ds_phase + 1, pts, vel)
+        swing = i_right if lead == i_left else i_left
+        pts[swing, 0] = pts[lead, 0] + L
+        t += n_ss * dt
+    ref.reset()
+    return gap + 0.5 * L / (p["t_ss"] + p["t_ds"]) * dt
 
 
 def build_preview_reference(cfg: dict, model, gait: dict) -> "PreviewReferenceGenerator":
     com, com_v = start_mass_centre(model, cfg["simulation"], gait)
+    gain = float(gait["swing_zmp_gain"]) * swing_zmp_coefficient(model, float(com[2]), float(gait["o1_height"]))
     return PreviewReferenceGenerator(gait, cfg["opc"], float(cfg["simulation"]["dt"]),
-                                     model.params.d_foot, model.params.gravity, com, com_v)
+                                     model.params.d_foot, model.params.gravity, com, com_v, gain,
+                                     float(cfg["phase_selector"]["heel_contact_height"]))
+
+
+def swing_zmp_coefficient(model, z_c: float, z_hip: float) -> float:
+    """k [s^2] of the swing leg's ZMP shift -k a_heel (docs/contact.md): the leg swings about the hip
+    as a pendulum of length l (hip to heel), a point r below the hip accelerating r / l a_heel at
+    the height z_hip - r, so its angular momentum rate about the CoM is
+    sum_i (m_i r_i (r_i - (z_hip - z_c)) + I_yy,i) a_heel / l, over the ZMP's M g."""
+    p = model.params
+    ell = p.a_thigh + p.a_shank + p.a_ankle
+    parts = ((4, 0.5 * p.a_thigh), (6, p.a_thigh + 0.5 * p.a_shank),
+             (10, p.a_thigh + p.a_shank + p.a_ankle * 0.67))
+    rate = 0.0
+    total = sum(b.mass for b in model.bodies.values())
+    for body, r in parts:
+        b = model.bodies[body]
+        rate += b.mass * r * (r - (z_hip - z_c)) + b.inertia[1]
+    return rate / ell / (total * p.gravity)
