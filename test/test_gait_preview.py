@@ -150,3 +150,16 @@ def test_plastic_impact_stops_the_foot_and_only_dissipates():
         assert np.isclose(e_plus, 0.5 * qd_plus @ M @ qd_plus)
         capped = energy_capped(model, kin, qd, 0.5 * e_plus)
         assert np.isclose(0.5 * capped @ M @ capped, 0.5 * e_plus)
+
+
+def test_preview_run_closed_form_equals_the_recursion():
+    pc = CartTablePreview(0.7, 9.81, 0.01, 1.6)
+    rng = np.random.default_rng(0)
+    plan = np.cumsum(rng.normal(scale=0.01, size=(300, 2)), axis=0)
+    x0 = rng.normal(size=(3, 2))
+    got = pc.run(x0, plan, 120)
+    x = x0.copy()
+    for k in range(120):
+        u = -(pc.K @ x) + pc.f @ plan[k + 1:k + 1 + pc.N]
+        x = pc.A @ x + np.outer(pc.B, u)
+        assert np.allclose(got[k + 1], x, rtol=0, atol=1e-9)

@@ -70,17 +70,28 @@ class CartTablePreview:
             pad = np.repeat(plan[-1:], steps + self.N + 1 - plan.shape[0], axis=0)
             plan = np.concatenate([plan, pad])
         # the preview terms of every step at once (a correlation of the plan with f), then the
-        # closed loop x_{k+1} = (A - BK) x_k + B w_k
+        # closed loop x_{k+1} = Ac x_k + B w_k in closed form: x_k = Ac^k x0 + sum_j Ac^(k-1-j) B w_j
         windows = np.lib.stride_tricks.sliding_window_view(plan[1:steps + self.N], self.N, axis=0)
         w = windows @ self.f                                  # (steps, m)
-        Ac = self.A - np.outer(self.B, self.K)
-        x = np.array(x0, dtype=float)
-        out = np.empty((steps + 1,) + x.shape)
-        out[0] = x
-        for k in range(steps):
-            x = Ac @ x + np.outer(self.B, w[k])
-            out[k + 1] = x
+        powers, impulse = self._closed_loop(steps)
+        x0 = np.asarray(x0, dtype=float)
+        out = np.einsum("kab,bm->kam", powers[:steps + 1], x0)
+        for a in range(3):
+            for m in range(w.shape[1]):
+                out[1:, a, m] += np.convolve(impulse[:steps, a], w[:, m])[:steps]
         return out
+
+    def _closed_loop(self, steps: int):
+        """Ac^k (k = 0..steps) and Ac^k B (k = 0..steps - 1), cached for the longest run so far."""
+        cached = getattr(self, "_powers", None)
+        if cached is None or cached[0].shape[0] < steps + 1:
+            Ac = self.A - np.outer(self.B, self.K)
+            powers = np.empty((steps + 1, 3, 3))
+            powers[0] = np.eye(3)
+            for k in range(steps):
+                powers[k + 1] = Ac @ powers[k]
+            self._powers = cached = (powers, powers[:steps] @ self.B)
+        return cached
 
 
 def smoothstep(s):
@@ -91,16 +102,20 @@ def smoothstep(s):
 def zmp_plan(times: np.ndarray, segments: list) -> np.ndarray:
     """ZMP (len(times), 2) of a plan given as segments (t_start, t_end, p_start (2,), p_end (2,),
     kind, settle): kind "linear" (single support) or "smooth" (double support, sigma over the first
-    `settle` of the segment); after the last segment the plan holds its end point."""
+    `settle` of the segment); before the first segment the plan holds its start, after the last one
+    its end point."""
     times = np.asarray(times, float)
-    out = np.empty((times.shape[0], 2))
-    out[:] = segments[-1][3]
-    for t0, t1, p0, p1, kind, settle in reversed(segments):
-        inside = times < t1
-        s = (times[inside] - t0) / (t1 - t0)
-        w = np.clip(s, 0.0, 1.0) if kind == "linear" else smoothstep(s / settle)
-        out[inside] = np.asarray(p0)[None, :] + w[:, None] * (np.asarray(p1) - np.asarray(p0))[None, :]
-    return out
+    t0 = np.array([sg[0] for sg in segments])
+    t1 = np.array([sg[1] for sg in segments])
+    p0 = np.array([sg[2] for sg in segments], dtype=float)
+    p1 = np.array([sg[3] for sg in segments], dtype=float)
+    linear = np.array([sg[4] == "linear" for sg in segments])
+    settle = np.array([sg[5] for sg in segments], dtype=float)
+    i = np.clip(np.searchsorted(t1, times, side="right"), 0, len(segments) - 1)
+    s = np.clip((times - t0[i]) / (t1[i] - t0[i]), 0.0, 1.0)
+    w = np.where(linear[i], s, smoothstep(s / settle[i]))
+    w[times >= t1[-1]] = 1.0
+    return p0[i] + w[:, None] * (p1[i] - p0[i])
 
 
 def nominal_segments(first_flat_heel, other_heel, t_start, phase_is_ds, zmp_start, p: dict,

@@ -137,6 +137,7 @@ class PreviewReferenceGenerator:
         self.traj = None
         self.start = None
         self.start_velocity = None
+        self._swing = None
 
     def _cart_state(self, t: float) -> np.ndarray:
         """(3, 2) cart state (c, c', c'') of x and y at tick time t."""
@@ -197,9 +198,9 @@ class PreviewReferenceGenerator:
         dt = self.dt_ds if ds else self.dt_ss
         tp = tau + dt
         k = min(max(int(round(tp / self.dt)), 0), self.traj.shape[0] - 1)
-        c = self.traj[k]
-        common_p = [c[0, 0], c[0, 1], self.o1_height, 0.0, 0.0]
-        common_v = [c[1, 0], c[1, 1], 0.0, 0.0, 0.0]
+        (cx, cy), (vx, vy) = self.traj[k, 0].tolist(), self.traj[k, 1].tolist()
+        common_p = [cx, cy, self.o1_height, 0.0, 0.0]
+        common_v = [vx, vy, 0.0, 0.0, 0.0]
         if ds:
             T = self.plan["t_ds"]
             sr = min(max(tp / T, 0.0), 1.0)
@@ -213,14 +214,19 @@ class PreviewReferenceGenerator:
         # at s = s_td (about 0.74), and the heel follows the path in time (the OPC reaches p(t + dt)
         # at t + dt), so T = t_ss / s_td lands it at t_ss, as the ZMP plan has it (T = t_ss: 13
         # ticks early)
-        T = self.plan["t_ss"] / self.s_touchdown
-        h0 = start[HEEL[phase]].tolist()
-        rate = 1.0 / T                                    # ds/dt
-        hv0 = [v / rate for v in start_velocity[HEEL[phase]].tolist()]   # lift-off velocity in d/ds
+        if self._swing is None or self._swing[0] is not start:
+            T = self.plan["t_ss"] / self.s_touchdown
+            rate = 1.0 / T                                    # ds/dt
+            h0 = start[HEEL[phase]].tolist()
+            self._swing = (start, rate, h0,
+                           [v / rate for v in start_velocity[HEEL[phase]].tolist()],  # in d/ds
+                           float(start[FLAT_HEEL[phase], 0]) + self.plan["step_length"] - h0[0],
+                           float(start[TOE[phase], 2] - start[HEEL[phase], 2]),
+                           float(start_velocity[TOE[phase], 2] - start_velocity[HEEL[phase], 2]) / rate)
+        _, rate, h0, hv0, L, pitch0, rate0 = self._swing    # per swing: lift-off state, travel
         s_raw = tp * rate
         s = min(max(s_raw, 0.0), 1.0)
         ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
-        L = float(start[FLAT_HEEL[phase], 0]) + self.plan["step_length"] - h0[0]
         sig, dsig = reach(s, self.swing_ramp)
         R, dR = rise(s)
         fade, dfade = s * (1 - R), (1 - R) - s * dR
@@ -236,8 +242,6 @@ class PreviewReferenceGenerator:
                   ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig))
         # the swing foot turns flat by s = flat_by and stays flat (it lands flat)
         # from its lift-off value and rate (in d/ds, so the foot's turning does not stop in one tick)
-        pitch0 = float(start[TOE[phase], 2] - start[HEEL[phase], 2])
-        rate0 = float(start_velocity[TOE[phase], 2] - start_velocity[HEEL[phase], 2]) / rate
         sf = min(s / self.flat_by, 1.0)
         w, dw = smoothstep(sf)
         dw = dw / self.flat_by if s < self.flat_by else 0.0
