@@ -67,7 +67,8 @@
       start_o1_behind_heel: 0.10  # front heel ahead of O1 at the start [m]
     phase_selector:
       heel_contact_height: 0.001   # heel on the ground when z <= this [m]
-      heel_o1_distance: 0.02       # DS->SS when heel - O1 (x) <= this [m]
+      heel_o1_distance: 0.02       # DS->SS when heel - O1 (x) <= this [m] (gait.reference: thesis; the
+                                   # feasible gait computes it from its plan, gait/zmp_reference.py)
     opc:
       dt_ss: 0.06              # prediction range in single support [s]
       dt_ds: 0.05              # ... in double support [s]

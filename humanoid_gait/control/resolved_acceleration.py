@@ -46,7 +46,7 @@ from ..dynamics.kinematics import ChainKinematics
 from ..gait.reference import Reference
 from ..model.names import is_double_support, phase_id
 from ..model.tree import WalkerModel
-from .opc import loop_acceleration_terms, root_origin_from_points
+from .opc import _combined_spec, loop_acceleration_terms, root_origin_from_points
 
 SECTION = "resolved_acceleration"
 
@@ -84,6 +84,28 @@ def controlled_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
         keep = np.r_[0:6, 8]
         pos, vel, jac, bias = pos[keep], vel[keep], jac[keep], bias[keep]
     return pos, vel, jac, bias
+
+
+def combined_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
+    """The same four for the feasible gait's outputs (gait/zmp_reference.py: whole-body CoM, O1
+    height, HAT tilt, swing heel and foot pitch/roll; DS: the first five and the pivot heel's height),
+    each a linear combination C x of body points (control/opc.py _combined_spec)."""
+    m, local, C = _combined_spec(model, kin.chain, ds)
+    bodies = [kin.chain.bodies[i] for i in m]
+    X = [kin.point(b, x) for b, x in zip(bodies, local)]
+    pos = C @ np.concatenate(X)
+    vel = C @ np.concatenate([kin.point_velocity(b, x) for b, x in zip(bodies, X)])
+    jac = C @ np.vstack([kin.point_jacobian(b, x) for b, x in zip(bodies, X)])
+    bias = C @ np.concatenate([kin.point_bias(b, x) for b, x in zip(bodies, X)])
+    return pos, vel, jac, bias
+
+
+def combined_gains(kp, kd, w, labels) -> tuple:
+    """Per-output gains for the feasible gait's labels from the thesis-gait ones: the HAT's (O1's)
+    for com, O1 and hat rows, the heel's for the swing heel and foot rows (DS: the pivot heel's)."""
+    heel = 3 if len(kp) == 9 else 6
+    pick = np.array([heel if lab.startswith(("heel", "foot")) else 0 for lab in labels])
+    return kp[pick], kd[pick], w[pick]
 
 
 def damped_solve(A: np.ndarray, b: np.ndarray, lam: float, z_post: np.ndarray) -> np.ndarray:
@@ -164,7 +186,11 @@ class ResolvedAccelerationController:
         qd = np.asarray(qd, float)
         kin = ChainKinematics(self.model, chain, q, qd, root_origin_from_points(self.model, ph, points))
         kp, kd, w = self.gains["ds" if ds else "ss"]
-        pos, vel, J, bias = controlled_point_terms(self.model, kin, ds)
+        if ref.labels[0] == "com.x":                 # the feasible gait's outputs
+            kp, kd, w = combined_gains(kp, kd, w, ref.labels)
+            pos, vel, J, bias = combined_point_terms(self.model, kin, ds)
+        else:
+            pos, vel, J, bias = controlled_point_terms(self.model, kin, ds)
 
         # reference moved from t + dt back to t (module docstring)
         dt = float(ref.dt)
