@@ -163,3 +163,46 @@ def test_preview_run_closed_form_equals_the_recursion():
         u = -(pc.K @ x) + pc.f @ plan[k + 1:k + 1 + pc.N]
         x = pc.A @ x + np.outer(pc.B, u)
         assert np.allclose(got[k + 1], x, rtol=0, atol=1e-9)
+
+
+def _walk_and_measure(cfg, cycles=2):
+    """Tick the default loop; per SS tick the stance contact, per DS entry the IK jumps and KE."""
+    from humanoid_gait.dynamics.kinematics import ChainKinematics
+    from humanoid_gait.gait.impact import mass_matrix
+    from humanoid_gait.sim import build_stages
+    st = build_stages(cfg)
+    pl, model = st.plant, st.model
+    ss, entries, done, prev = [], [], 0, pl.phase
+
+    def energy():
+        kin = pl.kinematics()
+        qd = pl.qd[kin.chain.active]
+        return 0.5 * qd @ mass_matrix(model, kin) @ qd
+    while done < cycles and pl.t < 10:
+        pts0, q0, e0 = pl.key_points(), pl.q.copy(), energy()
+        phase = st.selector.select(pl.phase, pts0)
+        if pl.set_phase(phase) and phase in (0, 2):
+            entries.append((np.abs(pl.q - q0)[:10].max(), np.abs(pl.key_points() - pts0).max(),
+                            energy() - e0))
+        if phase == 0 and prev != 0:
+            done += 1
+        prev = phase
+        pts, vel = pl.key_points(), pl.key_point_velocities()
+        ref = st.reference.update(pl.t, phase, pts, vel)
+        u = st.controller.command(phase, pl.q, pl.qd, ref, pts)
+        out = pl.step(st.torque.compute(phase, pl.q, pl.qd, u))
+        if phase in (1, 3):
+            ss.append(out.contacts["left" if phase == 1 else "right"])
+    return ss, entries
+
+
+def test_feasible_gait_single_support_contact_and_flat_landing():
+    ss, entries = _walk_and_measure(load_config(), cycles=2)
+    inside = np.mean([c.cop_margin >= 0.0 for c in ss])
+    assert inside >= 0.99, inside
+    assert max(c.friction_demand for c in ss) <= 1.0
+    assert max(c.yaw_demand for c in ss) <= 1.0
+    assert len(entries) >= 3
+    for joint_jump, point_jump, d_energy in entries[1:]:     # after the starting posture
+        assert joint_jump <= 0.05 and point_jump <= 0.01     # the swing foot landed flat
+        assert d_energy <= 0.0                                # heel strike only dissipates
