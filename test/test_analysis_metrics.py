@@ -43,7 +43,7 @@ def test_torque_work_and_cost_of_transport(run, metrics, model):
     assert metrics["work"]["cost_of_transport"] == pytest.approx(w_pos / (m * g * d))
 
 
-def test_steps_cadence_and_phase_durations(run, metrics):
+def test_steps_cadence_and_phase_durations(run, metrics, cfg):
     t, ph, pts = run["t"], run["phase"], run["points"]
     dt = t[1] - t[0]
     strikes = [k for k in range(1, len(ph)) if ph[k] in (0, 2) and ph[k] != ph[k - 1]]
@@ -54,7 +54,9 @@ def test_steps_cadence_and_phase_durations(run, metrics):
     np.testing.assert_allclose(steps["step_lengths_m"], np.diff(x))
     assert steps["heel_strikes"] == len(strikes) == 3            # LDS start, RDS, LDS, RDS
     assert steps["cadence_steps_per_min"] == pytest.approx(60.0 / times.mean())
-    assert 0.15 < steps["step_length_m"] < 0.25
+    g = cfg["gait"]                                 # the planned step, feasible gait or thesis
+    step = g["footstep_length"] if g["reference"] == "preview" else 0.5 * g["step_length"]
+    assert step - 0.05 < steps["step_length_m"] < step + 0.05
     seq = metrics["phases"]["sequence"]
     assert [s["phase"] for s in seq] == ["LDS", "LSS", "RDS", "RSS"] * 2
     assert sum(s["duration_s"] for s in seq) == pytest.approx(t[-1] - t[0] + dt)
@@ -112,8 +114,13 @@ def test_tracking_compares_at_t_plus_dt():
     assert m["single_support"]["heel.x"]["n"] == np.count_nonzero(comparable & ~ds)
 
 
-def test_tracking_agrees_with_the_runners_comparison_at_t(metrics):
+def test_tracking_agrees_with_the_runners_comparison_at_t(metrics, cfg):
+    # the feasible gait's reference carries the CoM, not O1 x, y and G1 (gait/zmp_reference.py)
+    tracked = REF_LABELS if cfg["gait"]["reference"] == "thesis" else ("O1.z", "heel.x", "heel.y", "heel.z")
     for lab in REF_LABELS:
+        if lab not in tracked:
+            assert metrics["tracking_m"]["all"][lab]["rms"] is None, lab
+    for lab in tracked:
         a = metrics["tracking_m"]["all"][lab]["rms"]
         b = metrics["recorded_tracking_rms_m"][lab]
         assert a is not None and np.isfinite(b)

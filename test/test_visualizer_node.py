@@ -5,6 +5,7 @@ import json
 import os
 import random
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,7 +44,10 @@ def run():
             body = json.loads(msg.data)
             got["reports"][body["node"]] = body
         probe.create_subscription(String, c.REPORT, on_report, c.LATCHED_QOS)
-        common = {"tick_period": 0.01}
+        # the thesis preset: its reference holds O1 and G1, whose ghosts and tracking are checked
+        # here (the feasible gait's reference holds the whole-body CoM instead)
+        common = {"tick_period": 0.01,
+                  "walker_config": str(Path(__file__).resolve().parents[1] / "config" / "thesis.yaml")}
         viz = VisualizerNode(parameters=common)
         nodes = [probe, viz] + [cls(parameters=common) for cls in (
             ComputedTorqueNode, OpcControllerNode, ReferenceGeneratorNode, PhaseSelectorNode)]
