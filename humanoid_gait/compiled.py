@@ -29,10 +29,12 @@ def warm(force_jit: bool = False) -> str:
         # the stage kernels take the model's argument tuples: compile them on the real model, in
         # single and double support, Euler and RK4 with substeps (imported here: only the JIT
         # warm-up needs the whole runner, so the AOT path costs no import)
-        from .config import load_config
+        from .config import default_config_path, load_config
         from .sim import Simulation
-        for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
-            Simulation(load_config(None, overrides)).run(duration=0.7)
+        thesis = default_config_path().with_name("thesis.yaml")     # the thesis gait's kernels too
+        for path in (None, thesis):
+            for overrides in ({}, {"simulation.integrator": "rk4", "simulation.substeps": 2}):
+                Simulation(load_config(path, overrides)).run(duration=0.7)
     return backend
 
 

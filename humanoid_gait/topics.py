@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from .dynamics.contact import FIELDS as CONTACT_FIELDS
 from .dynamics.plant import REACTION_JOINTS
 from .gait.reference import DS_LABELS, SS_LABELS
+from .gait.zmp_reference import DS_LABELS as PREVIEW_DS_LABELS
+from .gait.zmp_reference import SS_LABELS as PREVIEW_SS_LABELS
 from .model.names import JOINT_NAMES, KEY_POINTS
 from .viz.scene import TRACKED
 
@@ -115,6 +117,9 @@ KEY_POINT_STATES_LAYOUT = ArrayLayout((("position", "velocity"), KEY_POINTS, XYZ
 JOINT_VECTOR_LAYOUT = ArrayLayout((JOINT_NAMES,))
 REFERENCE_SS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(SS_LABELS)), extra_header=2)   # + phase, dt
 REFERENCE_DS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(DS_LABELS)), extra_header=2)
+# the feasible gait's references (gait/zmp_reference.py): whole-body CoM, pelvis height, trunk, swing foot
+REFERENCE_SS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_SS_LABELS)), extra_header=2)
+REFERENCE_DS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_DS_LABELS)), extra_header=2)
 LOOP_ERROR_LAYOUT = ArrayLayout((("loop_error",),))
 COP_LAYOUT = ArrayLayout((FEET, XYZ))
 CONTACT_LAYOUT = ArrayLayout((FEET, CONTACT_FIELDS))
@@ -178,7 +183,8 @@ KEY_POINT_STATES = _array("/plant/key_points", PLANT, (REFERENCE, CONTROLLER),
                           KEY_POINT_STATES_LAYOUT, observers=(VISUALIZER,))
 GAIT_REFERENCE = _array("/gait/reference", REFERENCE, (CONTROLLER,),
                         "p_des, v_des for t_k + dt; header (tick, t, phase, dt); SS or DS labels",
-                        REFERENCE_SS_LAYOUT, REFERENCE_DS_LAYOUT, observers=(VISUALIZER,))
+                        REFERENCE_SS_LAYOUT, REFERENCE_DS_LAYOUT, REFERENCE_SS_PREVIEW_LAYOUT,
+                        REFERENCE_DS_PREVIEW_LAYOUT, observers=(VISUALIZER,))
 COMMAND_ACCEL = _array("/control/command_accel", CONTROLLER, (TORQUE,), "command accelerations u, rad/s^2",
                        JOINT_VECTOR_LAYOUT)
 TORQUES = _array("/control/torques", TORQUE, (PLANT,), "joint torques T of tick k, N m", JOINT_VECTOR_LAYOUT)

@@ -43,7 +43,7 @@ def test_torque_work_and_cost_of_transport(run, metrics, model):
     assert metrics["work"]["cost_of_transport"] == pytest.approx(w_pos / (m * g * d))
 
 
-def test_steps_cadence_and_phase_durations(run, metrics):
+def test_steps_cadence_and_phase_durations(run, metrics, cfg):
     t, ph, pts = run["t"], run["phase"], run["points"]
     dt = t[1] - t[0]
     strikes = [k for k in range(1, len(ph)) if ph[k] in (0, 2) and ph[k] != ph[k - 1]]
@@ -54,7 +54,9 @@ def test_steps_cadence_and_phase_durations(run, metrics):
     np.testing.assert_allclose(steps["step_lengths_m"], np.diff(x))
     assert steps["heel_strikes"] == len(strikes) == 3            # LDS start, RDS, LDS, RDS
     assert steps["cadence_steps_per_min"] == pytest.approx(60.0 / times.mean())
-    assert 0.15 < steps["step_length_m"] < 0.25
+    g = cfg["gait"]                                 # the planned step, feasible gait or thesis
+    step = g["footstep_length"] if g["reference"] == "preview" else 0.5 * g["step_length"]
+    assert step - 0.05 < steps["step_length_m"] < step + 0.05
     seq = metrics["phases"]["sequence"]
     assert [s["phase"] for s in seq] == ["LDS", "LSS", "RDS", "RSS"] * 2
     assert sum(s["duration_s"] for s in seq) == pytest.approx(t[-1] - t[0] + dt)
@@ -117,13 +119,14 @@ def test_one_definition_for_sim_and_analyze(run, metrics):
     actual minus the reference for the same instant: tick j's reference is for t_j + dt_j."""
     from humanoid_gait.sim import summarize
     s = summarize(run)
+    assert s["tracking_rms_m"]                       # the feasible gait compares O1.z and the heel
     for lab in REF_LABELS:
-        assert s["tracking_rms_m"][lab] == metrics["tracking_m"]["all"][lab]["rms"], lab
+        assert s["tracking_rms_m"].get(lab) == metrics["tracking_m"]["all"][lab]["rms"], lab
     assert s["distance_m"] == metrics["distance_m"] and s["speed_m_s"] == metrics["speed_m_s"]
     assert s["duration_s"] == metrics["duration_s"] == run["t"][-1] - run["t"][0]
     assert s["peak_torque_Nm"] == {n: v["peak"] for n, v in metrics["torque_Nm"].items()}
     err = tracking_errors(run.rows)
-    o1x = REF_LABELS.index("O1.x")
+    o1x = REF_LABELS.index("O1.z")                   # compared in every phase of both gaits
     compared = np.flatnonzero(np.isfinite(err[:, o1x]))
     # every tick but the first dt of each phase (no reference of that phase is for those instants)
     lead = {ph: int(round(run["ref_dt"][a] / 0.01)) for ph, a, _ in phase_runs(run["phase"])}
@@ -131,7 +134,7 @@ def test_one_definition_for_sim_and_analyze(run, metrics):
     for j in compared[::17]:
         k = j + int(round(run["ref_dt"][j] / 0.01))
         assert run["phase"][k] == run["phase"][j]
-        assert err[j, o1x] == run["points"][k, KEY_POINTS.index("O1"), 0] - run["ref_p"][j, o1x]
+        assert err[j, o1x] == run["points"][k, KEY_POINTS.index("O1"), 2] - run["ref_p"][j, o1x]
 
 
 def test_json_and_csv(run, metrics, tmp_path):

@@ -73,6 +73,71 @@ def loop_acceleration_terms(kin: ChainKinematics):
     return Phi, rhs
 
 
+def combined_spec(model: WalkerModel, chain) -> tuple:
+    """The feasible gait's outputs (gait/zmp_reference.py: SS_LABELS, DS_LABELS) as C x over body
+    points: (bodies (P,), body-frame points (P, 3), C (k, 3P)). The whole-body mass centre is the
+    mass-weighted mean of the bodies' mass centres (its Jacobian the same mean of theirs). Kept in the
+    chain's cache."""
+    return chain.cache.get("combined_spec", lambda: _build_combined_spec(model, chain, chain.closed))
+
+
+def _build_combined_spec(model: WalkerModel, chain, ds: bool) -> tuple:
+    p = model.params
+    massive = [b for b in chain.bodies if model.bodies[b].mass > 0.0]
+    total = sum(model.bodies[b].mass for b in massive)
+    bodies = massive + [1, 1]
+    local = [model.bodies[b].com for b in massive] + [np.zeros(3), model.bodies[1].com]
+    i_o1, i_g1 = len(massive), len(massive) + 1
+    if ds:
+        bodies.append(chain.steps[-2].to_body)                 # the pivoting foot's heel
+        local.append(np.array([0.0, 0.0, -p.a_ankle]))
+    else:
+        foot = chain.end
+        bodies += [foot, foot, foot]
+        local += [np.array([0.0, 0.0, -p.a_ankle]), np.array([p.d_foot, 0.0, -p.a_ankle]),
+                  np.array([0.0, p.d_foot, -p.a_ankle])]
+    P = len(bodies)
+    rows = []
+
+    def row(pairs):
+        r = np.zeros(3 * P)
+        for point, axis, w in pairs:
+            r[3 * point + axis] += w
+        rows.append(r)
+    for axis in (0, 1):                                        # com.x, com.y
+        row([(i, axis, model.bodies[b].mass / total) for i, b in enumerate(massive)])
+    row([(i_o1, 2, 1.0)])                                      # O1.z
+    for axis in (0, 1):                                        # hat.x, hat.y = G1 - O1
+        row([(i_g1, axis, 1.0), (i_o1, axis, -1.0)])
+    if ds:
+        row([(P - 1, 2, 1.0)])                                 # heel.z (pivot heel)
+    else:
+        heel, toe, side = P - 3, P - 2, P - 1
+        for axis in (0, 1, 2):                                 # heel.x, .y, .z
+            row([(heel, axis, 1.0)])
+        row([(toe, 2, 1.0), (heel, 2, -1.0)])                  # foot.pitch
+        row([(side, 2, 1.0), (heel, 2, -1.0)])                 # foot.roll
+    return (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
+            np.array(local, dtype=float), np.array(rows))
+
+
+def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
+    """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
+    m, local, rows = _controlled_spec(model, kin.chain, ds)
+    X = kin.points(m, local)
+    J, _ = kin.batch_jacobians(m, X)
+    return X.reshape(9)[rows], J.reshape(9, -1)[rows]
+
+
+def loop_acceleration_terms(kin: ChainKinematics):
+    """Phi (6 x n) and the right-hand side -gamma of Phi qdd = -gamma (toe welded)."""
+    end = kin.chain.end
+    x = kin.origin(end)
+    Phi = np.vstack([kin.angular_jacobian(end), kin.point_jacobian(end, x)])
+    rhs = -np.concatenate([kin.angular_bias(end), kin.point_bias(end, x)])
+    return Phi, rhs
+
+
 class OptimalPredictiveController:
     """Command accelerations u (12-vector) from the joint state and the references."""
 
@@ -93,6 +158,18 @@ class OptimalPredictiveController:
                               np.append(r, float(opc["r_ds_heel"])),
                               np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
 
+        # the feasible gait's outputs (gait/zmp_reference.py), the same joint weights s
+        self.weights["ss_zmp"] = (np.asarray(opc["h_ss_zmp"], dtype=float),
+                                  np.asarray(opc["r_ss_zmp"], dtype=float), self.weights["ss"][2])
+        self.weights["ds_zmp"] = (np.asarray(opc["h_ds_zmp"], dtype=float),
+                                  np.asarray(opc["r_ds_zmp"], dtype=float),
+                                  np.concatenate([self.weights["ds"][2],
+                                                  np.asarray(opc["s_ds_pivot"], dtype=float)]))
+        h, r, s = self.weights["ds"]
+        self.weights["ds"] = (np.append(h, float(opc["h_ds_heel"])),
+                              np.append(r, float(opc["r_ds_heel"])),
+                              np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
+
     def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
         ph = phase_id(phase)
         ds = is_double_support(ph)
@@ -101,6 +178,17 @@ class OptimalPredictiveController:
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
         dt = ref.dt
+        if ref.labels[0] == "com.x":                 # the feasible gait's outputs (gait/zmp_reference.py)
+            geo = chain_geometry(self.model, chain)
+            m, local, C = combined_spec(self.model, chain)
+            h, r, s = self.weights["ds_zmp" if ds else "ss_zmp"]
+            qdd = kernels.command_combined(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
+                                           qd[chain.active], root, m, local, C,
+                                           np.asarray(ref.p_des, dtype=float),
+                                           np.asarray(ref.v_des, dtype=float), h, r, s, dt, ds, self.rtol)
+            u = np.zeros(12)
+            u[chain.active] = qdd
+            return u
         h, r, s = self.weights["ds" if ds else "ss"]
         if not (ds and self.ds_mode == "thesis"):
             geo = chain_geometry(self.model, chain)

@@ -18,6 +18,7 @@ from ..model.phases import PHASES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
 from .contact import ContactModel, describe_violation
+from .impact import plastic_impact
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import chain_layout
@@ -197,10 +198,16 @@ class Plant:
             o1 = kin.origin(1)
             v_o1 = kin.point_velocity(1, o1)
             omega1 = kin.angular_velocity(1)
+            rates = None
+            if self.gait is not None and self.gait.get("heel_strike") == "impact":
+                # the feasible gait: heel strike as a plastic impact, which only dissipates
+                qd_plus, energy = plastic_impact(self.model, kin, self.qd[kin.chain.active], self.rtol)
+                rates = (np.zeros(12), energy)
+                rates[0][kin.chain.active] = qd_plus
             try:
                 q, qd, root, toe, err = reinitialise(
                     self.model, new, o1, hat_roll(kin.rotation(1)), flat_heel, pivot_heel,
-                    v_o1, omega1, self.rtol, self.loop_tol)
+                    v_o1, omega1, self.rtol, self.loop_tol, rates)
             except (ValueError, np.linalg.LinAlgError) as exc:
                 raise PhaseTransitionError(f"entering {PHASES[new]} failed: {exc}",
                                            self.tick, PHASES[old]) from exc

@@ -38,6 +38,7 @@ class Phase:
     swing_toe: int           # body (and joint) number of the swing / pivot foot's toe (12, 13)
     flat_heel: int           # index into KEY_POINTS of the flat foot's heel (A10, A11)
     swing_heel: int          # index into KEY_POINTS of the swing / pivot heel: the controlled heel
+    swing_toe_point: int     # index into KEY_POINTS of the swing / pivot foot's toe joint (O12, O13)
     next_id: int             # the phase that follows in the cycle
 
     @property
@@ -63,6 +64,7 @@ def _phase(i: int, name: str, ds: bool, flat: str) -> Phase:
     return Phase(id=i, name=name, double_support=ds, flat_side=flat, swing_side=swing,
                  flat_foot=FOOT_BODY[flat], swing_foot=FOOT_BODY[swing], swing_toe=TOE_BODY[swing],
                  flat_heel=KEY_POINTS.index(HEEL_POINT[flat]), swing_heel=KEY_POINTS.index(HEEL_POINT[swing]),
+                 swing_toe_point=KEY_POINTS.index(TOE_POINT[swing]),
                  next_id=(i + 1) % len(_TABLE))
 
 

@@ -24,7 +24,7 @@ from ..gait.reference import Reference
 from ..model.names import JOINT_NAMES
 from . import contract as c
 
-REFERENCE_LAYOUTS = T.GAIT_REFERENCE.layouts           # single support, double support
+REFERENCE_LAYOUTS = T.GAIT_REFERENCE.layouts           # each gait's single and double support
 
 
 def verify_round_trip(data: bytes, msg_type, check) -> None:

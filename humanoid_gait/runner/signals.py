@@ -62,10 +62,13 @@ class Record:
 
 
 def padded_reference(ref):
-    """Reference -> (p, v) in the fixed 9-layout; entries a phase does not control are NaN."""
+    """Reference -> (p, v) in the fixed 9-layout; entries a phase does not control are NaN (the
+    feasible gait's reference holds O1.z and the swing heel of this layout; its whole-body CoM, trunk
+    and foot orientation are on /gait/reference)."""
     p, v = np.full(9, np.nan), np.full(9, np.nan)
-    idx = [REF_LABELS.index(lab) for lab in ref.labels]
-    p[idx], v[idx] = ref.p_des, ref.v_des
+    keep = [i for i, lab in enumerate(ref.labels) if lab in REF_LABELS]
+    idx = [REF_LABELS.index(ref.labels[i]) for i in keep]
+    p[idx], v[idx] = np.asarray(ref.p_des)[keep], np.asarray(ref.v_des)[keep]
     return p, v
 
 

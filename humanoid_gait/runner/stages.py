@@ -9,6 +9,7 @@ from ..dynamics.plant import Plant
 from ..gait.phase_selector import PhaseSelector
 from ..gait.reference import ReferenceGenerator
 from ..gait.scaling import scaled_gait
+from ..gait.zmp_reference import build_preview_reference, preview_selector
 from ..kernel_backend import prime
 from ..model.parameters import WalkerParameters
 from ..model.tree import WalkerModel
@@ -33,6 +34,9 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     """One stage of build_stages (a node needs only its own: the plant alone solves the starting
     posture, the controller alone loads a plug-in)."""
     if name == "selector":
+        if cfg["gait"]["reference"] == "preview":
+            # the DS -> SS rule fits the plan's double-support duration (gait/zmp_reference.py)
+            return preview_selector(cfg, model or build_model(cfg))
         return PhaseSelector.from_config(cfg["phase_selector"])
     if name in ("plant", "torque", "controller"):
         prime()                        # the stage runs compiled kernels: load LAPACK now, not in tick 0
@@ -41,6 +45,8 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     if name == "plant":
         return Plant(model, cfg["simulation"], gait, cfg.get("contact"))
     if name == "reference":
+        if gait["reference"] == "preview":
+            return build_preview_reference(cfg, model, gait)
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":
         return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
