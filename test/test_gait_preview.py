@@ -107,15 +107,16 @@ def test_thesis_preset_selects_the_thesis_reference():
 
 
 def test_thesis_preset_reproduces_the_old_defaults_bit_for_bit():
-    """10 cycles, Euler: the digest of every recorded signal taken at 31aea39 (before the feasible
-    gait) with the then-default config/walker.yaml."""
+    """10 cycles, Euler: the digest of the recorded physics signals taken before the feasible gait
+    existed, with the then-default config/walker.yaml (the bags' digests: test_bag_digests.py)."""
     from humanoid_gait.sim import Simulation
     rec = Simulation(load_config(REPO / "config" / "thesis.yaml")).run(cycles=10)
     h = hashlib.sha256()
-    for k in sorted(rec.rows):
+    for k in ("t", "phase", "q", "qd", "qdd", "u", "torques", "reactions", "ground", "points",
+              "point_velocities", "ref_p", "ref_v", "ref_dt", "loop_error"):
         h.update(k.encode())
         h.update(np.ascontiguousarray(rec.rows[k]).tobytes())
-    assert rec.n_ticks == 1109 and h.hexdigest()[:16] == "06d992766ae39a52"
+    assert rec.n_ticks == 1109 and h.hexdigest()[:16] == "82052d985dbfcdd3"
 
 
 def test_feasible_gait_two_cycles_in_order():

@@ -153,11 +153,6 @@ class OptimalPredictiveController:
         self.ds_mode = str(opc.get("ds_mode", "constrained"))
         if self.ds_mode not in ("constrained", "thesis"):
             raise ValueError(f"opc.ds_mode = {self.ds_mode!r}: expected 'constrained' or 'thesis'")
-        h, r, s = self.weights["ds"]
-        self.weights["ds"] = (np.append(h, float(opc["h_ds_heel"])),
-                              np.append(r, float(opc["r_ds_heel"])),
-                              np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
-
         # the feasible gait's outputs (gait/zmp_reference.py), the same joint weights s
         self.weights["ss_zmp"] = (np.asarray(opc["h_ss_zmp"], dtype=float),
                                   np.asarray(opc["r_ss_zmp"], dtype=float), self.weights["ss"][2])
