@@ -83,6 +83,19 @@
       # W = diag(w) in the order theta2..theta13 (double support, eqs. 3.123-3.135)
       weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       power_weight: 0.0        # W_k = w_k (1 + power_weight * qd_k^2)
+      # Double support: min_norm = the thesis's 1/2 T'WT (3.123-3.135); contact_qp = among the same
+      # torques, those whose ground wrenches lie in both feet's contact cones, the load ramped
+      # from the trailing to the leading foot (control/contact_distribution.py, docs/contact.md).
+      distribution: min_norm
+      contact_qp:
+        solver: daqp             # daqp | quadprog | proxsuite | osqp (scripts/bench_ds_qp.py)
+        load_weight: 1.0         # rho [m^2]: 1 N off the ramp costs as much as 1 N m of W-norm
+        max_load_rate: 0.09      # load change of a foot per tick, fraction of body weight (issue: 0.1)
+        cop_margin: 0.005        # the QP's rectangles are this much smaller on every side [m]
+        friction_fraction: 0.95  # of mu (yaw bound) and of mu/sqrt(2) (friction pyramid)
+        normal_force_factor: 1.05   # f_z >= this x contact.min_normal_force
+        slack_weight: [1000.0, 10.0]   # rho_1 [N m^2/N], rho_2 [m^2] of the slack (N) when rows cannot hold
+        load_priority: 10.0      # the load rows' slack costs this many times a cone row's
     contact:
       # Ground contact of the feet (dynamics/contact.py, docs/contact.md): rigid rectangles with
       # Coulomb friction, checked every tick (Caron, Pham & Nakamura 2015).

@@ -53,7 +53,9 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     if name == "reference":
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":
-        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
+        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]),
+                              cfg.get("contact"), float(cfg["simulation"]["dt"]),
+                              float(cfg["phase_selector"]["heel_o1_distance"]))
     if name == "controller":
         if controller is None or isinstance(controller, str):
             from .control.registry import load_controller

@@ -3,7 +3,10 @@
 SS: T = A^-1 (M u + B) (3.118), computed directly from the Newton-Euler system with the
 reactions as co-unknowns. DS: the weighted minimum-norm torques of 3.123-3.135 with
 W = diag(w_k (1 + power_weight * qd_k^2)) (the thesis's optional power weighting).
-See dynamics/solve.py for the reaction elimination.
+See dynamics/solve.py for the reaction elimination. `distribution: contact_qp` chooses instead,
+among the same family of torques, those whose ground wrenches lie in both feet's contact
+wrench cones with the load ramped from the trailing to the leading foot
+(control/contact_distribution.py, docs/contact.md); `min_norm` is the thesis's.
 """
 from __future__ import annotations
 
@@ -14,18 +17,28 @@ from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import inverse_dynamics, stage_kernel_args
 from ..model.names import phase_id
 from ..model.tree import WalkerModel
+from .contact_distribution import DISTRIBUTIONS, ContactDistribution
 
 
 class ComputedTorque:
     name = "computed_torque"
 
-    def __init__(self, model: WalkerModel, ct: dict, rtol: float = 1e-9):
+    def __init__(self, model: WalkerModel, ct: dict, rtol: float = 1e-9, contact: dict | None = None,
+                 dt: float = 0.01, heel_o1_distance: float = 0.02):
         self.model = model
         self.weights = np.asarray(ct["weights"], dtype=float)
         self.power_weight = float(ct.get("power_weight", 0.0))
         self.rtol = rtol
         if self.weights.shape != (12,):
             raise ValueError(f"computed_torque.weights must have 12 entries, got {self.weights.shape}")
+        mode = str(ct.get("distribution", "min_norm"))
+        if mode not in DISTRIBUTIONS:
+            raise ValueError(f"computed_torque.distribution: expected one of {DISTRIBUTIONS}, got {mode!r}")
+        self.distribution = None                  # min_norm: the thesis's, unchanged
+        if mode == "contact_qp":
+            if contact is None:
+                raise ValueError("computed_torque.distribution: contact_qp needs the contact section")
+            self.distribution = ContactDistribution(model, ct["contact_qp"], contact, dt, heel_o1_distance)
 
     def weighting(self, qd) -> np.ndarray:
         return self.weights * (1.0 + self.power_weight * np.asarray(qd, float) ** 2)
@@ -39,11 +52,21 @@ class ComputedTorque:
             raise ValueError("computed-torque weights must be > 0")
         # dynamics are translation invariant: evaluated with the welded heel at the origin
         act = chain.active
-        geo, ne, _, _, _, origin = stage_kernel_args(self.model, chain)
-        ok, T_a, _ = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
+        geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
+        if chain.closed and self.distribution is not None:
+            T_a = self.distribution.torques(chain, q[act], qd[act], np.asarray(u, dtype=float)[act],
+                                            w[act], self.rtol)
+            if T_a is not None:
+                T = np.zeros(12)
+                T[act] = T_a
+                return T
+        ok, T_a, P = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
                                              6 * len(chain.moving_bodies), act, np.asarray(u, dtype=float)[act],
                                              w[act], self.rtol)
         if ok:
+            if self.distribution is not None and not chain.closed:   # the stance foot's load
+                i = ground_args[0]
+                self.distribution.single_support(sides[0], ground_args[3] - P[3 * i + 2])
             T = np.zeros(12)
             T[act] = T_a
             return T

@@ -1,0 +1,190 @@
+"""Double-support contact-aware torque distribution (control/contact_distribution.py)."""
+import copy
+
+import numpy as np
+import pytest
+
+pytest.importorskip("daqp")
+
+from humanoid_gait.config import load_config
+from humanoid_gait.control.computed_torque import ComputedTorque
+from humanoid_gait.control.contact_distribution import ContactDistribution, cone_rows
+from humanoid_gait.control.opc import loop_acceleration_terms
+from humanoid_gait.dynamics.contact import ContactModel, local_wrench
+from humanoid_gait.dynamics.kinematics import ChainKinematics
+from humanoid_gait.dynamics.solve import direct_dynamics, dynamics_origin, inverse_dynamics
+from humanoid_gait.gait.reinit import double_support_posture
+from humanoid_gait.model.names import is_double_support
+from humanoid_gait.sim import build_model, build_stages, tick_once
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(None, {"computed_torque.distribution": "contact_qp"})
+
+
+@pytest.fixture(scope="module")
+def model(cfg):
+    return build_model(cfg)
+
+
+def posture(model, phase, lean, rng):
+    """A double-support posture (pivot toe flat), velocities tangent to the loop, and a command
+    that respects the loop closure."""
+    y = 0.08 if phase == "LDS" else -0.08
+    q = double_support_posture(model, phase, np.array([lean, 0.0, 0.8]), 0.0,
+                               np.array([0.1, y, 0.0]), np.array([-0.15, -y, 0.0]))
+    chain = model.chain(phase)
+    idx = chain.active
+    Phi = loop_acceleration_terms(ChainKinematics(model, chain, q, np.zeros(12)))[0]
+    qd = np.zeros(12)
+    v = rng.uniform(-0.5, 0.5, chain.n)
+    qd[idx] = v - np.linalg.pinv(Phi) @ (Phi @ v)
+    kin = ChainKinematics(model, chain, q, qd, dynamics_origin(model))
+    Phi, rhs = loop_acceleration_terms(kin)
+    u = np.zeros(12)
+    u[idx] = rng.uniform(-2, 2, chain.n)
+    u[idx] -= np.linalg.pinv(Phi) @ (Phi @ u[idx] - rhs)
+    return chain, q, qd, u, kin
+
+
+def distribution(model, cfg, **qp):
+    ct = copy.deepcopy(cfg["computed_torque"]["contact_qp"])
+    ct.update(qp)
+    return ContactDistribution(model, ct, cfg["contact"], 0.01, 0.02)
+
+
+@pytest.mark.parametrize("phase", ["LDS", "RDS"])
+def test_every_torque_of_the_family_realises_u_and_the_wrench_map_is_exact(model, cfg, phase):
+    """T = T_mn + N z reproduces u through the plant's direct dynamics for any z, N is
+    W-orthonormal, and the ground wrenches the plant computes are w0 + Wz z."""
+    rng = np.random.default_rng(7)
+    p = model.params
+    d = distribution(model, cfg)
+    cm = ContactModel(p, cfg["contact"])
+    for _ in range(3):
+        chain, q, qd, u, kin = posture(model, phase, rng.uniform(-0.05, 0.05), rng)
+        idx = chain.active
+        w = rng.uniform(0.5, 2.0, 12)
+        cc, (ok, T_mn, N, w0, Wz, G, h, o1) = d.problem(chain, q[idx], qd[idx], u[idx], w[idx], 1e-9)
+        assert ok
+        np.testing.assert_allclose(N.T @ (w[idx][:, None] * N), np.eye(6), atol=1e-10)
+        T_ref, _, _ = inverse_dynamics(model, kin, u, p.gravity, w)
+        np.testing.assert_allclose(T_mn, T_ref[idx], rtol=0, atol=1e-8)
+        flat, pivot = cc.flat_side, cc.toe_side
+        rects = cm.rectangles(kin, flat, pivot)
+        for z in (np.zeros(6), rng.normal(0, 30, 6)):
+            T = np.zeros(12)
+            T[idx] = T_mn + N @ z
+            res, _ = direct_dynamics(model, kin, T, p.gravity)
+            np.testing.assert_allclose(res.qdd, u, rtol=0, atol=1e-9)
+            for f, side in enumerate((flat, pivot)):
+                g = res.ground[side]
+                fl, tl = local_wrench(rects[side], g.force, g.moment, g.cop)
+                np.testing.assert_allclose(w0[f] + Wz[f] @ z, np.concatenate([fl, tl]), rtol=0,
+                                           atol=1e-7 * p.weight)
+            np.testing.assert_allclose(G @ z - h, np.concatenate([cc.C_flat @ (w0[0] + Wz[0] @ z) - cc.b_flat,
+                                                                  cc.C_toe @ (w0[1] + Wz[1] @ z) - cc.b_toe]),
+                                       atol=1e-8 * p.weight)
+
+
+def test_cone_rows_are_the_contact_check():
+    """C w <= b holds exactly when dynamics/contact.py's closed form does (on random wrenches),
+    with the friction pyramid mu_force inside the circular cone."""
+    rng = np.random.default_rng(1)
+    X, Y, mu = 0.1, 0.04, 0.6
+    C, b = cone_rows(X, Y, mu, mu, 1.0)
+    agree = 0
+    for _ in range(4000):
+        f = np.array([rng.normal(0, 30), rng.normal(0, 30), rng.uniform(-10, 200)])
+        tau = np.array([rng.normal(0, 5), rng.normal(0, 10), rng.normal(0, 3)])
+        w = np.concatenate([f, tau])
+        rows_ok = bool(np.all(C @ w <= b))
+        tmin = -mu * (X + Y) * f[2] + abs(Y * f[0] - mu * tau[0]) + abs(X * f[1] - mu * tau[1])
+        tmax = mu * (X + Y) * f[2] - abs(Y * f[0] + mu * tau[0]) - abs(X * f[1] + mu * tau[1])
+        ref = (f[2] >= 1.0 and abs(f[0]) <= mu * f[2] and abs(f[1]) <= mu * f[2]
+               and abs(tau[0]) <= Y * f[2] and abs(tau[1]) <= X * f[2] and tmin <= tau[2] <= tmax)
+        assert rows_ok == ref
+        agree += ref
+    assert agree > 50                    # both outcomes were exercised
+
+
+@pytest.mark.parametrize("phase", ["LDS", "RDS"])
+def test_with_inactive_contact_rows_the_qp_is_the_weighted_minimum_norm(model, cfg, phase):
+    """Rectangles 20 m wide, mu = 100, no minimum load, no load term and no rate bound: no row is
+    active, so the QP returns the thesis's weighted minimum-norm torques."""
+    rng = np.random.default_rng(11)
+    ct = dict(cfg["computed_torque"]["contact_qp"], load_weight=0.0, max_load_rate=100.0)
+    p = model.params
+    for _ in range(3):
+        chain, q, qd, u, kin = posture(model, phase, rng.uniform(-0.05, 0.05), rng)
+        idx = chain.active
+        w = rng.uniform(0.5, 2.0, 12)
+        d = ContactDistribution(model, ct, cfg["contact"], 0.01, 0.02)
+        cc = d._constants(chain)
+        cc.C_flat, cc.b_flat = cone_rows(10.0, 10.0, 100.0, 100.0, -10 * p.weight)
+        cc.C_toe, cc.b_toe = cone_rows(10.0, 10.0, 100.0, 100.0, -10 * p.weight)
+        T = d.torques(chain, q[idx], qd[idx], u[idx], w[idx], 1e-9)
+        assert d.info["status"] == "ok"
+        T_ref, _, _ = inverse_dynamics(model, kin, u, p.gravity, w)
+        np.testing.assert_allclose(T, T_ref[idx], rtol=0, atol=1e-8)
+
+
+def test_min_norm_distribution_is_the_thesis_path(model, cfg):
+    """distribution: min_norm builds no QP and gives exactly inverse_dynamics' torques."""
+    ct = dict(cfg["computed_torque"], distribution="min_norm")
+    stage = ComputedTorque(model, ct, 1e-9, cfg["contact"])
+    assert stage.distribution is None
+    rng = np.random.default_rng(5)
+    chain, q, qd, u, kin = posture(model, "LDS", 0.02, rng)
+    T = stage.compute("LDS", q, qd, u)
+    T_ref, _, _ = inverse_dynamics(model, kin, u, model.params.gravity, stage.weighting(qd))
+    np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def run_2_cycles(cfg):
+    """Every double-support tick of a default 2-cycle run with the QP: (phase, QP info,
+    contacts, the controller's command, the plant's accelerations)."""
+    st = build_stages(cfg)
+    d = st.torque.distribution
+    start, prev, done, rows = st.plant.phase, st.plant.phase, 0, []
+    loads = {}
+    while st.plant.t < 6.0:
+        phase, pts, vel, ref, u, T = tick_once(st)
+        if phase == start and prev != start:
+            done += 1
+            if done >= 2:
+                break
+        prev = phase
+        out = st.plant.step(T)
+        now = {s: c.normal_force for s, c in out.contacts.items()}
+        change = max(abs(now.get(s, 0.0) - loads.get(s, 0.0)) for s in set(now) | set(loads))
+        if is_double_support(phase) and out.tick > 0:
+            rows.append((phase, dict(d.info), out.contacts, u, out.qdd, change))
+        loads = now
+    assert done == 2
+    return st, rows
+
+
+def test_qp_torques_reproduce_the_command_in_the_run(run_2_cycles):
+    st, rows = run_2_cycles
+    for phase, info, contacts, u, qdd, _ in rows:
+        np.testing.assert_allclose(qdd, u, rtol=0, atol=1e-9)
+
+
+def test_slack_free_double_support_ticks_are_feasible_and_ramp_the_load(run_2_cycles):
+    """Wherever the QP needed no slack, both feet's contacts pass the plant's check and no
+    foot's load changed by more than 0.1 BW since the previous tick (touchdown included)."""
+    st, rows = run_2_cycles
+    W = st.model.params.weight
+    free = [r for r in rows if r[1]["status"] == "ok"]
+    print(f"\n{len(free)} of {len(rows)} double-support ticks without slack")
+    assert free, "no slack-free double-support tick to check"
+    for phase, info, contacts, u, qdd, change in free:
+        assert len(contacts) == 2
+        for side, c in contacts.items():
+            assert c.feasible, (side, c)
+        assert change <= 0.1 * W + 1e-9
+    # the slack, when used, is reported
+    assert all(r[1]["slack"] > 0 for r in rows if r[1]["status"] == "slack")
