@@ -91,6 +91,7 @@
         solver: daqp             # daqp | quadprog | proxsuite | osqp (scripts/bench_ds_qp.py)
         load_weight: 1.0         # rho [m^2]: 1 N off the ramp costs as much as 1 N m of W-norm
         max_load_rate: 0.09      # load change of a foot per tick, fraction of body weight (issue: 0.1)
+        exit_load: 0.03          # the trailing foot's load on its last DS tick at most [BW]
         cop_margin: 0.005        # the QP's rectangles are this much smaller on every side [m]
         friction_fraction: 0.95  # of mu (yaw bound) and of mu/sqrt(2) (friction pyramid)
         normal_force_factor: 1.05   # f_z >= this x contact.min_normal_force

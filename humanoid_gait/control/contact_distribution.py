@@ -13,7 +13,7 @@ support rectangle (control/contact_kernels.py) the distribution is the QP
                                         linearised: f_z >= f_min, friction pyramid mu/sqrt2,
                                         CoP in the rectangle, the yaw bounds as 8 rows)
            |f_z,i(z) - f_z,i(previous tick)| <= rate          load change per tick
-           f_z,trail(z) <= rate * (ticks left in double support)   the trailing foot unloads in time
+           f_z,trail(z) <= exit_load + rate * (ticks left after this one)   unloads in time
 
 with s the leading foot's share from a ramp over the double support's progress (the pelvis's
 advance towards the phase selector's exit point). The motion is an equality met by
@@ -36,7 +36,12 @@ NZ = 6                    # dimension of the torque family in double support (11
 SIDE_OF_ROOT = {10: "left", 11: "right"}
 
 
-def cone_rows(X: float, Y: float, mu_force: float, mu_yaw: float, f_min: float):
+# the rows of cone_rows by condition (the elastic problem's slack groups)
+CONE_GROUPS = np.array([0, 1, 1, 1, 1, 2, 3, 2, 3] + [4] * 8)
+GROUP_NAMES = ("normal_force", "friction", "cop_across", "cop_along", "yaw")
+
+
+def cone_rows(X: float, Y: float, mu_force: float, mu_yaw: float, f_min: float, arm: float = 1.0):
     """(C (17, 6), b (17,)) with C w <= b the linear contact conditions of a rectangle of
     half-length X and half-width Y on its local wrench w = (f, tau) (dynamics/contact.py):
 
@@ -44,8 +49,10 @@ def cone_rows(X: float, Y: float, mu_force: float, mu_yaw: float, f_min: float):
         -mu_yaw (X+Y) f_z + |Y f_x - mu_yaw tau_x| + |X f_y - mu_yaw tau_y| <= tau_z
         tau_z <= mu_yaw (X+Y) f_z - |Y f_x + mu_yaw tau_x| - |X f_y + mu_yaw tau_y|
 
-    each |a| + |b| <= c as its 4 sign combinations. Every row is divided by its moment arm
-    (Y, X, mu_yaw (X + Y)), so a row's excess is a force [N] (the slack's unit)."""
+    each |a| + |b| <= c as its 4 sign combinations. The moment rows (CoP, yaw) are divided by
+    `arm` [m], the same for both feet, so every row's excess is a force [N] (the slack's unit) and
+    an excess moment costs the same on either foot: the elastic solve then measures how far the
+    motion's total wrench is from the two cones, instead of shifting moment to the larger sole."""
     rows, rhs = [], []
 
     def add(c, b, scale=1.0):
@@ -57,15 +64,15 @@ def cone_rows(X: float, Y: float, mu_force: float, mu_yaw: float, f_min: float):
         add([sgn, 0, -mu_force, 0, 0, 0], 0.0)
         add([0, sgn, -mu_force, 0, 0, 0], 0.0)
     for sgn in (1.0, -1.0):
-        add([0, 0, -Y, sgn, 0, 0], 0.0, Y)
-        add([0, 0, -X, 0, sgn, 0], 0.0, X)
-    arm = mu_yaw * (X + Y)
+        add([0, 0, -Y, sgn, 0, 0], 0.0, arm)
+        add([0, 0, -X, 0, sgn, 0], 0.0, arm)
+    yaw_arm = mu_yaw * (X + Y)
     for s1 in (1.0, -1.0):
         for s2 in (1.0, -1.0):
             # tau_min <= tau_z:  s1 (Y fx - mu tx) + s2 (X fy - mu ty) - arm fz - tz <= 0
-            add([s1 * Y, s2 * X, -arm, -s1 * mu_yaw, -s2 * mu_yaw, -1.0], 0.0, arm)
+            add([s1 * Y, s2 * X, -yaw_arm, -s1 * mu_yaw, -s2 * mu_yaw, -1.0], 0.0, arm)
             # tau_z <= tau_max:  s1 (Y fx + mu tx) + s2 (X fy + mu ty) - arm fz + tz <= 0
-            add([s1 * Y, s2 * X, -arm, s1 * mu_yaw, s2 * mu_yaw, 1.0], 0.0, arm)
+            add([s1 * Y, s2 * X, -yaw_arm, s1 * mu_yaw, s2 * mu_yaw, 1.0], 0.0, arm)
     return np.ascontiguousarray(np.array(rows)), np.array(rhs)
 
 
@@ -84,10 +91,12 @@ class DaqpSolver:
         self._solve = daqp.solve
 
     def solve(self, H, g, G, h, n_pos=0):
-        nb = n_pos
-        bu = np.concatenate([np.full(nb, _INF), h]) if nb else h
-        bl = np.concatenate([np.zeros(nb), np.full(h.shape[0], -_INF)]) if nb else np.full(h.shape[0], -_INF)
-        x, _, flag, info = self._solve(H, g, G, bu, bl)
+        if n_pos:
+            bu = np.concatenate([np.full(n_pos, _INF), h])
+            bl = np.concatenate([np.zeros(n_pos), np.full(h.shape[0], -_INF)])
+            x, _, flag, info = self._solve(H, g, G, bu, bl)
+        else:                                           # blower defaults to -inf
+            x, _, flag, info = self._solve(H, g, G, h)
         return flag >= 1, np.asarray(x), int(info["iterations"])
 
 
@@ -205,8 +214,8 @@ class _ChainConstants:
         mu_force = float(qp["friction_fraction"]) * mu / math.sqrt(2.0)   # pyramid inside the cone
         mu_yaw = float(qp["friction_fraction"]) * mu
         fmin = float(qp["normal_force_factor"]) * f_min
-        self.C_flat, self.b_flat = cone_rows(X - margin, Y - margin, mu_force, mu_yaw, fmin)
-        self.C_toe, self.b_toe = cone_rows(tX - margin, tY - margin, mu_force, mu_yaw, fmin)
+        self.C_flat, self.b_flat = cone_rows(X - margin, Y - margin, mu_force, mu_yaw, fmin, X)
+        self.C_toe, self.b_toe = cone_rows(tX - margin, tY - margin, mu_force, mu_yaw, fmin, X)
         self.o1_index = int(chain.body_index[1])
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
@@ -220,6 +229,7 @@ class ContactDistribution:
     def __init__(self, model, qp: dict, contact: dict, dt: float, heel_o1_distance: float):
         from . import contact_kernels            # numba JIT: only when the QP is configured
         self._kernel = contact_kernels.ds_problem
+        self._qp_kernel = contact_kernels.ds_qp
         p = model.params
         self.model = model
         self.weight = p.weight
@@ -229,11 +239,15 @@ class ContactDistribution:
         self.qp = dict(qp)
         self.rho = float(qp["load_weight"])
         self.rate = float(qp["max_load_rate"]) * p.weight
+        self.exit_load = float(qp["exit_load"]) * p.weight
         self.rho_slack = (float(qp["slack_weight"][0]), float(qp["slack_weight"][1]))
         self.load_priority = float(qp["load_priority"])
         self.dt = float(dt)
         self.exit_x = -float(heel_o1_distance)               # O1's x at the DS exit (heel at 0)
         self.solver = make_solver(str(qp["solver"]))
+        self._cone_groups = np.concatenate([CONE_GROUPS, CONE_GROUPS + len(GROUP_NAMES)])
+        self._n_cone_groups = 2 * len(GROUP_NAMES)
+        self.slack_groups = np.zeros(0)
         self._chains: dict = {}
         self.reset()
 
@@ -271,74 +285,76 @@ class ContactDistribution:
     def torques(self, chain, q_a, qd_a, u_a, w_a, rtol):
         """The chain's torques (n,) for the command u_a, or None when the problem is singular
         (zero roll: the caller's minimum-norm path decides)."""
-        cc, (ok, T_mn, N, w0, Wz, G, h, o1) = self.problem(chain, q_a, qd_a, u_a, w_a, rtol)
+        cc = self._constants(chain)
+        geo, ne, moments_args, ground_args, _, origin = cc.args
+        lead, trail = cc.flat_side, cc.toe_side
+        loads = self._loads
+        entry = self._ds_phase != chain.phase        # the first tick of this double support
+        if entry:
+            # a normal entry: the leading foot has just landed (no load before); the run's first
+            # tick (nothing to continue from) starts from the minimum-norm split
+            prev_lead = 0.0 if loads else math.nan
+            entry_x, entry_share = math.nan, (0.0 if loads else -1.0)
+        else:
+            prev_lead = loads.get(lead, math.nan)
+            entry_x, entry_share = self._entry_x, self._entry_share
+        (ok, T_mn, N, H, g, G, h, n_cone, load0, load_z, entry_x, entry_share, progress,
+         target) = self._qp_kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
+                                   self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
+                                   cc.flat_centre, cc.toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
+                                   cc.C_toe, cc.b_toe, entry_x, entry_share, self.exit_x, self.dt,
+                                   self.rho, self.rate, self.exit_load, prev_lead,
+                                   loads.get(trail, math.nan))
         if not ok:
             self.info = {"status": "singular"}
             self._loads = {}
             return None
-        lead, trail = cc.flat_side, cc.toe_side
-        total = w0[0, 2] + w0[1, 2]
-        x, xd = float(o1[0]), float(o1[1])
-        if self._ds_phase != chain.phase:            # first tick of this double support
-            self._ds_phase = chain.phase
-            self._entry_x = x
-            # a normal entry: the leading foot has just landed (no load); the run's first tick
-            # starts from the minimum-norm split (nothing to continue from)
-            self._entry_share = 0.0 if self._loads else min(max(w0[0, 2] / total, 0.0), 1.0)
-        span = self.exit_x - self._entry_x
-        x_next = x + xd * self.dt
-        progress = 1.0 if span <= 1e-9 else min(max((x_next - self._entry_x) / span, 0.0), 1.0)
-        share = self._entry_share + (1.0 - self._entry_share) * progress
-        target = share * total
-        # cost 1/2 |z|^2 + rho/2 (a'z + b)^2, a'z + b = lead load - target
-        a = Wz[0, 2]
-        b = w0[0, 2] - target
-        H = np.eye(NZ) + self.rho * np.outer(a, a)
-        g = self.rho * b * a
-        extra_G, extra_h = [], []
-        for side, f in ((lead, 0), (trail, 1)):
-            prev = self._loads.get(side, 0.0 if (side == lead and self._loads) else None)
-            if prev is None:
-                continue
-            extra_G += [Wz[f, 2], -Wz[f, 2]]
-            extra_h += [prev + self.rate - w0[f, 2], self.rate - prev + w0[f, 2]]
-        if xd > 1e-6:                                 # unload the trailing foot before the exit
-            left = max(1.0, math.ceil((self.exit_x - x) / (xd * self.dt)))
-            extra_G.append(Wz[1, 2])
-            extra_h.append(self.rate * left - w0[1, 2])
-        if extra_G:
-            G = np.vstack([G, np.array(extra_G)])
-            h = np.concatenate([h, np.array(extra_h)])
+        if entry:
+            self._ds_phase, self._entry_x, self._entry_share = chain.phase, entry_x, entry_share
         solved, z, iters = self.solver.solve(H, g, G, h)
         slack = 0.0
         if not solved:
-            z, slack, iters2 = self._elastic(H, g, G, h, G.shape[0] - len(extra_G))
+            z, slack, iters2 = self._elastic(H, g, G, h, n_cone)
             iters += iters2
             self.slack_ticks += 1
         self.ds_ticks += 1
-        T = T_mn + N @ z
-        loads = w0[:, 2] + Wz[:, 2, :] @ z
-        self._loads = {lead: float(loads[0]), trail: float(loads[1])}
+        f = load0 + load_z @ z
+        self._loads = {lead: float(f[0]), trail: float(f[1])}
         self.info = {"status": "slack" if slack > 0.0 else "ok", "slack": slack, "iterations": iters,
-                     "target": target, "progress": progress, "loads": (float(loads[0]), float(loads[1]))}
-        return T
+                     "target": target, "progress": progress, "loads": (float(f[0]), float(f[1]))}
+        if slack > 0.0:
+            self.info["slack_by"] = self.slack_report(lead, trail)
+        return T_mn + N @ z
+
+    def slack_report(self, lead: str, trail: str) -> dict:
+        """'side.condition' (or 'load.k') -> slack [N] of every group the last elastic solve used."""
+        names = [f"{side}.{c}" for side in (lead, trail) for c in GROUP_NAMES]
+        names += [f"load.{k}" for k in range(len(self.slack_groups) - len(names))]
+        return {nm: float(v) for nm, v in zip(names, self.slack_groups) if v > 1e-9}
 
     def _elastic(self, H, g, G, h, n_cone):
-        """min 1/2 z'Hz + g'z + sum_i p_i (rho1 s_i + rho2/2 s_i^2), G z - s <= h, s >= 0
-        (x = [s; z]); p_i = 1 on the first n_cone rows (the contact cones), load_priority on the
-        load rows after them: those can always hold together (the split is free), so the cones
-        give way first and their slack shows how far the motion is from feasible.
-        Returns (z, largest slack [N], iterations)."""
+        """min 1/2 z'Hz + g'z + sum_k p_k (rho1 s_k + rho2/2 s_k^2), G_k z - s_k <= h_k, s >= 0
+        (x = [s; z]): one slack s_k [N] per group of rows (ROW_GROUPS: per foot the minimum load,
+        friction, CoP along, CoP across and yaw; then each load row), i.e. the largest excess
+        in the group. p_k = 1 for the contact rows, load_priority for the load rows after them:
+        those can always hold together (the split is free), so the cones give way first and
+        their slack shows how far the motion is from feasible. Returns (z, largest slack [N],
+        iterations); `slack_groups` keeps every group's slack."""
         m = G.shape[0]
+        groups = np.concatenate([self._cone_groups, np.arange(m - n_cone) + self._n_cone_groups])
+        k = int(groups[-1]) + 1
         r1, r2 = self.rho_slack
-        pri = np.ones(m)
-        pri[n_cone:] = self.load_priority
-        He = np.zeros((m + NZ, m + NZ))
-        He[np.arange(m), np.arange(m)] = r2 * pri
-        He[m:, m:] = H
+        pri = np.ones(k)
+        pri[self._n_cone_groups:] = self.load_priority
+        He = np.zeros((k + NZ, k + NZ))
+        He[np.arange(k), np.arange(k)] = r2 * pri
+        He[k:, k:] = H
         ge = np.concatenate([r1 * pri, g])
-        Ge = np.hstack([-np.eye(m), G])
-        solved, xe, iters = self.solver.solve(He, ge, Ge, h, n_pos=m)
+        Ge = np.zeros((m, k + NZ))
+        Ge[np.arange(m), groups] = -1.0
+        Ge[:, k:] = G
+        solved, xe, iters = self.solver.solve(He, ge, Ge, h, n_pos=k)
         if not solved:
             raise FloatingPointError("double-support contact QP: the elastic problem failed")
-        return xe[m:], float(max(xe[:m].max(), 0.0)), iters
+        self.slack_groups = np.maximum(xe[:k], 0.0)
+        return xe[k:], float(self.slack_groups.max()), iters

@@ -243,3 +243,72 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
     V = point_velocities(O, omega, v_joint, mo, X)
     o1 = np.array([Pos[o1_index, 0], V[0, 0]])
     return True, T_mn, N, w0, Wz, G, h, o1
+
+
+@njit(**_OPTS)
+def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u, weights, rtol,
+          flat_centre, toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe,
+          entry_x, entry_share, exit_x, dt, rho, rate, exit_load, prev_lead, prev_trail):
+    """ds_problem and the QP of contact_distribution in one call: min 1/2 z'Hz + g'z, G z <= h.
+
+    The leading (flat) foot's share of the total normal force follows the ramp
+    s = entry_share + (1 - entry_share) p, p the pelvis's progress at the next tick from the DS
+    entry x to exit_x, clipped to [0, 1]; entry_x NaN: this tick is the entry (its x is used);
+    entry_share < 0: start from the minimum-norm split. Rows after the contact rows: the rate
+    bound against the previous tick's loads (NaN: none) and the trailing foot's funnel
+    f_trail <= exit_load + rate * (ticks left after this one), so it leaves with at most
+    exit_load. Returns (ok, T_mn, N, H, g, G, h, n_contact_rows,
+    load0 (2,), load_z (2, 6), entry_x, entry_share, progress, target)."""
+    ok, T_mn, N, w0, Wz, Gc, hc, o1 = ds_problem(geo, ne, moments_args, ground_args, q, qd, root,
+                                                 gravity, rows, act, u, weights, rtol, flat_centre,
+                                                 toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe)
+    nz = 6
+    m0 = Gc.shape[0]
+    load0 = np.array([w0[0, 2], w0[1, 2]])
+    load_z = np.empty((2, nz))
+    for f in range(2):
+        for c in range(nz):
+            load_z[f, c] = Wz[f, 2, c]
+    H = np.eye(nz)
+    g = np.zeros(nz)
+    if not ok:
+        return (False, T_mn, N, H, g, Gc, hc, m0, load0, load_z, entry_x, entry_share, 0.0, 0.0)
+    x, xd = o1[0], o1[1]
+    total = load0[0] + load0[1]
+    if np.isnan(entry_x):
+        entry_x = x
+    if entry_share < 0.0:
+        entry_share = min(max(load0[0] / total, 0.0), 1.0)
+    span = exit_x - entry_x
+    if span <= 1e-9:
+        progress = 1.0
+    else:
+        progress = min(max((x + xd * dt - entry_x) / span, 0.0), 1.0)
+    target = (entry_share + (1.0 - entry_share) * progress) * total
+    b = load0[0] - target                       # rho/2 (a'z + b)^2, a = load_z[0]
+    for i in range(nz):
+        g[i] = rho * b * load_z[0, i]
+        for j in range(nz):
+            H[i, j] += rho * load_z[0, i] * load_z[0, j]
+    n_extra = (0 if np.isnan(prev_lead) else 2) + (0 if np.isnan(prev_trail) else 2) + (1 if xd > 1e-6 else 0)
+    G = np.empty((m0 + n_extra, nz))
+    h = np.empty(m0 + n_extra)
+    G[:m0] = Gc
+    h[:m0] = hc
+    r = m0
+    for f in range(2):
+        prev = prev_lead if f == 0 else prev_trail
+        if np.isnan(prev):
+            continue
+        for c in range(nz):
+            G[r, c] = load_z[f, c]
+            G[r + 1, c] = -load_z[f, c]
+        h[r] = prev + rate - load0[f]
+        h[r + 1] = rate - prev + load0[f]
+        r += 2
+    if xd > 1e-6:                                # unload the trailing foot before the exit
+        left = max(1.0, np.ceil((exit_x - x) / (xd * dt)))
+        for c in range(nz):
+            G[r, c] = load_z[1, c]
+        h[r] = exit_load + rate * (left - 1.0) - load0[1]
+    return (True, T_mn, N, H, g, G, h, m0, load0, load_z, entry_x, entry_share, progress, target)
