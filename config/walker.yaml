@@ -89,7 +89,8 @@
       distribution: min_norm
       contact_qp:
         solver: daqp             # daqp | quadprog | proxsuite | osqp (scripts/bench_ds_qp.py)
-        load_weight: 1.0         # rho [m^2]: 1 N off the ramp costs as much as 1 N m of W-norm
+        load_weight: 100         # rho [m^2]: 1 N off the ramp costs as much as 10 N m of W-norm
+        load_weight_elastic: 1.0   # ... in the elastic solve (rows cannot all hold): the cones first
         max_load_rate: 0.09      # load change of a foot per tick, fraction of body weight (issue: 0.1)
         exit_load: 0.03          # the trailing foot's load on its last DS tick at most [BW]
         cop_margin: 0.005        # the QP's rectangles are this much smaller on every side [m]

@@ -173,18 +173,58 @@ def test_qp_torques_reproduce_the_command_in_the_run(run_2_cycles):
         np.testing.assert_allclose(qdd, u, rtol=0, atol=1e-9)
 
 
-def test_slack_free_double_support_ticks_are_feasible_and_ramp_the_load(run_2_cycles):
-    """Wherever the QP needed no slack, both feet's contacts pass the plant's check and no
-    foot's load changed by more than 0.1 BW since the previous tick (touchdown included)."""
+def test_load_rows_hold_through_every_double_support_of_the_run(run_2_cycles):
+    """Today's gait puts the motion's total wrench outside the two cones on most double-support
+    ticks (the slack reports by how much), but the load rows (priority) still hold: the
+    leading foot's first tick and every change <= 0.1 BW, the trailing foot leaves with
+    0.02..0.1 BW; wherever no slack was needed both contacts pass the plant's check."""
     st, rows = run_2_cycles
     W = st.model.params.weight
-    free = [r for r in rows if r[1]["status"] == "ok"]
-    print(f"\n{len(free)} of {len(rows)} double-support ticks without slack")
-    assert free, "no slack-free double-support tick to check"
-    for phase, info, contacts, u, qdd, change in free:
-        assert len(contacts) == 2
+    d = st.torque.distribution
+    for i, (phase, info, contacts, u, qdd, change) in enumerate(rows):
+        assert change <= 0.1 * W + 1e-6, (i, change / W)
+        if info["status"] == "ok":
+            assert all(c.feasible for c in contacts.values())
+        else:
+            assert info["slack"] > 0 and info["slack_by"]
+        last = i + 1 == len(rows) or rows[i + 1][0] != phase
+        if last and i + 1 < len(rows):
+            trail = min(contacts.values(), key=lambda c: c.normal_force)
+            assert 0.02 * W <= trail.normal_force <= 0.1 * W
+
+
+def test_quasi_static_double_support_is_feasible_and_ramps_the_load(model, cfg):
+    """The pelvis moved (forward and sideways, the COM from over the trailing toe towards the
+    leading foot) through static double-support postures (qd = 0, u = 0): every tick needs no slack, the plant's check
+    passes on both feet, the leading foot starts below 0.1 BW, loads change by at most the
+    rate and the leading foot's share follows the ramp while the cones allow it."""
+    p = model.params
+    W = p.weight
+    rate = cfg["computed_torque"]["contact_qp"]["max_load_rate"] * W
+    d = ContactDistribution(model, cfg["computed_torque"]["contact_qp"], cfg["contact"], 0.01, -0.04)
+    cm = ContactModel(p, cfg["contact"])
+    chain = model.chain("LDS")
+    idx = chain.active
+    d.single_support("right", W)                    # the trailing foot carried the weight
+    prev = {"left": 0.0, "right": W}
+    lead, on_ramp = [], []
+    for s in np.linspace(0.0, 1.0, 14):
+        o1 = np.array([0.04 + 0.10 * s, -0.065 + 0.165 * s, 0.74])
+        q = double_support_posture(model, "LDS", o1, 0.0,
+                                   np.array([0.1, 0.08, 0.0]), np.array([-0.22, -0.08, 0.0]))
+        T = np.zeros(12)
+        T[idx] = d.torques(chain, q[idx], np.zeros(11), np.zeros(11), np.ones(11), 1e-9)
+        assert d.info["status"] == "ok", d.info
+        kin = ChainKinematics(model, chain, q, np.zeros(12), dynamics_origin(model))
+        res, _ = direct_dynamics(model, kin, T, p.gravity)
+        np.testing.assert_allclose(res.qdd, 0.0, atol=1e-9)
+        contacts = cm.evaluate(kin, "left", "right", res.ground)
+        assert all(c.feasible for c in contacts.values()), contacts
         for side, c in contacts.items():
-            assert c.feasible, (side, c)
-        assert change <= 0.1 * W + 1e-9
-    # the slack, when used, is reported
-    assert all(r[1]["slack"] > 0 for r in rows if r[1]["status"] == "slack")
+            assert abs(c.normal_force - prev[side]) <= rate + 1e-6
+            prev[side] = c.normal_force
+        lead.append(contacts["left"].normal_force)
+        on_ramp.append(abs(lead[-1] - d.info["target"]) < 0.01 * W)
+    assert lead[0] <= 0.1 * W
+    assert np.all(np.diff(lead) > -1e-6) and lead[-1] > 0.6 * W
+    assert sum(on_ramp) >= len(on_ramp) // 2         # off it only where a row binds

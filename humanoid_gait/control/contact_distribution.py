@@ -238,6 +238,7 @@ class ContactDistribution:
         self.f_min = float(contact["min_normal_force"]) * p.weight
         self.qp = dict(qp)
         self.rho = float(qp["load_weight"])
+        self.rho_elastic = float(qp["load_weight_elastic"])
         self.rate = float(qp["max_load_rate"]) * p.weight
         self.exit_load = float(qp["exit_load"]) * p.weight
         self.rho_slack = (float(qp["slack_weight"][0]), float(qp["slack_weight"][1]))
@@ -348,8 +349,11 @@ class ContactDistribution:
         pri[self._n_cone_groups:] = self.load_priority
         He = np.zeros((k + NZ, k + NZ))
         He[np.arange(k), np.arange(k)] = r2 * pri
-        He[k:, k:] = H
-        ge = np.concatenate([r1 * pri, g])
+        # the load term with its elastic weight: when the motion leaves the cones, following
+        # the ramp closely must not be bought with larger cone violations (the rate rows stay)
+        f = self.rho_elastic / self.rho if self.rho > 0.0 else 0.0
+        He[k:, k:] = f * H + (1.0 - f) * np.eye(NZ)
+        ge = np.concatenate([r1 * pri, f * g])
         Ge = np.zeros((m, k + NZ))
         Ge[np.arange(m), groups] = -1.0
         Ge[:, k:] = G
