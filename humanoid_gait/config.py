@@ -40,15 +40,21 @@ POSITIVE = {
     "phase_selector.heel_contact_height", "phase_selector.heel_o1_distance",
     "opc.dt_ss", "opc.dt_ds", "simulation.dt", "simulation.loop_tolerance",
     "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
+    "computed_torque.contact_qp.max_load_rate", "computed_torque.contact_qp.normal_force_factor",
+    "computed_torque.contact_qp.load_priority",
 }
 NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
-                "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel"}
+                "gait.heel_rise", "gait.start_speed", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",
+                "computed_torque.contact_qp.load_weight", "computed_torque.contact_qp.load_weight_elastic",
+                "computed_torque.contact_qp.cop_margin", "computed_torque.contact_qp.exit_load"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
                       "opc.s_ds_pivot"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
                                            for p in ("ss", "ds")}
-POSITIVE_LISTS = {"computed_torque.weights"}
+POSITIVE_LISTS = {"computed_torque.weights", "computed_torque.contact_qp.slack_weight"}
 CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrained", "thesis"),
+           "computed_torque.distribution": ("min_norm", "contact_qp"),
+           "computed_torque.contact_qp.solver": ("daqp", "quadprog", "proxsuite", "osqp"),
            "gait.start_phase": ("LDS", "RDS")}
 RANGES = {"simulation.substeps": (1, 1000)}
 
@@ -132,6 +138,8 @@ def _check_value(key: str, value, default):
         lo, hi = RANGES[key]
         if not lo <= value <= hi:
             fail(f"a whole number in [{lo}, {hi}]")
+    if key == "computed_torque.contact_qp.friction_fraction" and not 0 < value <= 1:
+        fail("a fraction in (0, 1]")
     if key.startswith("walker.inertia.") and min(value) <= 0:
         fail("positive principal inertias")
     if key.startswith("walker.mass_fraction.") or key.startswith("walker.length_fraction."):

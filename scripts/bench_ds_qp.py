@@ -44,11 +44,17 @@ class Recorder:
 
 
 def run(cfg, cycles, recorder=None):
-    """Per-tick wall times (s) by tick type and (for contact_qp) the torque stage's DS times."""
+    """Per-tick wall times (s) by tick type, the torque stage's DS times and (contact_qp) the
+    QP kernel's and the solver's times per DS tick."""
     st = build_stages(cfg)
-    if recorder is not None:
-        recorder.inner = st.torque.distribution.solver
-        st.torque.distribution.solver = recorder
+    d = st.torque.distribution
+    parts = {"kernel": [], "solve": []}
+    if d is not None:
+        if recorder is not None:
+            recorder.inner = d.solver
+            d.solver = recorder
+        d._qp_kernel = _timed(d._qp_kernel, parts["kernel"])
+        d.solver = _TimedSolver(d.solver, parts["solve"])
     times = {"SS": [], "DS": []}
     torque_ds = []
     start = st.plant.phase
@@ -73,7 +79,45 @@ def run(cfg, cycles, recorder=None):
         prev = phase
         st.plant.step(T)
         times["DS" if is_double_support(phase) else "SS"].append(time.perf_counter() - t0)
-    return times, torque_ds, st
+    return times, torque_ds, st, parts
+
+
+def _timed(fn, sink):
+    def call(*a):
+        t0 = time.perf_counter()
+        out = fn(*a)
+        sink.append(time.perf_counter() - t0)
+        return out
+    return call
+
+
+class _TimedSolver:
+    def __init__(self, inner, sink):
+        self.inner, self.sink, self.name = inner, sink, getattr(inner, "name", "")
+
+    def solve(self, *a, **kw):
+        t0 = time.perf_counter()
+        out = self.inner.solve(*a, **kw)
+        self.sink.append(time.perf_counter() - t0)
+        return out
+
+
+def quasi_static_problems(cfg, recorder):
+    """The problems of the quasi-static double support of test_contact_distribution (pelvis swaying
+    from over the trailing toe to the leading foot, qd = u = 0): feasible ones."""
+    from humanoid_gait.gait.reinit import double_support_posture
+    from humanoid_gait.sim import build_model
+    model = build_model(cfg)
+    d = cd.ContactDistribution(model, cfg["computed_torque"]["contact_qp"], cfg["contact"], 0.01, -0.04)
+    recorder.inner = d.solver
+    d.solver = recorder
+    chain = model.chain("LDS")
+    idx = chain.active
+    d.single_support("right", model.params.weight)
+    for s in np.linspace(0.0, 1.0, 40):
+        o1 = np.array([0.04 + 0.10 * s, -0.065 + 0.165 * s, 0.74])
+        q = double_support_posture(model, "LDS", o1, 0.0, np.array([0.1, 0.08, 0.0]), np.array([-0.22, -0.08, 0.0]))
+        d.torques(chain, q[idx], np.zeros(11), np.zeros(11), np.ones(11), 1e-9)
 
 
 def solvers():
@@ -124,25 +168,44 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=20, help="solves of each recorded problem")
+    ap.add_argument("--passes", type=int, default=3, help="timed runs of each configuration")
     ap.add_argument("overrides", nargs="*")
     a = ap.parse_args(argv)
     ov = dict(parse_override(o) for o in a.overrides)
     base = load_config(None, {**ov, "computed_torque.distribution": "min_norm"})
     qp = load_config(None, {**ov, "computed_torque.distribution": "contact_qp"})
     run(qp, 1)                                     # compile / load the kernels
+    run(base, 1)
     rec = Recorder(None)
-    t_qp, torque_ds, st = run(qp, a.cycles, rec)
-    t_mn, torque_ds_mn, _ = run(base, a.cycles)
+    _, _, st, _ = run(qp, a.cycles, rec)
     d = st.torque.distribution
-    med = lambda v: 1e3 * float(np.median(v)) if v else float("nan")   # noqa: E731
-    mean = lambda v: 1e3 * float(np.mean(v)) if v else float("nan")    # noqa: E731
-    print(f"in-process tick [ms]   {'':10s} {'SS median':>10s} {'DS median':>10s} {'DS mean':>9s} {'all mean':>9s} {'x real time':>11s}")
-    for label, t in (("min_norm", t_mn), ("contact_qp", t_qp)):
-        allt = t["SS"] + t["DS"]
-        print(f"  {label:30s} {med(t['SS']):10.3f} {med(t['DS']):10.3f} {mean(t['DS']):9.3f} {mean(allt):9.3f} "
-              f"{10.0 / mean(allt):11.0f}")
-    print(f"computed torque, DS tick [ms]: min_norm {med(torque_ds_mn):.3f}, contact_qp {med(torque_ds):.3f} "
-          f"(median), {mean(torque_ds):.3f} (mean)")
+    med = lambda v: 1e3 * float(np.median(v)) if len(v) else float("nan")   # noqa: E731
+    mean = lambda v: 1e3 * float(np.mean(v)) if len(v) else float("nan")    # noqa: E731
+    # passes alternate between the two configurations; each figure is the best pass (the
+    # machine is shared: the best pass is the least disturbed)
+    best = {}
+    for _ in range(a.passes):
+        for label, c in (("min_norm", base), ("contact_qp", qp)):
+            t, tds, _, parts = run(c, a.cycles)
+            allt = t["SS"] + t["DS"]
+            fig = {"SS median": med(t["SS"]), "DS median": med(t["DS"]), "DS mean": mean(t["DS"]),
+                   "all mean": mean(allt), "torque DS median": med(tds), "torque DS mean": mean(tds),
+                   "kernel median": med(parts["kernel"]), "solve median": med(parts["solve"]),
+                   "solve mean per DS tick": 1e3 * sum(parts["solve"]) / max(len(tds), 1)}
+            b = best.setdefault(label, fig)
+            for k, v in fig.items():
+                b[k] = min(b[k], v) if np.isfinite(v) else b[k]
+    print(f"in-process tick [ms] (best of {a.passes} passes)  SS median  DS median   DS mean  all mean  x real time")
+    for label, f in best.items():
+        print(f"  {label:30s} {f['SS median']:10.3f} {f['DS median']:10.3f} {f['DS mean']:9.3f} "
+              f"{f['all mean']:9.3f} {10.0 / f['all mean']:11.0f}")
+    f0, f1 = best["min_norm"], best["contact_qp"]
+    print(f"computed torque per DS tick [ms]: min_norm {f0['torque DS median']:.3f} median / {f0['torque DS mean']:.3f} mean; "
+          f"contact_qp {f1['torque DS median']:.3f} / {f1['torque DS mean']:.3f}")
+    print(f"  of which the QP kernel (contact_kernels.ds_qp) {f1['kernel median']:.3f} median, the solver "
+          f"{f1['solve median']:.3f} median per call, {f1['solve mean per DS tick']:.3f} mean per DS tick")
+    print(f"whole core: contact_qp / min_norm = {f1['all mean'] / f0['all mean']:.3f} per tick on average "
+          f"(50x real time needs <= 0.2 ms per tick)")
     # the problem build alone
     chain = st.model.chain(st.plant.phase if is_double_support(st.plant.phase) else 0)
     act = chain.active
@@ -157,13 +220,25 @@ def main(argv=None) -> int:
         for _ in range(200):
             d.problem(*args)
         print(f"problem build (kernel contact_kernels.ds_problem): {(time.perf_counter() - t0) / 200 * 1e3:.3f} ms")
+    from importlib.metadata import PackageNotFoundError, version
+    vers = []
+    for pkg in ("daqp", "quadprog", "proxsuite", "osqp", "qpsolvers"):
+        try:
+            vers.append(f"{pkg} {version(pkg)}")
+        except PackageNotFoundError:
+            pass
+    print("solvers:", ", ".join(vers))
     hard = [p for p in rec.problems if p[4] == 0]
     elastic = [p for p in rec.problems if p[4] > 0]
-    print(f"DS ticks {d.ds_ticks}, with slack {d.slack_ticks}; problems: {len(hard)} hard "
+    qs = Recorder(None)
+    quasi_static_problems(qp, qs)
+    feasible = [p for p in qs.problems if p[4] == 0]
+    print(f"recorded run: DS ticks {d.ds_ticks}, with slack {d.slack_ticks}; problems: {len(hard)} hard "
           f"({hard[0][2].shape if hard else '-'}), {len(elastic)} elastic ({elastic[0][2].shape if elastic else '-'})")
     cands = solvers()
     ref = cands["daqp"]
-    for kind, probs in (("hard", hard), ("elastic", elastic)):
+    for kind, probs in (("feasible (quasi-static DS, 40 ticks)", feasible), ("run's hard (infeasible today)", hard),
+                        ("run's elastic", elastic)):
         if not probs:
             continue
         refs = [ref.solve(*p) for p in probs]
