@@ -228,3 +228,18 @@ def test_quasi_static_double_support_is_feasible_and_ramps_the_load(model, cfg):
     assert lead[0] <= 0.1 * W
     assert np.all(np.diff(lead) > -1e-6) and lead[-1] > 0.6 * W
     assert sum(on_ramp) >= len(on_ramp) // 2         # off it only where a row binds
+
+
+def test_zero_roll_falls_back_to_the_minimum_norm_path(model, cfg):
+    """With every roll angle zero the yaw split is indeterminate (Gamma_P loses rank): the QP
+    reports it and the stage returns the rank-revealing minimum-norm torques."""
+    p = model.params
+    q = double_support_posture(model, "LDS", np.array([0.02, 0.0, 0.8]), 0.0,
+                               np.array([0.1, p.a1_half, 0.0]), np.array([-0.1, -p.a1_half, 0.0]))
+    assert np.max(np.abs(q[[0, 1, 8, 9]])) < 1e-12
+    stage = ComputedTorque(model, cfg["computed_torque"], 1e-9, cfg["contact"])
+    T = stage.compute("LDS", q, np.zeros(12), np.zeros(12))
+    assert stage.distribution.info["status"] == "singular"
+    kin = ChainKinematics(model, model.chain("LDS"), q, np.zeros(12))
+    T_ref, _, _ = inverse_dynamics(model, kin, np.zeros(12), p.gravity, stage.weighting(np.zeros(12)))
+    np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-9)

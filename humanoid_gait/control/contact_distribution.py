@@ -219,7 +219,6 @@ class _ChainConstants:
         self.o1_index = int(chain.body_index[1])
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
-        self.foot_mg = ground_args[3]
 
 
 class ContactDistribution:
@@ -230,6 +229,8 @@ class ContactDistribution:
         from . import contact_kernels            # numba JIT: only when the QP is configured
         self._kernel = contact_kernels.ds_problem
         self._qp_kernel = contact_kernels.ds_qp
+        self._elastic_kernel = contact_kernels.elastic_problem
+        self._groups: dict = {}
         p = model.params
         self.model = model
         self.weight = p.weight
@@ -335,28 +336,22 @@ class ContactDistribution:
 
     def _elastic(self, H, g, G, h, n_cone):
         """min 1/2 z'Hz + g'z + sum_k p_k (rho1 s_k + rho2/2 s_k^2), G_k z - s_k <= h_k, s >= 0
-        (x = [s; z]): one slack s_k [N] per group of rows (ROW_GROUPS: per foot the minimum load,
+        (x = [s; z]): one slack s_k [N] per group of rows (CONE_GROUPS: per foot the minimum load,
         friction, CoP along, CoP across and yaw; then each load row), i.e. the largest excess
         in the group. p_k = 1 for the contact rows, load_priority for the load rows after them:
         those can always hold together (the split is free), so the cones give way first and
         their slack shows how far the motion is from feasible. Returns (z, largest slack [N],
         iterations); `slack_groups` keeps every group's slack."""
         m = G.shape[0]
-        groups = np.concatenate([self._cone_groups, np.arange(m - n_cone) + self._n_cone_groups])
-        k = int(groups[-1]) + 1
-        r1, r2 = self.rho_slack
-        pri = np.ones(k)
-        pri[self._n_cone_groups:] = self.load_priority
-        He = np.zeros((k + NZ, k + NZ))
-        He[np.arange(k), np.arange(k)] = r2 * pri
+        groups = self._groups.get(m)
+        if groups is None:               # the contact rows' groups, then one per load row
+            groups = self._groups[m] = np.concatenate(
+                [self._cone_groups, np.arange(m - n_cone) + self._n_cone_groups]).astype(np.int64)
         # the load term with its elastic weight: when the motion leaves the cones, following
         # the ramp closely must not be bought with larger cone violations (the rate rows stay)
         f = self.rho_elastic / self.rho if self.rho > 0.0 else 0.0
-        He[k:, k:] = f * H + (1.0 - f) * np.eye(NZ)
-        ge = np.concatenate([r1 * pri, f * g])
-        Ge = np.zeros((m, k + NZ))
-        Ge[np.arange(m), groups] = -1.0
-        Ge[:, k:] = G
+        He, ge, Ge, k = self._elastic_kernel(H, g, G, h, groups, self._n_cone_groups, self.rho_slack[0],
+                                             self.rho_slack[1], self.load_priority, f)
         solved, xe, iters = self.solver.solve(He, ge, Ge, h, n_pos=k)
         if not solved:
             raise FloatingPointError("double-support contact QP: the elastic problem failed")

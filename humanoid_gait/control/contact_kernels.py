@@ -312,3 +312,30 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
             G[r, c] = load_z[1, c]
         h[r] = exit_load + rate * (left - 1.0) - load0[1]
     return (True, T_mn, N, H, g, G, h, m0, load0, load_z, entry_x, entry_share, progress, target)
+
+
+@njit(**_OPTS)
+def elastic_problem(H, g, G, h, groups, n_cone_groups, rho1, rho2, priority, load_fraction):
+    """The elastic problem of ContactDistribution._elastic over x = [s; z], s one slack per group:
+    min 1/2 x'He x + ge'x, Ge x <= h, s >= 0 (the solver's simple bounds). Returns (He, ge, Ge, k)."""
+    m, nz = G.shape
+    k = 0
+    for i in range(m):
+        k = max(k, groups[i] + 1)
+    n = k + nz
+    He = np.zeros((n, n))
+    ge = np.empty(n)
+    for j in range(k):
+        p = 1.0 if j < n_cone_groups else priority
+        He[j, j] = rho2 * p
+        ge[j] = rho1 * p
+    for a in range(nz):
+        ge[k + a] = load_fraction * g[a]
+        for b in range(nz):
+            He[k + a, k + b] = load_fraction * H[a, b] + ((1.0 - load_fraction) if a == b else 0.0)
+    Ge = np.zeros((m, n))
+    for i in range(m):
+        Ge[i, groups[i]] = -1.0
+        for a in range(nz):
+            Ge[i, k + a] = G[i, a]
+    return He, ge, Ge, k
