@@ -120,6 +120,49 @@ def quasi_static_problems(cfg, recorder):
         d.torques(chain, q[idx], np.zeros(11), np.zeros(11), np.ones(11), 1e-9)
 
 
+def stage_cpu_times(cfg_qp, reps=30, n=100):
+    """CPU time [us] of one computed-torque call (best of reps x n; CPU time, so the figure does
+    not count the other processes of a shared machine) with min_norm and with contact_qp, on a
+    feasible double-support state (quasi-static) and on an infeasible one (a DS tick of today's
+    run, 60 ticks in)."""
+    from humanoid_gait.control.computed_torque import ComputedTorque
+    from humanoid_gait.gait.reinit import double_support_posture
+    st = build_stages(cfg_qp)
+    for _ in range(60):
+        phase, pts, vel, ref, u, T = tick_once(st)
+        st.plant.step(T)
+    phase, pts, vel, ref, u, T = tick_once(st)
+    model = st.model
+    mk = lambda mode: ComputedTorque(model, dict(cfg_qp["computed_torque"], distribution=mode), 1e-9,  # noqa: E731
+                                     cfg_qp["contact"], 0.01, 0.02)
+    qp, mn = mk("contact_qp"), mk("min_norm")
+    qs = double_support_posture(model, "LDS", np.array([0.09, 0.0, 0.74]), 0.0, np.array([0.1, 0.08, 0.0]),
+                                np.array([-0.22, -0.08, 0.0]))
+    cases = {"feasible (quasi-static)": ("LDS", qs, np.zeros(12), np.zeros(12), None),
+             "infeasible (run tick 61)": (phase, st.plant.q.copy(), st.plant.qd.copy(), np.asarray(u).copy(), "left")}
+
+    def best(f):
+        b = 1e9
+        for _ in range(reps):
+            t0 = time.process_time()
+            for _ in range(n):
+                f()
+            b = min(b, (time.process_time() - t0) / n)
+        return 1e6 * b
+    out = {}
+    for label, (ph, q, qd, uu, stance) in cases.items():
+        d = qp.distribution
+
+        def f():
+            d.reset()
+            if stance:
+                d.single_support(stance, 500.0)
+            qp.compute(ph, q, qd, uu)
+        f()
+        out[label] = (d.info["status"], best(lambda: mn.compute(ph, q, qd, uu)), best(f))
+    return out
+
+
 def solvers():
     out = {}
     for name in cd.SOLVERS:
@@ -206,6 +249,9 @@ def main(argv=None) -> int:
           f"{f1['solve median']:.3f} median per call, {f1['solve mean per DS tick']:.3f} mean per DS tick")
     print(f"whole core: contact_qp / min_norm = {f1['all mean'] / f0['all mean']:.3f} per tick on average "
           f"(50x real time needs <= 0.2 ms per tick)")
+    print("computed-torque call, CPU time [us] (best of 30 x 100):")
+    for label, (status, t_mn, t_qp) in stage_cpu_times(qp).items():
+        print(f"  {label:28s} QP status {status:6s} min_norm {t_mn:7.1f}  contact_qp {t_qp:7.1f}  (+{t_qp - t_mn:.1f})")
     # the problem build alone
     chain = st.model.chain(st.plant.phase if is_double_support(st.plant.phase) else 0)
     act = chain.active

@@ -89,11 +89,18 @@ class DaqpSolver:
     def __init__(self):
         import daqp
         self._solve = daqp.solve
+        self._bounds = {}                               # (n_pos, m) -> (upper, lower) buffers
 
     def solve(self, H, g, G, h, n_pos=0):
-        if n_pos:
-            bu = np.concatenate([np.full(n_pos, _INF), h])
-            bl = np.concatenate([np.zeros(n_pos), np.full(h.shape[0], -_INF)])
+        if n_pos:                                       # simple bounds s >= 0 come first
+            m = h.shape[0]
+            bounds = self._bounds.get((n_pos, m))
+            if bounds is None:
+                bounds = self._bounds[(n_pos, m)] = (
+                    np.concatenate([np.full(n_pos, _INF), np.zeros(m)]),
+                    np.concatenate([np.zeros(n_pos), np.full(m, -_INF)]))
+            bu, bl = bounds
+            bu[n_pos:] = h
             x, _, flag, info = self._solve(H, g, G, bu, bl)
         else:                                           # blower defaults to -inf
             x, _, flag, info = self._solve(H, g, G, h)
@@ -231,6 +238,7 @@ class ContactDistribution:
         self._qp_kernel = contact_kernels.ds_qp
         self._elastic_kernel = contact_kernels.elastic_problem
         self._groups: dict = {}
+        self._names: dict = {}
         p = model.params
         self.model = model
         self.weight = p.weight
@@ -330,9 +338,13 @@ class ContactDistribution:
 
     def slack_report(self, lead: str, trail: str) -> dict:
         """'side.condition' (or 'load.k') -> slack [N] of every group the last elastic solve used."""
-        names = [f"{side}.{c}" for side in (lead, trail) for c in GROUP_NAMES]
-        names += [f"load.{k}" for k in range(len(self.slack_groups) - len(names))]
-        return {nm: float(v) for nm, v in zip(names, self.slack_groups) if v > 1e-9}
+        k = len(self.slack_groups)
+        names = self._names.get((lead, k))
+        if names is None:
+            names = [f"{side}.{c}" for side in (lead, trail) for c in GROUP_NAMES]
+            names += [f"load.{i}" for i in range(k - len(names))]
+            self._names[(lead, k)] = names
+        return {names[i]: float(self.slack_groups[i]) for i in np.flatnonzero(self.slack_groups > 1e-9)}
 
     def _elastic(self, H, g, G, h, n_cone):
         """min 1/2 z'Hz + g'z + sum_k p_k (rho1 s_k + rho2/2 s_k^2), G_k z - s_k <= h_k, s >= 0
