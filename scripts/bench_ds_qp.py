@@ -252,20 +252,6 @@ def main(argv=None) -> int:
     print("computed-torque call, CPU time [us] (best of 30 x 100):")
     for label, (status, t_mn, t_qp) in stage_cpu_times(qp).items():
         print(f"  {label:28s} QP status {status:6s} min_norm {t_mn:7.1f}  contact_qp {t_qp:7.1f}  (+{t_qp - t_mn:.1f})")
-    # the problem build alone
-    chain = st.model.chain(st.plant.phase if is_double_support(st.plant.phase) else 0)
-    act = chain.active
-    rng = np.random.default_rng(0)
-    q = st.plant.q if is_double_support(st.plant.phase) else None
-    if q is not None:
-        w = st.torque.weighting(st.plant.qd)
-        u = np.zeros(12)
-        args = (chain, st.plant.q[act], st.plant.qd[act], u[act], w[act], st.torque.rtol)
-        d.problem(*args)
-        t0 = time.perf_counter()
-        for _ in range(200):
-            d.problem(*args)
-        print(f"problem build (kernel contact_kernels.ds_problem): {(time.perf_counter() - t0) / 200 * 1e3:.3f} ms")
     from importlib.metadata import PackageNotFoundError, version
     vers = []
     for pkg in ("daqp", "quadprog", "proxsuite", "osqp", "qpsolvers"):
