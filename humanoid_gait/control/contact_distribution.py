@@ -203,7 +203,11 @@ def make_solver(name: str):
              "osqp": OsqpSolver}
     if name not in table:
         raise ValueError(f"computed_torque.contact_qp.solver: expected one of {SOLVERS}, got {name!r}")
-    return table[name]()
+    try:
+        return table[name]()
+    except ImportError as exc:
+        raise ImportError(f"computed_torque.distribution: contact_qp with solver {name!r} needs the "
+                          f"package ({exc}); pinned: daqp==0.11.0 (requirements.txt)") from exc
 
 
 class _ChainConstants:
