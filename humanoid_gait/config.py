@@ -43,19 +43,25 @@ POSITIVE = {
     "simulation.rank_tolerance", "simulation.max_joint_speed", "simulation.loop_failure",
     "contact.mu", "contact.foot_breadth",
     "gait.t_ss", "gait.t_ds", "gait.footstep_length", "gait.preview_time", "gait.preview_r",
+    "computed_torque.contact_qp.max_load_rate", "computed_torque.contact_qp.normal_force_factor",
+    "computed_torque.contact_qp.load_priority",
 }
 FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by", "gait.swing_ramp"}      # in (0, 1]
 NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "contact.toe_length", "contact.min_normal_force", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",
-                "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain"}
+                "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain",
+                "computed_torque.contact_qp.load_weight", "computed_torque.contact_qp.load_weight_elastic",
+                "computed_torque.contact_qp.cop_margin", "computed_torque.contact_qp.exit_load"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
                       "opc.s_ds_pivot", "opc.h_ss_zmp", "opc.r_ss_zmp", "opc.h_ds_zmp", "opc.r_ds_zmp"} | {f"resolved_acceleration.{k}_{p}" for k in ("kp", "kd", "w")
                                            for p in ("ss", "ds")}
-POSITIVE_LISTS = {"computed_torque.weights"}
+POSITIVE_LISTS = {"computed_torque.weights", "computed_torque.contact_qp.slack_weight"}
 CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrained", "thesis"),
            "gait.start_phase": ("LDS", "RDS"), "contact.check": ("off", "report", "fail"),
-           "gait.reference": ("preview", "thesis"), "gait.heel_strike": ("impact", "reinit")}
+           "gait.reference": ("preview", "thesis"), "gait.heel_strike": ("impact", "reinit"),
+           "computed_torque.distribution": ("min_norm", "contact_qp"),
+           "computed_torque.contact_qp.solver": ("daqp", "quadprog", "proxsuite", "osqp")}
 RANGES = {"simulation.substeps": (1, 1000)}
 
 
@@ -138,7 +144,7 @@ def _check_value(key: str, value, default):
         lo, hi = RANGES[key]
         if not lo <= value <= hi:
             fail(f"a whole number in [{lo}, {hi}]")
-    if key in FRACTIONS and not 0 < value <= 1:
+    if (key in FRACTIONS or key == "computed_torque.contact_qp.friction_fraction") and not 0 < value <= 1:
         fail("a fraction in (0, 1]")
     if key.startswith("walker.inertia.") and min(value) <= 0:
         fail("positive principal inertias")

@@ -49,7 +49,10 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
             return build_preview_reference(cfg, model, gait)
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":
-        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]))
+        # the contact-aware distribution predicts the end of double support by the selector's rule
+        exit_distance = build_stage(cfg, "selector", model).heel_o1_distance
+        return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]),
+                              cfg["contact"], float(cfg["simulation"]["dt"]), exit_distance)
     if name == "controller":
         if controller is None or isinstance(controller, str):
             controller = load_controller(controller, model, cfg)      # None: simulation.controller
