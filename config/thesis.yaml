@@ -12,3 +12,5 @@
       heel_strike: reinit
     opc:
       dt_ss: 0.02
+    computed_torque:
+      distribution: min_norm

@@ -42,7 +42,7 @@
       t_ds: 0.25              # preview: double-support duration [s]
       footstep_length: 0.30   # preview: heel-to-heel step length (stance heel -> landing heel) [m]
       zmp_heel: 0.30          # preview: SS ZMP starts this far along the sole (fraction of d10) ...
-      zmp_toe: 1.05           # ... and ends here (> 1: on the toe pad the trailing foot stands on in DS)
+      zmp_toe: 1.10           # ... and ends here (> 1: on the toe pad the trailing foot stands on in DS)
       ds_zmp_settle: 0.80     # preview: the DS ZMP reaches the leading foot at this fraction of t_ds
       preview_time: 1.6       # preview: horizon of the ZMP preview [s]
       preview_r: 1.0e-6       # preview: weight of the CoM jerk (ZMP error weight 1)
@@ -111,7 +111,7 @@
       # Double support: min_norm = the thesis's 1/2 T'WT (3.123-3.135); contact_qp = among the same
       # torques, those whose ground wrenches lie in both feet's contact cones, the load ramped
       # from the trailing to the leading foot (control/contact_distribution.py, docs/contact.md).
-      distribution: min_norm
+      distribution: contact_qp
       contact_qp:
         solver: daqp             # daqp | quadprog | proxsuite | osqp (scripts/bench_ds_qp.py)
         load_weight: 100         # rho [m^2]: 1 N off the ramp costs as much as 10 N m of W-norm

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from humanoid_gait.config import load_config, parse_override  # noqa: E402
 from humanoid_gait.control import contact_distribution as cd  # noqa: E402
-from humanoid_gait.model.names import is_double_support  # noqa: E402
+from humanoid_gait.model.phases import is_double_support  # noqa: E402
 from humanoid_gait.sim import build_stages, tick_once  # noqa: E402
 
 
@@ -105,7 +105,7 @@ class _TimedSolver:
 def quasi_static_problems(cfg, recorder):
     """The problems of the quasi-static double support of test_contact_distribution (pelvis swaying
     from over the trailing toe to the leading foot, qd = u = 0): feasible ones."""
-    from humanoid_gait.gait.reinit import double_support_posture
+    from humanoid_gait.dynamics.reinit import double_support_posture
     from humanoid_gait.sim import build_model
     model = build_model(cfg)
     d = cd.ContactDistribution(model, cfg["computed_torque"]["contact_qp"], cfg["contact"], 0.01, -0.04)
@@ -126,7 +126,7 @@ def stage_cpu_times(cfg_qp, reps=30, n=100):
     feasible double-support state (quasi-static) and on an infeasible one (a DS tick of today's
     run, 60 ticks in)."""
     from humanoid_gait.control.computed_torque import ComputedTorque
-    from humanoid_gait.gait.reinit import double_support_posture
+    from humanoid_gait.dynamics.reinit import double_support_posture
     st = build_stages(cfg_qp)
     for _ in range(60):
         phase, pts, vel, ref, u, T = tick_once(st)

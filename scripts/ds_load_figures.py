@@ -10,7 +10,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from humanoid_gait.config import load_config, parse_override
 from humanoid_gait.sim import build_stages, tick_once
-from humanoid_gait.model.names import is_double_support
+from humanoid_gait.model.phases import is_double_support
 cfg = load_config(None, dict(parse_override(o) for o in sys.argv[1:]))
 st = build_stages(cfg); W = st.model.params.weight; d = st.torque.distribution
 start = st.plant.phase; pp = start; done = 0; prev = {}; prevph = None

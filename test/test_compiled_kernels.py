@@ -121,9 +121,11 @@ def test_compiled_plant_step_equals_the_reference_step(phase, integrator, subste
 
 @pytest.mark.parametrize("phase", [0, 1, 2, 3])
 def test_compiled_computed_torque_equals_inverse_dynamics(phase):
+    """The compiled weighted minimum norm (the thesis's distribution; contact_qp is checked in
+    test_contact_distribution.py) equals the general inverse dynamics."""
     from humanoid_gait.dynamics.kinematics import ChainKinematics
     from humanoid_gait.dynamics.solve import dynamics_origin, inverse_dynamics
-    st, _ = _state_in(load_config(), phase)
+    st, _ = _state_in(load_config(None, {"computed_torque.distribution": "min_norm"}), phase)
     plant, torque, model = st.plant, st.torque, st.model
     rng = np.random.default_rng(phase)
     u = np.zeros(12)

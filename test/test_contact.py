@@ -146,7 +146,7 @@ def test_the_summary_counts_load_steps_at_touchdown_and_lift_off():
     rows[:, 0] = [500.0, 0.0, 0.0, 0.01, 0.1, 0.1, 0] + area    # left loaded throughout
     rows[1:3, 1] = [100.0, 0.0, 0.0, -0.01, 0.1, 0.1, 2] + area  # right touches down at 100 N, CoP outside
     out = summarize_contacts([0, 0, 0, 0], rows, 500.0, ("LDS",))
-    assert out["max_load_change_bw_per_tick"] == pytest.approx(1.0)   # left: 0 -> 500 N at its first tick
+    assert out["max_load_change_bw_per_tick"] == pytest.approx(0.2)   # right: 0 -> 100 N at touchdown
     p = out["per_phase"]["LDS"]
     assert p["contact_ticks"] == 6 and p["cop_inside_fraction"] == pytest.approx(4 / 6)
     assert p["min_cop_margin_m"] == pytest.approx(-0.01) and out["first_violation_tick"] == 1

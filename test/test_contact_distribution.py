@@ -13,8 +13,8 @@ from humanoid_gait.control.opc import loop_acceleration_terms
 from humanoid_gait.dynamics.contact import ContactModel, local_wrench
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.dynamics.solve import direct_dynamics, dynamics_origin, inverse_dynamics
-from humanoid_gait.gait.reinit import double_support_posture
-from humanoid_gait.model.names import is_double_support
+from humanoid_gait.dynamics.reinit import double_support_posture
+from humanoid_gait.model.phases import Phase, is_double_support
 from humanoid_gait.sim import build_model, build_stages, tick_once
 
 
@@ -61,7 +61,7 @@ def test_every_torque_of_the_family_realises_u_and_the_wrench_map_is_exact(model
     rng = np.random.default_rng(7)
     p = model.params
     d = distribution(model, cfg)
-    cm = ContactModel(p, cfg["contact"])
+    cm = ContactModel(p, cfg["contact"], cfg["phase_selector"]["heel_contact_height"])
     for _ in range(3):
         chain, q, qd, u, kin = posture(model, phase, rng.uniform(-0.05, 0.05), rng)
         idx = chain.active
@@ -72,7 +72,8 @@ def test_every_torque_of_the_family_realises_u_and_the_wrench_map_is_exact(model
         T_ref, _, _ = inverse_dynamics(model, kin, u, p.gravity, w)
         np.testing.assert_allclose(T_mn, T_ref[idx], rtol=0, atol=1e-8)
         flat, pivot = cc.flat_side, cc.toe_side
-        rects = cm.rectangles(kin, flat, pivot)
+        ph = Phase.of(phase)                     # the QP's areas: the flat sole and the toe pad
+        rects = {ph.flat_side: cm.sole(kin, ph.flat_foot), ph.swing_side: cm.toe_pad(kin, ph.swing_toe)}
         for z in (np.zeros(6), rng.normal(0, 30, 6)):
             T = np.zeros(12)
             T[idx] = T_mn + N @ z
@@ -202,7 +203,7 @@ def test_quasi_static_double_support_is_feasible_and_ramps_the_load(model, cfg):
     W = p.weight
     rate = cfg["computed_torque"]["contact_qp"]["max_load_rate"] * W
     d = ContactDistribution(model, cfg["computed_torque"]["contact_qp"], cfg["contact"], 0.01, -0.04)
-    cm = ContactModel(p, cfg["contact"])
+    cm = ContactModel(p, cfg["contact"], cfg["phase_selector"]["heel_contact_height"])
     chain = model.chain("LDS")
     idx = chain.active
     d.single_support("right", W)                    # the trailing foot carried the weight
@@ -218,7 +219,7 @@ def test_quasi_static_double_support_is_feasible_and_ramps_the_load(model, cfg):
         kin = ChainKinematics(model, chain, q, np.zeros(12), dynamics_origin(model))
         res, _ = direct_dynamics(model, kin, T, p.gravity)
         np.testing.assert_allclose(res.qdd, 0.0, atol=1e-9)
-        contacts = cm.evaluate(kin, "left", "right", res.ground)
+        contacts = cm.evaluate(kin, Phase.of("LDS"), res.ground)
         assert all(c.feasible for c in contacts.values()), contacts
         for side, c in contacts.items():
             assert abs(c.normal_force - prev[side]) <= rate + 1e-6

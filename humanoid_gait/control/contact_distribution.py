@@ -261,6 +261,7 @@ class ContactDistribution:
         self.solver = make_solver(str(qp["solver"]))
         self._cone_groups = np.concatenate([CONE_GROUPS, CONE_GROUPS + len(GROUP_NAMES)])
         self._n_cone_groups = 2 * len(GROUP_NAMES)
+        self._normal_rows = np.array([0, 17])         # each foot's -f_z <= -f_min (cone_rows' first row)
         self.slack_groups = np.zeros(0)
         self._chains: dict = {}
         self.reset()
@@ -368,6 +369,13 @@ class ContactDistribution:
         f = self.rho_elastic / self.rho if self.rho > 0.0 else 0.0
         He, ge, Ge, k = self._elastic_kernel(H, g, G, h, groups, self._n_cone_groups, self.rho_slack[0],
                                              self.rho_slack[1], self.load_priority, f)
+        # the ground never pulls: each foot's minimum load (its first cone row, -f_z <= -f_min) stays
+        # hard; the split between the feet is free and the total is ~1 BW, so it always holds
+        rows = self._normal_rows
+        hard = np.zeros((len(rows), Ge.shape[1]))
+        hard[:, k:] = G[rows]
+        Ge = np.vstack([Ge, hard])
+        h = np.concatenate([h, h[rows]])
         solved, xe, iters = self.solver.solve(He, ge, Ge, h, n_pos=k)
         if not solved:
             raise FloatingPointError("double-support contact QP: the elastic problem failed")

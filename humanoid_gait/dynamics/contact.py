@@ -183,27 +183,36 @@ class ContactModel:
     """The support rectangle of every foot in contact and its conditions, for one walker.
 
     contact: the `contact` config section (mu, foot_breadth, toe_length, min_normal_force as a
-    fraction of the body weight)."""
+    fraction of the body weight); heel_contact_height: a heel this low is on the ground (the phase
+    selector's phase_selector.heel_contact_height)."""
 
-    def __init__(self, params, contact: dict):
+    def __init__(self, params, contact: dict, heel_contact_height: float):
         self.geometry = FootGeometry.from_config(params.d_foot, params.height, contact)
         self.mu = float(contact["mu"])
         self.min_normal_force = float(contact["min_normal_force"]) * params.weight
         self.a_ankle = float(params.a_ankle)
+        self.heel_contact_height = float(heel_contact_height)
+
+    def sole(self, kin, foot: int) -> SupportRectangle:
+        """The whole sole of foot body `foot` (10, 11) as it stands."""
+        cx, X, Y = self.geometry.sole()
+        return support_rectangle(kin.point(foot, (0.0, 0.0, -self.a_ankle)), kin.rotation(foot), cx, X, Y)
+
+    def toe_pad(self, kin, toe: int) -> SupportRectangle:
+        """The toe segment's sole of toe body `toe` (12, 13), whose frame sits at the toe joint at sole
+        level (the pad's centre is measured from the heel, hence the shift by d10)."""
+        cx, X, Y = self.geometry.toe_pad()
+        return support_rectangle(kin.origin(toe), kin.rotation(toe), cx - self.geometry.heel_to_toe_joint, X, Y)
 
     def rectangles(self, kin, phase) -> dict[str, SupportRectangle]:
-        """The flat foot's sole and, in double support, the pivoting foot's toe pad (`phase`: a
-        model.phases.Phase, `kin`: the kinematics of its chain)."""
-        heel = (0.0, 0.0, -self.a_ankle)
-        cx, X, Y = self.geometry.sole()
-        body = phase.flat_foot
-        out = {phase.flat_side: support_rectangle(kin.point(body, heel), kin.rotation(body), cx, X, Y)}
+        """The flat foot's sole and, in double support, the pivoting foot's: its toe pad once its heel
+        is up, its whole sole while the heel is still on the ground (`phase`: a model.phases.Phase,
+        `kin`: the kinematics of its chain)."""
+        out = {phase.flat_side: self.sole(kin, phase.flat_foot)}
         if phase.double_support:
-            cx, X, Y = self.geometry.toe_pad()
-            toe = phase.swing_toe
-            # the toe body's frame sits at the toe joint, at sole level; cx is measured from the heel
-            out[phase.swing_side] = support_rectangle(kin.origin(toe), kin.rotation(toe),
-                                                      cx - self.geometry.heel_to_toe_joint, X, Y)
+            heel_z = kin.point(phase.swing_foot, (0.0, 0.0, -self.a_ankle))[2]
+            out[phase.swing_side] = (self.sole(kin, phase.swing_foot) if heel_z <= self.heel_contact_height
+                                     else self.toe_pad(kin, phase.swing_toe))
         return out
 
     def evaluate(self, kin, phase, ground: dict) -> dict[str, ContactState]:
@@ -250,7 +259,7 @@ def summarize_contacts(phases, rows, body_weight: float, phase_names) -> dict:
     the fraction feasible, the smallest CoP margin [m], the largest friction and yaw demands, the
     smallest normal force [BW]. Over the run: the largest change of a foot's normal force from one
     tick to the next [BW], a foot's first and last contact ticks included (off the ground counts
-    as 0 N)."""
+    as 0 N; a foot on the ground at the run's first or last tick stands there before or after it)."""
     phases = np.asarray(phases)
     rows = np.asarray(rows, float)
     out: dict = {"per_phase": {}}
@@ -270,7 +279,7 @@ def summarize_contacts(phases, rows, body_weight: float, phase_names) -> dict:
             "min_normal_force_bw": float(r[:, 0].min() / body_weight),
         }
     load = np.where(contact, rows[:, :, 0], 0.0) / body_weight
-    padded = np.vstack([np.zeros((1, 2)), load, np.zeros((1, 2))])
+    padded = np.vstack([load[:1], load, load[-1:]])
     out["max_load_change_bw_per_tick"] = float(np.abs(np.diff(padded, axis=0)).max()) if len(load) else 0.0
     feasible = contact & (rows[:, :, 6] == 0)
     out["contact_ticks"] = int(contact.sum())

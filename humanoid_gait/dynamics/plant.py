@@ -90,7 +90,7 @@ class Plant:
     name = "plant"
 
     def __init__(self, model: WalkerModel, simulation: dict, gait: dict | None = None,
-                 contact: dict | None = None):
+                 contact: dict | None = None, heel_contact_height: float = 1e-3):
         self.model = model
         self.dt = float(simulation["dt"])
         self.integrator = str(simulation["integrator"]).lower()
@@ -105,7 +105,8 @@ class Plant:
         self.contact_check = str(contact["check"]) if contact is not None else "off"
         if self.contact_check not in CONTACT_CHECKS:
             raise ValueError(f"contact.check: expected one of {CONTACT_CHECKS}, got {self.contact_check!r}")
-        self.contact = ContactModel(model.params, contact) if self.contact_check != "off" else None
+        self.contact = (ContactModel(model.params, contact, heel_contact_height)
+                        if self.contact_check != "off" else None)
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout

@@ -43,7 +43,8 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
     model = model or build_model(cfg)
     gait = scaled_gait(cfg["gait"], model.params.height)
     if name == "plant":
-        return Plant(model, cfg["simulation"], gait, cfg.get("contact"))
+        return Plant(model, cfg["simulation"], gait, cfg["contact"],
+                     float(cfg["phase_selector"]["heel_contact_height"]))
     if name == "reference":
         if gait["reference"] == "preview":
             return build_preview_reference(cfg, model, gait)

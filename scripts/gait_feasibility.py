@@ -1,0 +1,98 @@
+"""The contact and gait figures of the feasible gait (the default) and the thesis preset, for the body
+sizes the gait is tested at, Euler and RK4 with substeps: a Markdown table on stdout.
+
+    python scripts/gait_feasibility.py [--cycles 10] [--quick]
+
+Each row is one in-process run (humanoid_gait.sim); the contact figures are runner.metrics's
+(dynamics.contact.summarize_contacts), the transition figures are measured at every double-support
+entry: the largest joint jump [rad], key-point jump [m] and the change of kinetic energy [J]."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from humanoid_gait.config import load_config
+from humanoid_gait.dynamics.impact import mass_matrix
+from humanoid_gait.dynamics.kinematics import ChainKinematics
+from humanoid_gait.model.phases import PHASES, Phase
+from humanoid_gait.sim import Simulation, summarize
+
+REPO = Path(__file__).resolve().parents[1]
+BODIES = ((56.0, 1.60), (45.0, 1.45), (70.0, 1.75), (90.0, 1.90))
+INTEGRATORS = (("euler", 1), ("rk4", 2))
+
+
+def kinetic_energy(sim: Simulation) -> float:
+    plant = sim.stages.plant
+    kin = ChainKinematics(sim.stages.model, sim.stages.model.chain(plant.phase), plant.q, plant.qd,
+                          plant.root_origin)
+    qd = plant.qd[kin.chain.active]
+    return 0.5 * float(qd @ mass_matrix(sim.stages.model, kin) @ qd)
+
+
+def run(preset: Path | None, mass: float, height: float, integrator: str, substeps: int, cycles: int) -> dict:
+    cfg = load_config(preset, {"walker.mass": mass, "walker.height": height,
+                               "simulation.integrator": integrator, "simulation.substeps": substeps})
+    sim = Simulation(cfg)
+    plant = sim.stages.plant
+    jumps = {"joint": 0.0, "point": 0.0, "energy": -np.inf}
+    set_phase = plant.set_phase
+
+    def watched(phase):                      # measure every switch into double support
+        before_q, before_pts, before_e = plant.q.copy(), plant.key_points().copy(), kinetic_energy(sim)
+        changed = set_phase(phase)
+        if changed and Phase.of(phase).double_support:
+            jumps["joint"] = max(jumps["joint"], float(np.abs(plant.q - before_q).max()))
+            jumps["point"] = max(jumps["point"], float(np.abs(plant.key_points() - before_pts).max()))
+            jumps["energy"] = max(jumps["energy"], kinetic_energy(sim) - before_e)
+        return changed
+    plant.set_phase = watched
+    wall = time.perf_counter()
+    rec = sim.run(cycles=cycles)
+    wall = time.perf_counter() - wall
+    s = summarize(rec)
+    c = s["contact"]
+    ss = [c["per_phase"][p] for p in ("LSS", "RSS") if p in c["per_phase"]]
+    ds = [c["per_phase"][p] for p in ("LDS", "RDS") if p in c["per_phase"]]
+    o1z = rec["points"][:, 0, 2]
+    return {"status": rec.status, "cycles": rec.cycles, "phases_ok": _in_order(rec["phase"]),
+            "ss_cop_inside": min(p["cop_inside_fraction"] for p in ss), "ds_cop_inside": min(p["cop_inside_fraction"] for p in ds),
+            "feasible": c["feasible_fraction"], "min_margin_mm": 1e3 * min(p["min_cop_margin_m"] for p in ss + ds),
+            "friction": max(p["max_friction_demand"] for p in ss + ds), "yaw": max(p["max_yaw_demand"] for p in ss + ds),
+            "min_normal_bw": min(p["min_normal_force_bw"] for p in ss + ds), "load_step_bw": c["max_load_change_bw_per_tick"],
+            "joint_jump": jumps["joint"], "point_jump_cm": 100 * jumps["point"], "dKE": jumps["energy"],
+            "o1z_dev_cm": 100 * float(np.abs(o1z - np.median(o1z)).max()), "speed": s.get("speed_m_s", 0.0),
+            "rtf": s["duration_s"] / wall if wall else 0.0}
+
+
+def _in_order(phase) -> bool:
+    changes = [int(phase[0])] + [int(b) for a, b in zip(phase[:-1], phase[1:]) if a != b]
+    return all((b - a) % 4 == 1 for a, b in zip(changes[:-1], changes[1:]))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=10, help="gait cycles per run (default 10)")
+    ap.add_argument("--quick", action="store_true", help="the default body, Euler, both presets only")
+    a = ap.parse_args(argv)
+    cols = ("status", "cycles", "phases_ok", "ss_cop_inside", "ds_cop_inside", "feasible", "min_margin_mm",
+            "friction", "yaw", "min_normal_bw", "load_step_bw", "joint_jump", "point_jump_cm", "dKE",
+            "o1z_dev_cm", "speed", "rtf")
+    print("| gait | body | integrator | " + " | ".join(cols) + " |")
+    print("|" + "---|" * (len(cols) + 3))
+    for name, preset in (("feasible", None), ("thesis", REPO / "config" / "thesis.yaml")):
+        for mass, height in BODIES[:1] if a.quick else BODIES:
+            for integrator, substeps in INTEGRATORS[:1] if a.quick else INTEGRATORS:
+                r = run(preset, mass, height, integrator, substeps, a.cycles)
+                cells = [f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k]) for k in cols]
+                print(f"| {name} | {mass:g} kg / {height:.2f} m | {integrator} x{substeps} | " + " | ".join(cells) + " |",
+                      flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
