@@ -5,7 +5,9 @@ sizes the gait is tested at, Euler and RK4 with substeps: a Markdown table on st
 
 Each row is one in-process run (humanoid_gait.sim); the contact figures are runner.metrics's
 (dynamics.contact.summarize_contacts), the transition figures are measured at every double-support
-entry: the largest joint jump [rad], key-point jump [m] and the change of kinetic energy [J]."""
+entry: the largest joint jump [rad], key-point jump [cm] and the change of kinetic energy [J]. The
+`after_start_*` columns leave out the run's first double support (the start from the prescribed
+posture, which the contact does not hold yet: docs/contact.md)."""
 from __future__ import annotations
 
 import argparse
@@ -16,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from humanoid_gait.config import load_config
+from humanoid_gait.dynamics.contact import summarize_contacts
 from humanoid_gait.dynamics.impact import mass_matrix
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.model.phases import PHASES, Phase
+from humanoid_gait.runner.metrics import phase_runs
 from humanoid_gait.sim import Simulation, summarize
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,6 +62,10 @@ def run(preset: Path | None, mass: float, height: float, integrator: str, subste
     c = s["contact"]
     ss = [c["per_phase"][p] for p in ("LSS", "RSS") if p in c["per_phase"]]
     ds = [c["per_phase"][p] for p in ("LDS", "RDS") if p in c["per_phase"]]
+    # the same over the run after its first double support (the start from the prescribed posture)
+    start_end = phase_runs(rec["phase"])[0][2]
+    later = summarize_contacts(rec["phase"][start_end:], rec["contact"][start_end:], sim.stages.model.params.weight,
+                               PHASES)["per_phase"].values()
     o1z = rec["points"][:, 0, 2]
     return {"status": rec.status, "cycles": rec.cycles, "phases_ok": _in_order(rec["phase"]),
             "ss_cop_inside": min(p["cop_inside_fraction"] for p in ss), "ds_cop_inside": min(p["cop_inside_fraction"] for p in ds),
@@ -65,6 +73,11 @@ def run(preset: Path | None, mass: float, height: float, integrator: str, subste
             "friction": max(p["max_friction_demand"] for p in ss + ds), "yaw": max(p["max_yaw_demand"] for p in ss + ds),
             "min_normal_bw": min(p["min_normal_force_bw"] for p in ss + ds), "load_step_bw": c["max_load_change_bw_per_tick"],
             "joint_jump": jumps["joint"], "point_jump_cm": 100 * jumps["point"], "dKE": jumps["energy"],
+            "after_start_inside": min(p["cop_inside_fraction"] for p in later),
+            "after_start_feasible": min(p["feasible_fraction"] for p in later),
+            "after_start_margin_mm": 1e3 * min(p["min_cop_margin_m"] for p in later),
+            "after_start_friction": max(p["max_friction_demand"] for p in later),
+            "after_start_yaw": max(p["max_yaw_demand"] for p in later),
             "o1z_dev_cm": 100 * float(np.abs(o1z - np.median(o1z)).max()), "speed": s.get("speed_m_s", 0.0),
             "rtf": s["duration_s"] / wall if wall else 0.0}
 
@@ -80,8 +93,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the default body, Euler, both presets only")
     a = ap.parse_args(argv)
     cols = ("status", "cycles", "phases_ok", "ss_cop_inside", "ds_cop_inside", "feasible", "min_margin_mm",
-            "friction", "yaw", "min_normal_bw", "load_step_bw", "joint_jump", "point_jump_cm", "dKE",
-            "o1z_dev_cm", "speed", "rtf")
+            "friction", "yaw", "after_start_inside", "after_start_feasible", "after_start_margin_mm",
+            "after_start_friction", "after_start_yaw", "min_normal_bw", "load_step_bw", "joint_jump",
+            "point_jump_cm", "dKE", "o1z_dev_cm", "speed", "rtf")
     print("| gait | body | integrator | " + " | ".join(cols) + " |")
     print("|" + "---|" * (len(cols) + 3))
     for name, preset in (("feasible", None), ("thesis", REPO / "config" / "thesis.yaml")):
