@@ -42,12 +42,17 @@ def assert_no_orphans(pids: dict[str, int]) -> None:
     assert not alive, f"node processes outlived bringup: {alive}"
 
 
-def in_process_q(ticks: int, **overrides):
-    return Simulation(load_config(None, overrides)).run(cycles=None, duration=ticks * 0.01)
+THESIS = REPO / "config" / "thesis.yaml"
+
+
+def in_process_q(ticks: int, preset=None, **overrides):
+    return Simulation(load_config(preset, overrides)).run(cycles=None, duration=ticks * 0.01)
 
 
 def test_a_numerical_failure_stops_the_run_with_tick_phase_and_reason(tmp_path):
-    proc = start_bringup(tmp_path, "diverge", "--no-viz", "simulation.max_joint_speed:=2.0")
+    # on the thesis gait, whose first single support is the fastest (the tick and joint are its own)
+    proc = start_bringup(tmp_path, "diverge", "--no-viz", "--walker-config", str(THESIS),
+                         "simulation.max_joint_speed:=2.0")
     out = OutputReader(proc)
     try:
         output = out.finish(180)
@@ -69,7 +74,7 @@ def test_a_numerical_failure_stops_the_run_with_tick_phase_and_reason(tmp_path):
     assert recorded == {t: n for t, n in summary["published"].items() if n}
     assert recorded["/joint_states"] == 21 and recorded["/control/torques"] == 21
     assert recorded["/plant/joint_accel"] == 20
-    rec = in_process_q(40, **{"simulation.max_joint_speed": 2.0})
+    rec = in_process_q(40, THESIS, **{"simulation.max_joint_speed": 2.0})
     assert rec.status == "failed" and rec.n_ticks == 20
     _, q = joint_positions(contents.messages["/joint_states"])
     assert np.max(np.abs(q[:20] - rec["q"])) <= 1e-9
