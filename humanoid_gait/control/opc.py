@@ -121,23 +121,6 @@ def _build_combined_spec(model: WalkerModel, chain, ds: bool) -> tuple:
             np.array(local, dtype=float), np.array(rows))
 
 
-def controlled_points(model: WalkerModel, kin: ChainKinematics, ds: bool):
-    """(positions (m,), Jacobian (m, n)): SS: O1, swing heel, G1; DS: O1, G1, pivot heel z."""
-    m, local, rows = _controlled_spec(model, kin.chain, ds)
-    X = kin.points(m, local)
-    J, _ = kin.batch_jacobians(m, X)
-    return X.reshape(9)[rows], J.reshape(9, -1)[rows]
-
-
-def loop_acceleration_terms(kin: ChainKinematics):
-    """Phi (6 x n) and the right-hand side -gamma of Phi qdd = -gamma (toe welded)."""
-    end = kin.chain.end
-    x = kin.origin(end)
-    Phi = np.vstack([kin.angular_jacobian(end), kin.point_jacobian(end, x)])
-    rhs = -np.concatenate([kin.angular_bias(end), kin.point_bias(end, x)])
-    return Phi, rhs
-
-
 class OptimalPredictiveController:
     """Command accelerations u (12-vector) from the joint state and the references."""
 
