@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -62,9 +63,9 @@ class FootGeometry:
         return self.heel_to_toe_joint + 0.5 * self.toe_length, 0.5 * self.toe_length, 0.5 * self.breadth
 
 
-@dataclass(frozen=True)
-class SupportRectangle:
-    """A support rectangle on the ground: centre [m] and the foot's heading (x axis) in the world."""
+class SupportRectangle(NamedTuple):
+    """A support rectangle on the ground: centre [m] and the foot's heading (x axis) in the world.
+    (A named tuple: one is built per foot and tick.)"""
 
     centre: np.ndarray           # (3,), on the ground plane
     heading: np.ndarray          # (2,), unit vector of the rectangle's x axis in the world xy plane
@@ -74,10 +75,10 @@ class SupportRectangle:
     def corners(self) -> np.ndarray:
         """(4, 3) corners in the world, counter-clockwise from the rear right."""
         cx, cy = self.heading
+        c = np.asarray(self.centre, dtype=float)
         ex = np.array([cx, cy, 0.0]) * self.half_length
         ey = np.array([-cy, cx, 0.0]) * self.half_width
-        return np.array([self.centre - ex - ey, self.centre + ex - ey,
-                         self.centre + ex + ey, self.centre - ex + ey])
+        return np.array([c - ex - ey, c + ex - ey, c + ex + ey, c - ex + ey])
 
 
 def support_rectangle(origin, rotation, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:
@@ -85,12 +86,11 @@ def support_rectangle(origin, rotation, centre_x: float, half_length: float, hal
     c, s = float(rotation[0][0]), float(rotation[1][0])
     norm = math.hypot(c, s)
     c, s = c / norm, s / norm
-    centre = np.array([float(origin[0]) + centre_x * c, float(origin[1]) + centre_x * s, 0.0])
-    return SupportRectangle(centre, np.array([c, s]), float(half_length), float(half_width))
+    return SupportRectangle((float(origin[0]) + centre_x * c, float(origin[1]) + centre_x * s, 0.0), (c, s),
+                            float(half_length), float(half_width))
 
 
-@dataclass(frozen=True)
-class ContactState:
+class ContactState(NamedTuple):
     """The contact conditions of one foot at one tick (ground on foot; fractions <= 1 are feasible)."""
 
     normal_force: float          # f_z [N]
@@ -109,13 +109,13 @@ class ContactState:
 
 def _local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple:
     """(fx, fy, fz, tx, ty, tz) as floats: the hot path of contact_state (one call per foot and tick)."""
-    f0, f1, f2 = (float(v) for v in force)
-    m0, m1, m2 = (float(v) for v in moment_about_cop)
-    r0, r1, r2 = (float(cop[i]) - float(rect.centre[i]) for i in range(3))
-    m0 += r1 * f2 - r2 * f1
-    m1 += r2 * f0 - r0 * f2
-    m2 += r0 * f1 - r1 * f0
-    c, s = float(rect.heading[0]), float(rect.heading[1])
+    f0, f1, f2 = float(force[0]), float(force[1]), float(force[2])
+    centre = rect.centre
+    r0, r1, r2 = float(cop[0]) - centre[0], float(cop[1]) - centre[1], float(cop[2]) - centre[2]
+    m0 = float(moment_about_cop[0]) + r1 * f2 - r2 * f1
+    m1 = float(moment_about_cop[1]) + r2 * f0 - r0 * f2
+    m2 = float(moment_about_cop[2]) + r0 * f1 - r1 * f0
+    c, s = rect.heading
     return c * f0 + s * f1, -s * f0 + c * f1, f2, c * m0 + s * m1, -s * m0 + c * m1, m2
 
 
@@ -162,7 +162,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
         violated = "yaw"
     else:
         violated = ""
-    return ContactState(fz, np.array(cop, dtype=float), margin, friction, yaw, (tau_min, tau_max), violated, rect)
+    return ContactState(fz, cop, margin, friction, yaw, (tau_min, tau_max), violated, rect)
 
 
 def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
@@ -192,17 +192,18 @@ class ContactModel:
         self.min_normal_force = float(contact["min_normal_force"]) * params.weight
         self.a_ankle = float(params.a_ankle)
         self.heel_contact_height = float(heel_contact_height)
+        self._sole = self.geometry.sole()
+        cx, X, Y = self.geometry.toe_pad()
+        self._toe_pad = (cx - self.geometry.heel_to_toe_joint, X, Y)   # from the toe joint
 
     def sole(self, kin, foot: int) -> SupportRectangle:
         """The whole sole of foot body `foot` (10, 11) as it stands."""
-        cx, X, Y = self.geometry.sole()
-        return support_rectangle(kin.point(foot, (0.0, 0.0, -self.a_ankle)), kin.rotation(foot), cx, X, Y)
+        return support_rectangle(kin.point(foot, (0.0, 0.0, -self.a_ankle)), kin.rotation(foot), *self._sole)
 
     def toe_pad(self, kin, toe: int) -> SupportRectangle:
         """The toe segment's sole of toe body `toe` (12, 13), whose frame sits at the toe joint at sole
         level (the pad's centre is measured from the heel, hence the shift by d10)."""
-        cx, X, Y = self.geometry.toe_pad()
-        return support_rectangle(kin.origin(toe), kin.rotation(toe), cx - self.geometry.heel_to_toe_joint, X, Y)
+        return support_rectangle(kin.origin(toe), kin.rotation(toe), *self._toe_pad)
 
     def rectangles(self, kin, phase) -> dict[str, SupportRectangle]:
         """The flat foot's sole and, in double support, the pivoting foot's: its toe pad once its heel
