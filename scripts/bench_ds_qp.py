@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Cost of the double-support contact QP (computed_torque.distribution: contact_qp).
 
-    PYTHONPATH=.:/work/pylib-dsqp python scripts/bench_ds_qp.py [--cycles 2] [--repeats 20] [key:=value ...]
+    python scripts/bench_ds_qp.py [--cycles 2] [--repeats 20] [key:=value ...]
 
 1. Runs the in-process loop for `--cycles` gait cycles with the QP and records every problem the
    QP solver is handed (the hard 6-variable problem and, when it is infeasible, the elastic one).

@@ -1,6 +1,6 @@
 """Double-support load figures of a 2-cycle in-process run, the run's first tick left out:
 
-    python scripts/ds_load_figures.py [key:=value ...]   (e.g. computed_torque.distribution:=contact_qp)
+    python scripts/ds_load_figures.py [--params FILE] [key:=value ...]   (e.g. computed_torque.distribution:=contact_qp)
 """
 import sys
 from pathlib import Path
@@ -11,7 +11,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from humanoid_gait.config import load_config, parse_override
 from humanoid_gait.sim import build_stages, tick_once
 from humanoid_gait.model.phases import is_double_support
-cfg = load_config(None, dict(parse_override(o) for o in sys.argv[1:]))
+args = sys.argv[1:]
+params = None
+if args[:1] == ["--params"]:                 # a parameter file first (e.g. config/thesis.yaml), then key:=value
+    params, args = args[1], args[2:]
+cfg = load_config(params, dict(parse_override(o) for o in args))
 st = build_stages(cfg); W = st.model.params.weight; d = st.torque.distribution
 start = st.plant.phase; pp = start; done = 0; prev = {}; prevph = None
 ds_change = []; first = []; last = []; exitj = []; inside = {"flat": [], "pivot": []}; free = 0; nds = 0; slack = []
