@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import os
+import signal
 import sys
 from typing import Callable
 
@@ -11,6 +12,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 try:
@@ -61,8 +63,20 @@ def spin_until(executor, future=None) -> None:
 
 
 def run_node(node_factory: Callable[[], Node], argv: list[str] | None = None) -> int:
-    """Entry point of a node process; 2 for a configuration mistake (one line, nothing spun)."""
-    rclpy.init(args=argv)
+    """Entry point of a node process; 2 for a configuration mistake (one line, nothing spun).
+
+    SIGINT and SIGTERM (bringup ends its children with SIGINT once they have reported) end the spin
+    between two callbacks, never inside one: rclpy's own handlers raise KeyboardInterrupt wherever the
+    process is, e.g. in the middle of the recorder publishing its report, which rclpy then logs as a
+    FATAL exception in the callback."""
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = Future()
+
+    def on_signal(signum, frame) -> None:
+        if not stop.done():
+            stop.set_result(signal.Signals(signum).name)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     node = None
     try:
         try:
@@ -74,7 +88,7 @@ def run_node(node_factory: Callable[[], Node], argv: list[str] | None = None) ->
         executor.add_node(node)
         freeze_heap()
         take_priority_from_env()          # a loop node of a tuned bringup: SCHED_FIFO, now it is set up
-        spin_until(executor)
+        spin_until(executor, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
