@@ -19,8 +19,6 @@ import numpy as np
 
 from humanoid_gait.config import load_config
 from humanoid_gait.dynamics.contact import summarize_contacts
-from humanoid_gait.dynamics.impact import mass_matrix
-from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.model.phases import PHASES, Phase
 from humanoid_gait.runner.metrics import phase_runs
 from humanoid_gait.sim import Simulation, summarize
@@ -30,31 +28,29 @@ BODIES = ((56.0, 1.60), (45.0, 1.45), (70.0, 1.75), (90.0, 1.90))
 INTEGRATORS = (("euler", 1), ("rk4", 2))
 
 
-def kinetic_energy(sim: Simulation) -> float:
-    plant = sim.stages.plant
-    kin = ChainKinematics(sim.stages.model, sim.stages.model.chain(plant.phase), plant.q, plant.qd,
-                          plant.root_origin)
-    qd = plant.qd[kin.chain.active]
-    return 0.5 * float(qd @ mass_matrix(sim.stages.model, kin) @ qd)
+def transition_watch(plant) -> list:
+    """Wraps plant.set_phase; returns the list it fills with (largest joint jump [rad], largest
+    key-point jump [m], change of kinetic energy [J]) at every switch into double support."""
+    entries = []
+    set_phase = plant.set_phase
+
+    def watched(phase):
+        before_q, before_pts, before_e = plant.q.copy(), plant.key_points().copy(), plant.kinetic_energy()
+        changed = set_phase(phase)
+        if changed and Phase.of(phase).double_support:
+            entries.append((float(np.abs(plant.q - before_q).max()),
+                            float(np.abs(plant.key_points() - before_pts).max()),
+                            plant.kinetic_energy() - before_e))
+        return changed
+    plant.set_phase = watched
+    return entries
 
 
 def run(preset: Path | None, mass: float, height: float, integrator: str, substeps: int, cycles: int) -> dict:
     cfg = load_config(preset, {"walker.mass": mass, "walker.height": height,
                                "simulation.integrator": integrator, "simulation.substeps": substeps})
     sim = Simulation(cfg)
-    plant = sim.stages.plant
-    jumps = {"joint": 0.0, "point": 0.0, "energy": -np.inf}
-    set_phase = plant.set_phase
-
-    def watched(phase):                      # measure every switch into double support
-        before_q, before_pts, before_e = plant.q.copy(), plant.key_points().copy(), kinetic_energy(sim)
-        changed = set_phase(phase)
-        if changed and Phase.of(phase).double_support:
-            jumps["joint"] = max(jumps["joint"], float(np.abs(plant.q - before_q).max()))
-            jumps["point"] = max(jumps["point"], float(np.abs(plant.key_points() - before_pts).max()))
-            jumps["energy"] = max(jumps["energy"], kinetic_energy(sim) - before_e)
-        return changed
-    plant.set_phase = watched
+    entries = transition_watch(sim.stages.plant)
     wall = time.perf_counter()
     rec = sim.run(cycles=cycles)
     wall = time.perf_counter() - wall
@@ -72,7 +68,8 @@ def run(preset: Path | None, mass: float, height: float, integrator: str, subste
             "feasible": c["feasible_fraction"], "min_margin_mm": 1e3 * min(p["min_cop_margin_m"] for p in ss + ds),
             "friction": max(p["max_friction_demand"] for p in ss + ds), "yaw": max(p["max_yaw_demand"] for p in ss + ds),
             "min_normal_bw": min(p["min_normal_force_bw"] for p in ss + ds), "load_step_bw": c["max_load_change_bw_per_tick"],
-            "joint_jump": jumps["joint"], "point_jump_cm": 100 * jumps["point"], "dKE": jumps["energy"],
+            "joint_jump": max(e[0] for e in entries), "point_jump_cm": 100 * max(e[1] for e in entries),
+            "dKE": max(e[2] for e in entries),
             "after_start_inside": min(p["cop_inside_fraction"] for p in later),
             "after_start_feasible": min(p["feasible_fraction"] for p in later),
             "after_start_margin_mm": 1e3 * min(p["min_cop_margin_m"] for p in later),

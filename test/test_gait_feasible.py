@@ -3,26 +3,22 @@ body sizes it is tested at and both integrators, every foot's contact holds (CoP
 friction and yaw torque within mu = 0.6, a minimum load) from the end of the run's first double support
 on, the load moves between the feet at most 0.1 BW per tick, and heel strike neither snaps the posture
 nor adds energy."""
+import sys
+
 import numpy as np
 import pytest
+from ros_support import REPO
 
 from humanoid_gait.config import load_config
 from humanoid_gait.dynamics.contact import summarize_contacts
-from humanoid_gait.dynamics.impact import mass_matrix
-from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.model.phases import PHASES, Phase
 from humanoid_gait.runner.metrics import phase_runs
 from humanoid_gait.sim import Simulation
 
+sys.path.insert(0, str(REPO / "scripts"))
+from gait_feasibility import transition_watch  # noqa: E402
+
 pytestmark = pytest.mark.slow
-
-
-def kinetic_energy(sim) -> float:
-    plant = sim.stages.plant
-    kin = ChainKinematics(sim.stages.model, sim.stages.model.chain(plant.phase), plant.q, plant.qd,
-                          plant.root_origin)
-    qd = plant.qd[kin.chain.active]
-    return 0.5 * float(qd @ mass_matrix(sim.stages.model, kin) @ qd)
 
 
 @pytest.mark.parametrize("integrator,substeps", [("euler", 1), ("rk4", 2)])
@@ -35,18 +31,7 @@ def test_the_default_gait_is_physically_feasible(mass, height, integrator, subst
     cfg = load_config(None, {"walker.mass": mass, "walker.height": height,
                              "simulation.integrator": integrator, "simulation.substeps": substeps})
     sim = Simulation(cfg)
-    plant = sim.stages.plant
-    entries = []
-    set_phase = plant.set_phase
-
-    def watched(phase):
-        before = (plant.q.copy(), plant.key_points().copy(), kinetic_energy(sim))
-        changed = set_phase(phase)
-        if changed and Phase.of(phase).double_support:
-            entries.append((np.abs(plant.q - before[0]).max(), np.abs(plant.key_points() - before[1]).max(),
-                            kinetic_energy(sim) - before[2]))
-        return changed
-    plant.set_phase = watched
+    entries = transition_watch(sim.stages.plant)
     rec = sim.run(cycles=10)
     assert rec.status == "ok" and rec.cycles == 10, rec.message
     for key in ("q", "qd", "torques", "ground", "points"):

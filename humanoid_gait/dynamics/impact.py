@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import ChainKinematics
+from .loop import closure_jacobian
 
 
 def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
@@ -45,6 +46,11 @@ def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
     return M
 
 
+def kinetic_energy(model, kin: ChainKinematics, qd_chain: np.ndarray) -> float:
+    """1/2 qd' M qd [J] of the chain at the posture of `kin` (qd over the chain's joints)."""
+    return 0.5 * float(qd_chain @ mass_matrix(model, kin) @ qd_chain)
+
+
 def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9):
     """(qd+ over the chain's joints, its kinetic energy [J]) after the swing foot (the chain's end)
     strikes and sticks."""
@@ -60,7 +66,6 @@ def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: floa
 
 def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     """argmin (qd - qd_chain)' M (qd - qd_chain) subject to Phi qd = 0 (the double-support loop)."""
-    from ..dynamics.loop import closure_jacobian
     # over a basis N of null(Phi): qd = N z, z = (N'MN)^-1 N'M qd_chain. (M itself is singular: the
     # massless toe's column is zero; N'MN is not, as no loop motion is free of kinetic energy.)
     Phi = closure_jacobian(kin)
@@ -74,5 +79,5 @@ def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float 
 
 def energy_capped(model, kin: ChainKinematics, qd_chain: np.ndarray, cap: float) -> np.ndarray:
     """qd_chain scaled down so that 1/2 qd' M qd <= cap (unchanged when it already is)."""
-    e = 0.5 * float(qd_chain @ mass_matrix(model, kin) @ qd_chain)
+    e = kinetic_energy(model, kin, qd_chain)
     return qd_chain * np.sqrt(cap / e) if e > cap > 0.0 else qd_chain

@@ -18,7 +18,7 @@ from ..model.phases import PHASES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
 from .contact import ContactModel, describe_violation
-from .impact import plastic_impact
+from .impact import kinetic_energy, plastic_impact
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
 from .newton_euler import chain_layout
@@ -180,6 +180,11 @@ class Plant:
 
     def key_point_velocities(self) -> np.ndarray:
         return key_point_velocities(self.model, self.kinematics(True))
+
+    def kinetic_energy(self) -> float:
+        """The walker's kinetic energy [J] in the current state."""
+        kin = self.kinematics()
+        return kinetic_energy(self.model, kin, self.qd[kin.chain.active])
 
     # -- phase switching ------------------------------------------------------------------
     def set_phase(self, phase) -> bool:
