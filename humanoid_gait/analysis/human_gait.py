@@ -36,9 +36,10 @@ SAGITTAL_JOINTS = {"hip_pitch": ("theta4", "theta5"), "knee": ("theta6", "theta7
                    "ankle_pitch": ("theta8", "theta9")}
 
 
-def walker_figures(rows, mass: float, gravity: float, height: float) -> dict:
-    """The walker's values of the figures in NORMAL_ADULT_WALKING (None where a run is too short)."""
-    m = compute_metrics(rows, mass, gravity)
+def walker_figures(rows, mass: float, gravity: float, height: float, metrics: dict | None = None) -> dict:
+    """The walker's values of the figures in NORMAL_ADULT_WALKING (None where a run is too short);
+    `metrics`: the run's compute_metrics, when the caller has it already."""
+    m = metrics if metrics is not None else compute_metrics(rows, mass, gravity)
     out = {"speed_m_s": m["speed_m_s"], "step_length_m": m["steps"]["step_length_m"],
            "cadence_steps_per_min": m["steps"]["cadence_steps_per_min"]}
     out["speed_per_height_1_s"] = out["speed_m_s"] / height if out["speed_m_s"] is not None else None

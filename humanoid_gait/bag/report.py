@@ -61,7 +61,7 @@ def run_metrics(run: BagRun) -> dict:
     metrics = compute_metrics(run.rows, p.total_mass, p.gravity, last_run_complete=run.last_run_complete)
     if "contact" in run.rows:
         metrics["contact"] = summarize_contacts(run.rows["phase"], run.rows["contact"], p.weight, PHASES)
-    metrics["human_gait"] = walker_figures(run.rows, p.total_mass, p.gravity, p.height)
+    metrics["human_gait"] = walker_figures(run.rows, p.total_mass, p.gravity, p.height, metrics)
     metrics.update(bag=str(run.path), controller=run.controller, stop_reason=run.stop_reason,
                    config_from_bag=run.config_from_bag, walker_height_m=float(p.height),
                    bag_complete=not run.damage, bag_read=run.damage or None, notes=list(run.notes))
