@@ -19,6 +19,8 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "ros: starts ROS 2 (an rclpy context, nodes, DDS) or a ROS process "
                                        "(bringup, replay, a colcon build); message classes alone are not ROS")
     config.addinivalue_line("markers", "slow: takes more than about 5 s (measured with --durations=0)")
+    config.addinivalue_line("markers", "fault(group, attack): a fault-injection case; scripts/fault_table.py "
+                                       "collects these into docs/fault_table.md")
     # compile the core's kernels once, before any test starts node processes that load them
     compiled.warm()
 

@@ -21,11 +21,13 @@ _used_domains: set[int] = set()
 
 def private_domain_id() -> int:
     """A ROS domain id for one run (102..230: above the usual 0..101, below the Linux port limit)."""
-    from humanoid_gait.supervision import domain_in_use
+    from humanoid_gait import supervision
     rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
     while True:
         domain = rng.randint(102, 230)
-        if domain not in _used_domains and not domain_in_use(domain):
+        # an in-process bringup.main of this test process keeps its domain lock for the process's life
+        held_here = f"domain-{domain}" in supervision._HELD_LOCKS
+        if domain not in _used_domains and not held_here and not supervision.domain_in_use(domain):
             _used_domains.add(domain)
             return domain
 
