@@ -168,11 +168,11 @@ class RunPlan:
         self.bag_dir = Path(args.bag_dir).resolve()
         self.bag_path = self.bag_dir / f"{self.run_name}.mcap"
         # without a bag nothing goes into the bag directory: the summary only where asked for, the
-        # nodes' logs (and parameter files) into a temporary directory
+        # nodes' logs (and parameter files) into a temporary directory of this bringup's own
         self.summary_path = Path(args.summary_json) if args.summary_json else (
             self.bag_dir / f"{self.run_name}.summary.json" if self.record else None)
         self.log_dir = self.bag_dir / f"{self.run_name}.logs" if self.record else \
-            Path(tempfile.gettempdir()) / f"humanoid_gait-{self.run_name}.logs"
+            Path(tempfile.gettempdir()) / f"humanoid_gait-{self.run_name}-{os.getpid()}.logs"
         cfg_dir = config_dir()
         walker = args.walker_config or (cfg_dir / "walker.yaml")
         # node parameters: config/nodes.yaml, then the given files; the core's own files
