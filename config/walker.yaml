@@ -133,6 +133,7 @@
       check: report            # off | report | fail (fail: the run stops at the first violation)
     simulation:
       controller: opc          # opc | resolved_acceleration | package.module:Class | entry-point name
+      switch: ""               # switch the law mid-run: "TICK:LAW,TICK:LAW" (runner/switching.py); "" = never
       dt: 0.01                 # fixed step [s]
       integrator: euler        # euler (ode1) | rk4
       substeps: 1              # internal plant substeps per tick

@@ -47,6 +47,7 @@ from humanoid_gait.live.foxglove_server import FoxgloveLive
 from humanoid_gait.live.live_node import LiveNode
 from humanoid_gait.model.phases import PHASES
 from humanoid_gait.nodes import contract as c
+from humanoid_gait.nodes.base import GraphNode
 from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
 from humanoid_gait.nodes.controller import ControllerNode
 from humanoid_gait.nodes.faults import FAULT
@@ -125,8 +126,20 @@ class Supervisor:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
         rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("bringup", start_parameter_services=False, enable_rosout=False,
-                                      parameter_overrides=[Parameter("start_type_description_service", value=False)])
+                                      parameter_overrides=[Parameter("start_type_description_service", value=False)],
+                                      cli_args=["--ros-args", *self.plan.ros_arguments()], use_global_arguments=False)
         self.stop_pub = self.node.create_publisher(c.CONTROL_TYPE, c.STOP, c.LATCHED_QOS)
+        # the switch schedule (--switch): requests on the control plane, latched, before tick 0; the
+        # controller is ready only once it holds all of them (switch_requests)
+        self.switch_pub = self.node.create_publisher(c.CONTROL_TYPE, c.SWITCH, c.REQUEST_QOS)
+        for request in self.plan.switches:
+            self.switch_pub.publish(c.CONTROL_TYPE(data=json.dumps({"tick": request.tick,
+                                                                    "controller": request.law})))
+        if self.plan.external_controller:
+            params = self.plan.write_parameter_file(c.CONTROLLER)
+            self.say(f"controller:=external: waiting up to {self.plan.args.startup_timeout:g} s for a node named "
+                     f"{c.CONTROLLER} in namespace {self.plan.namespace} of domain {self.plan.domain_id} "
+                     f"(docs/external_node.md); its parameters: {params}")
         self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)
@@ -171,7 +184,8 @@ class Supervisor:
             self.live.close()
 
     def _compose(self) -> None:
-        for name in reversed(self.plan.node_names):       # recorder first, plant last
+        GraphNode.composed_ros_arguments = self.plan.ros_arguments()      # namespace and remaps
+        for name in reversed(self.plan.started_nodes):     # recorder first, plant last
             node = NODE_CLASSES[name](parameters=ros_parameter_values(self.plan.parameters[name]))
             self.nodes.append(node)
             self.executor.add_node(node)
@@ -194,10 +208,11 @@ class Supervisor:
         self.say(f"core kernels: {backend}, ready in {time.perf_counter() - t0:.1f} s")
         group = None
         fifo = self.rt_tuning.get("fifo_priority", 0)
-        for name in reversed(self.plan.node_names):
+        for name in reversed(self.plan.started_nodes):
             params = self.plan.write_parameter_file(name)
             log = open(self.plan.log_dir / f"{name}.log", "wb")
-            cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params)]
+            cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params),
+                   *self.plan.ros_arguments()]
             # the loop's processes take SCHED_FIFO themselves, once set up (nodes.base.run_node)
             child_env = dict(env, **{realtime.ENV_PRIORITY: str(fifo)}) if fifo and name in c.STAGE_NODES else env
             proc = subprocess.Popen(cmd, env=child_env, stdin=subprocess.DEVNULL, stdout=log,
@@ -256,6 +271,9 @@ class Supervisor:
         missing = set(self.plan.node_names) - self.ready
         if missing and now - self.wall_start > self.plan.args.startup_timeout:
             self.failure = f"nodes not ready after {self.plan.args.startup_timeout} s: {sorted(missing)}"
+            if self.plan.external_controller and c.CONTROLLER in missing:
+                self.failure += (f" (controller:=external: no node named {c.CONTROLLER} joined in namespace "
+                                 f"{self.plan.namespace} of domain {self.plan.domain_id}; see docs/external_node.md)")
             self.finish()
 
     def run(self) -> None:
@@ -311,7 +329,7 @@ def prepare_run(args: argparse.Namespace, overrides: dict[str, Any], files: list
     plan = RunPlan(args, overrides, files)
     sv.validate_plan(plan)
     note = sv.run_note(plan.run_name)
-    sv.claim_domain(plan.domain_id, note)
+    sv.claim_domain(plan.domain_id, note, plan.namespace)
     if plan.record:
         sv.claim_bag(plan.bag_path, note)
     return plan

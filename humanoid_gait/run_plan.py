@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import time
@@ -20,13 +21,15 @@ except ImportError:                        # an install without ament: config/ i
 from humanoid_gait.config import ConfigError, flatten
 from humanoid_gait.live.foxglove_server import DEFAULT_HOST as LIVE_DEFAULT_HOST
 from humanoid_gait.live.foxglove_server import DEFAULT_PORT as LIVE_DEFAULT_PORT
-from humanoid_gait.nodes.contract import RECORDER, STAGE_NODES, VISUALIZER
+from humanoid_gait.nodes.contract import CONTROLLER, RECORDER, STAGE_NODES, VISUALIZER
+from humanoid_gait.runner.switching import parse_schedule
 from humanoid_gait.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
 from humanoid_gait.supervision import claim_free_domain, default_domain_id
 from humanoid_gait.version import package_version
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 NODE_PARAMETER_FILE = "nodes.yaml"
+EXTERNAL = "external"                      # controller:=external (docs/external_node.md)
 RUN_NAME_FORMAT = "run-%Y%m%d-%H%M%S"      # then -<bringup's pid>
 DESCRIPTION = "Start the humanoid_gait graph, run it for N gait cycles (or seconds), record a bag, print a summary."
 
@@ -57,13 +60,22 @@ def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:
     return params
 
 
-def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
-    """`key:=value` items and `--ros-args -p key:=value --params-file f` into (overrides, files)."""
+def split_cli_overrides(items: list[str], remaps: list[str] | None = None) -> tuple[dict[str, Any], list[str]]:
+    """`key:=value` items and `--ros-args -p key:=value --params-file f` into (overrides, files);
+    `-r from:=to` / `--remap from:=to` (`__ns:=/ns` among them) are appended to `remaps` (a
+    ConfigError without that list, or for a malformed rule)."""
     overrides, files, i = {}, [], 0
     while i < len(items):
         item = items[i]
         if item in ("--ros-args", "--"):
             i += 1
+            continue
+        if item in ("-r", "--remap"):
+            rule = items[i + 1] if i + 1 < len(items) else ""
+            if remaps is None:
+                raise ConfigError(f"{item} {rule}: remaps go after --ros-args")
+            remaps.append(check_remap(rule))
+            i += 2
             continue
         if item in ("-p", "--param") and i + 1 < len(items):
             item = items[i + 1]
@@ -79,6 +91,20 @@ def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
         i += 1
     return overrides, files
 
+
+def check_remap(rule: str) -> str:
+    """A ROS remap rule 'from:=to' (topic names, or __ns:=/namespace), checked; ConfigError otherwise."""
+    source, sep, target = rule.partition(":=")
+    if not sep or not source or not target:
+        raise ConfigError(f"remap {rule!r}: expected from:=to (e.g. -r __ns:=/robot1 or "
+                          f"-r /joint_states:=/x/joint_states)")
+    if source == "__ns":
+        if not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+|/", target):
+            raise ConfigError(f"remap {rule!r}: the namespace must be absolute, e.g. /robot1 "
+                              f"(letters, digits, _; not starting with a digit)")
+    elif source.startswith("__"):
+        raise ConfigError(f"remap {rule!r}: only __ns and topic remaps apply to the whole graph")
+    return rule
 
 
 def domain_arg(text: str) -> int | str:
@@ -123,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default=None,
                    help="control law: opc (default), resolved_acceleration, package.module:Class, or an "
                         "entry-point name of group humanoid_gait.controllers (same as controller:=SPEC)")
+    p.add_argument("--switch", action="append", default=[], metavar="TICK:LAW",
+                   help="switch the control law to LAW at tick TICK (repeatable; requested on "
+                        "/humanoid_gait/switch_controller before tick 0; runner/switching.py)")
     p.add_argument("--live", action="store_true",
                    help="serve the run over the Foxglove WebSocket protocol (implies --real-time)")
     p.add_argument("--live-port", type=int, default=LIVE_DEFAULT_PORT,
@@ -149,8 +178,11 @@ def parse_args(argv: list[str]) -> tuple[argparse.Namespace, dict[str, Any], lis
         cut = argv.index("--ros-args")
         argv, ros_args = argv[:cut], argv[cut:]
     args = build_parser().parse_args(argv)
-    overrides, files = split_cli_overrides(list(args.overrides) + ros_args)
-    return args, overrides, list(args.params_file) + files
+    overrides, files = split_cli_overrides(list(args.overrides))
+    args.ros_remaps = []
+    more, ros_files = split_cli_overrides(ros_args, args.ros_remaps)
+    overrides.update(more)
+    return args, overrides, list(args.params_file) + files + ros_files
 
 
 class RunPlan:
@@ -159,6 +191,11 @@ class RunPlan:
     def __init__(self, args: argparse.Namespace, overrides: dict[str, Any], param_files: list[str]):
         self.args = args
         self.composed = args.composed
+        # --ros-args -r: the namespace of every node (and of the handshake topics) and the topic remaps
+        self.remaps = [r for r in getattr(args, "ros_remaps", []) if not r.startswith("__ns:=")]
+        spaces = [r.split(":=", 1)[1] for r in getattr(args, "ros_remaps", []) if r.startswith("__ns:=")]
+        self.namespace = spaces[-1] if spaces else "/"
+        self.switches = parse_schedule(getattr(args, "switch", []) or [])
         self.record = not args.no_bag
         if args.domain_id == "auto":
             self.domain_id = claim_free_domain()
@@ -212,6 +249,29 @@ class RunPlan:
             params.update(common)
             params.update(overrides)
             self.parameters[node] = params
+        controller = self.parameters[CONTROLLER]
+        # controller:=external: the graph waits for a node of the user's named opc_controller
+        self.external_controller = str(controller.get("controller", "")) == EXTERNAL
+        if self.switches:
+            built = [s.strip() for s in str(controller.get("switch_laws", "")).split(",") if s.strip()]
+            controller["switch_laws"] = ",".join(dict.fromkeys(built + [r.law for r in self.switches]))
+            controller["switch_requests"] = len(self.switches)
+
+    @property
+    def started_nodes(self) -> list[str]:
+        """The nodes bringup starts (all but an external controller)."""
+        return [n for n in self.node_names if not (n == CONTROLLER and self.external_controller)]
+
+    def ros_arguments(self) -> list[str]:
+        """The ROS arguments every node of the run gets (after --ros-args): its namespace and the
+        remaps. In a namespace, rclpy's time source (which subscribes to the absolute /clock) is
+        remapped to the run's clock."""
+        out: list[str] = []
+        if self.namespace != "/":
+            out += ["-r", f"__ns:={self.namespace}", "-r", f"/clock:={self.namespace}/clock"]
+        for rule in self.remaps:
+            out += ["-r", rule]
+        return out
 
     def environment(self) -> dict[str, str]:
         env = dict(os.environ)
@@ -230,7 +290,8 @@ class RunPlan:
         """The node's resolved parameters as a ROS 2 parameter file for its process."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         path = self.log_dir / f"{node}.params.yaml"
-        path.write_text(yaml.safe_dump({node: {"ros__parameters": ros_parameter_values(self.parameters[node])}},
+        # "/**/node": the node's section in whatever namespace it runs (-r __ns:=...)
+        path.write_text(yaml.safe_dump({f"/**/{node}": {"ros__parameters": ros_parameter_values(self.parameters[node])}},
                                        sort_keys=True))
         return path
 

@@ -55,7 +55,7 @@ def summarise(plan, sup, wall: float) -> dict:
     if summary["bag"] and Path(summary["bag"]).exists():
         try:
             run = read_run(summary["bag"])
-            summary["analysis"] = run_summary(run.rows, run.model.params.weight)
+            summary["analysis"] = run_summary(run.rows, run.model.params.weight, run.laws)
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary

@@ -22,6 +22,8 @@ from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
 from .runner.signals import REF_LABELS, Record, actual_outputs, ground_rows, padded_reference  # noqa: F401
 from .runner.stages import STAGES, build_model, build_stage, build_stages  # noqa: F401
+from .runner.switching import LawSwitcher, parse_schedule, schedule_laws
+from .control.registry import load_controller
 
 
 def tick_once(st: SimpleNamespace):
@@ -33,15 +35,38 @@ def tick_once(st: SimpleNamespace):
     pts = st.plant.key_points()
     vel = st.plant.key_point_velocities()
     ref = st.reference.update(st.plant.t, phase, pts, vel)
+    switcher = getattr(st, "switcher", None)
+    if switcher is not None:                   # the law of this tick (after a switch due at it)
+        st.controller = switcher.select(st.plant.tick, phase)
     u = st.controller.command(phase, st.plant.q, st.plant.qd, ref, pts)
     T = st.torque.compute(phase, st.plant.q, st.plant.qd, u)
     return phase, pts, vel, ref, u, T
 
 
+def build_switcher(cfg: dict, model, initial, schedule=None, extra_laws=()) -> LawSwitcher:
+    """Every law of a run built before tick 0: `initial` (a law object or spec; None =
+    simulation.controller), those of `extra_laws` and of the switch schedule (`schedule`: 'TICK:LAW'
+    items; None = simulation.switch)."""
+    requests = parse_schedule(cfg["simulation"]["switch"] if schedule is None else schedule)
+    if initial is None or isinstance(initial, str):
+        first = str(initial or cfg["simulation"]["controller"])
+        laws = {first: load_controller(first, model, cfg)}
+    else:
+        first = str(initial.name)
+        laws = {first: initial}
+    for spec in schedule_laws(first, requests, extra_laws)[1:]:
+        laws[spec] = load_controller(spec, model, cfg)
+    return LawSwitcher(laws, first, requests)
+
+
 class Simulation:
-    def __init__(self, cfg: dict | None = None, controller=None):
+    """The loop in one process. `switch`: the switch schedule ('TICK:LAW' items; None =
+    simulation.switch)."""
+
+    def __init__(self, cfg: dict | None = None, controller=None, switch=None):
         self.cfg = cfg if cfg is not None else load_config()
         self.stages = build_stages(self.cfg, controller=controller)
+        self.stages.switcher = build_switcher(self.cfg, self.stages.model, self.stages.controller, switch)
 
     def run(self, cycles: int | None = 2, duration: float | None = None,
             progress=None, max_duration: float | None = None) -> Record:
@@ -49,7 +74,8 @@ class Simulation:
         start phase comes round again) or `duration` seconds of simulated time; `max_duration`
         [s] overrides the stall limit (runner/run_rule.py)."""
         st = self.stages
-        rec = Record(reaction_labels=st.plant.reaction_labels, body_weight=st.model.params.weight)
+        rec = Record(reaction_labels=st.plant.reaction_labels, body_weight=st.model.params.weight,
+                     laws=tuple(st.switcher.names))
         rule = RunRule(int(st.plant.phase), cycles=cycles, duration=duration, stall_after=max_duration)
         if rule.unbounded:
             raise ValueError("Simulation.run: give cycles, duration or max_duration (nothing would end the run)")
@@ -76,7 +102,8 @@ class Simulation:
                            torques=T, reactions=out.reactions, ground=ground_rows(out.ground), points=pts,
                            point_velocities=vel, ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
-                           conditioning=out.conditioning, contact=contact_rows(out.contacts))
+                           conditioning=out.conditioning, contact=contact_rows(out.contacts),
+                           law=st.switcher.index)
                 st.plant.check_contacts(out)
                 if progress is not None:
                     progress(t, phase, rule.completed)
@@ -90,7 +117,7 @@ class Simulation:
 def summarize(rec: Record) -> dict:
     """The run's summary: runner.metrics.run_summary (the same definitions as analyze and bringup's
     summary) and what only the in-process run knows (status, wall time, loop error)."""
-    summary = run_summary(rec.rows, rec.body_weight)
+    summary = run_summary(rec.rows, rec.body_weight, rec.laws)
     o1_z = rec["points"][:, 0, 2]
     dur = summary.get("duration_s", 0.0)
     return {
@@ -110,10 +137,17 @@ def main(argv=None) -> int:
     ap.add_argument("--save", metavar="NPZ", help="write every per-tick signal to this file")
     ap.add_argument("--controller", help="control law: opc | resolved_acceleration | "
                                          "package.module:Class | entry-point name")
+    ap.add_argument("--switch", action="append", default=None, metavar="TICK:LAW",
+                    help="switch to LAW at tick TICK (repeatable; default simulation.switch)")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
-    cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
-    rec = Simulation(cfg, controller=a.controller).run(cycles=a.cycles)
+    try:
+        cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+        sim = Simulation(cfg, controller=a.controller, switch=a.switch)
+    except ValueError as error:               # ConfigError, SwitchError, ControllerLoadError
+        print(f"python -m humanoid_gait.sim: {error}", file=sys.stderr)
+        return 2
+    rec = sim.run(cycles=a.cycles)
     if a.save:
         rec.save(a.save)
     for k, v in summarize(rec).items():
@@ -123,6 +157,8 @@ def main(argv=None) -> int:
             v = ", ".join(f"{n}={x:.4g}" if x is not None else f"{n}=-" for n, x in v.items())
         elif k == "phases":
             v = " ".join(v)
+        elif k == "by_law":
+            v = "; ".join(f"{law}: {m['ticks']} ticks" for law, m in v.items())
         print(f"{k:18s} {v}")
     return 0 if rec.status == "ok" else 1
 

@@ -35,9 +35,9 @@ from typing import Any, Protocol
 import yaml
 
 from humanoid_gait.config import ConfigError, load_config
-from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
+from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, TOPIC
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
-from humanoid_gait.sim import build_stages
+from humanoid_gait.sim import build_model, build_stages, build_switcher
 
 STALL_GRACE = 1.0          # wall s without a new stall claim before deciding who holds up the loop
 ABORT_DEADLINE = 15.0      # wall s for the reports and the bag after an abort, then children are ended
@@ -108,11 +108,24 @@ def validate_plan(plan) -> None:
         walker = node_params.get("walker_config") or None
         if walker and not Path(walker).is_file():
             raise config_error(f"walker_config = {walker!r}: expected an existing parameter file")
-        key = json.dumps([walker, sorted(core.items()), node_params.get("controller", "")], default=str)
+        spec = node_params.get("controller", "")
+        if spec == "external":                      # the user's node brings its own law
+            spec = ""
+        key = json.dumps([walker, sorted(core.items()), spec], default=str)
         if key not in checked:
             cfg = load_config(walker, overrides=core)
-            build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
+            stages = build_stages(cfg, controller=spec or None)   # posture, controller
             checked[key] = cfg
+        else:
+            cfg, stages = checked[key], None
+        if node == CONTROLLER and (stages is not None or plan.switches or node_params.get("switch_laws")):
+            # every law the run may switch to is built before tick 0: build them now
+            extra = [s.strip() for s in str(node_params.get("switch_laws", "")).split(",") if s.strip()]
+            model = stages.model if stages is not None else build_model(cfg)
+            initial = stages.controller if stages is not None else (spec or None)
+            switcher = build_switcher(cfg, model, initial, None, extra)
+            for request in getattr(plan, "switches", []):
+                switcher.request(request)
 
 
 # --- run locks: one ROS domain and one bag per run on this machine ------------------------------------
@@ -169,11 +182,17 @@ def domain_in_use(domain_id: int) -> bool:
     return False
 
 
-def claim_domain(domain_id: int, note: str) -> None:
-    holder = _lock(f"domain-{domain_id}", note)
+def claim_domain(domain_id: int, note: str, namespace: str = "/") -> None:
+    """Lock (domain, namespace) for this run: two graphs in one domain are refused unless their
+    namespaces differ (every topic of a run, the handshake's too, is in its namespace)."""
+    key = f"domain-{domain_id}" if namespace in ("", "/") else \
+        f"domain-{domain_id}-ns-{hashlib.sha1(namespace.encode()).hexdigest()[:12]}"
+    holder = _lock(key, note)
     if holder is not None:
-        raise config_error(f"ROS domain {domain_id} is in use by {holder}; two graphs in one domain "
-                           f"would mix their messages: pass another --domain-id (or --domain-id auto)")
+        where = f"ROS domain {domain_id}" + (f", namespace {namespace}," if key != f"domain-{domain_id}" else "")
+        raise config_error(f"{where} is in use by {holder}; two graphs in one domain and namespace "
+                           f"would mix their messages: pass another --domain-id (or --domain-id auto), "
+                           f"or another namespace (--ros-args -r __ns:=/name)")
 
 
 def claim_free_domain(note: str = "") -> int:

@@ -81,6 +81,8 @@ class Qos:
 DATA_LINK = Qos(depth=1000, latched=False)
 # Handshake: latched, so a late joiner still sees every node's last ready/report message.
 HANDSHAKE = Qos(depth=10, latched=True)
+# Requests to the graph (switch_controller): latched, deep enough for a whole switch schedule.
+CONTROL_REQUEST = Qos(depth=100, latched=True)
 
 
 # --- array layouts ----------------------------------------------------------------------------------
@@ -121,6 +123,7 @@ REFERENCE_DS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(DS_LABELS)), extra_
 REFERENCE_SS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_SS_LABELS)), extra_header=2)
 REFERENCE_DS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_DS_LABELS)), extra_header=2)
 LOOP_ERROR_LAYOUT = ArrayLayout((("loop_error",),))
+ACTIVE_LAW_LAYOUT = ArrayLayout((("law",),))
 COP_LAYOUT = ArrayLayout((FEET, XYZ))
 CONTACT_LAYOUT = ArrayLayout((FEET, CONTACT_FIELDS))
 JOINT_POINTS_LAYOUT = ArrayLayout((REACTION_JOINTS, XYZ))
@@ -187,6 +190,9 @@ GAIT_REFERENCE = _array("/gait/reference", REFERENCE, (CONTROLLER,),
                         REFERENCE_DS_PREVIEW_LAYOUT, observers=(VISUALIZER,))
 COMMAND_ACCEL = _array("/control/command_accel", CONTROLLER, (TORQUE,), "command accelerations u, rad/s^2",
                        JOINT_VECTOR_LAYOUT)
+ACTIVE_LAW = _array("/control/active_law", CONTROLLER, (),
+                    "index of the control law that computed tick k in the run's law list (the controller's "
+                    "report: laws; runner/switching.py)", ACTIVE_LAW_LAYOUT)
 TORQUES = _array("/control/torques", TORQUE, (PLANT,), "joint torques T of tick k, N m", JOINT_VECTOR_LAYOUT)
 APPLIED_EFFORT = Topic("/plant/applied_effort", JOINT_STATE, PLANT, (),
                        "torques applied over [t_k, t_k+1] (effort, N m)")
@@ -221,7 +227,7 @@ JOINT_POINTS = _array("/plant/joint_points", PLANT, (),
 # the graph's own data topics, in the plant's order of publication
 TOPICS: tuple[Topic, ...] = (
     CLOCK, PRE_SWITCH_PHASE, PRE_SWITCH_KEY_POINTS, GAIT_PHASE, JOINT_STATES, KEY_POINT_STATES, GAIT_REFERENCE,
-    COMMAND_ACCEL, TORQUES, APPLIED_EFFORT, JOINT_ACCEL, REACTIONS, LOOP_ERROR, *GROUND_WRENCH.values(),
+    COMMAND_ACCEL, ACTIVE_LAW, TORQUES, APPLIED_EFFORT, JOINT_ACCEL, REACTIONS, LOOP_ERROR, *GROUND_WRENCH.values(),
     GROUND_COP, *JOINT_WRENCH.values(), JOINT_POINTS, CONTACT,
 )
 
@@ -247,7 +253,11 @@ STATUS = Topic("/humanoid_gait/status", STRING, PLANT, (),
                '{"tick", "t", "phase", "cycles"} every status_every ticks', observers=(BRINGUP,), qos=HANDSHAKE)
 FAULT = Topic("/humanoid_gait/fault", STRING, EVERY_NODE, (),
               "a node's fault (stalled, rejected input, numerical failure)", observers=(BRINGUP,), qos=HANDSHAKE)
-HANDSHAKE_TOPICS: tuple[Topic, ...] = (READY, REPORT, STOP, STATUS, FAULT)
+SWITCH_CONTROLLER = Topic("/humanoid_gait/switch_controller", STRING, BRINGUP, (),
+                          '{"tick": k, "controller": spec}: that law computes tick k on (no tick: the next '
+                          'tick boundary); from bringup --switch or any tool', observers=(CONTROLLER,),
+                          qos=CONTROL_REQUEST)
+HANDSHAKE_TOPICS: tuple[Topic, ...] = (READY, REPORT, STOP, STATUS, FAULT, SWITCH_CONTROLLER)
 
 TOPIC = {t.name: t for t in TOPICS + VIZ_TOPICS + HANDSHAKE_TOPICS}
 NAN_ALLOWED = frozenset(t.name for t in TOPIC.values() if t.nan_allowed)

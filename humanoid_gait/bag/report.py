@@ -29,7 +29,7 @@ import numpy as np
 from ..analysis.human_gait import comparison_text, walker_figures
 from ..dynamics.contact import summarize_contacts
 from ..model.phases import PHASES
-from ..runner.metrics import contact_lines
+from ..runner.metrics import contact_lines, metrics_by_law
 from .reader import BagError
 from .rows import BagConfigWarning, BagRun, read_run
 
@@ -62,6 +62,8 @@ def run_metrics(run: BagRun) -> dict:
     if "contact" in run.rows:
         metrics["contact"] = summarize_contacts(run.rows["phase"], run.rows["contact"], p.weight, PHASES)
     metrics["human_gait"] = walker_figures(run.rows, p.total_mass, p.gravity, p.height, metrics)
+    if "law" in run.rows:          # split by the control law active at each tick (runner/switching.py)
+        metrics["by_law"] = metrics_by_law(run.rows, run.laws)
     metrics.update(bag=str(run.path), controller=run.controller, stop_reason=run.stop_reason,
                    config_from_bag=run.config_from_bag, walker_height_m=float(p.height),
                    bag_complete=not run.damage, bag_read=run.damage or None, notes=list(run.notes))
@@ -126,8 +128,8 @@ def _get(tree: dict, dotted: str):
 TRACKED = ("O1.x", "O1.y", "O1.z", "G1.x", "G1.y", "G1.z", "heel.x", "heel.y", "heel.z")
 
 
-def table_rows(metrics: dict) -> list[tuple[str, str, object]]:
-    """(metric, unit, value) of the comparison table."""
+def table_rows(metrics: dict, laws: list[str] = ()) -> list[tuple[str, str, object]]:
+    """(metric, unit, value) of the comparison table; with `laws`, the by-law rows of each."""
     rows = [
         ("ticks", "", metrics.get("ticks")),
         ("duration", "s", metrics.get("duration_s")),
@@ -153,6 +155,16 @@ def table_rows(metrics: dict) -> list[tuple[str, str, object]]:
     rows.append(("peak Fz left", "N", _get(metrics, "ground_peak_fz_N.left")))
     rows.append(("peak Fz right", "N", _get(metrics, "ground_peak_fz_N.right")))
     rows.append(("loop-closure error max", "m", _get(metrics, "loop_closure_error_m.max")))
+    for law in laws:
+        part = (metrics.get("by_law") or {}).get(law) or {}
+        rows.append((f"[{law}] ticks", "", part.get("ticks")))
+        rows.append((f"[{law}] distance", "m", part.get("distance_m")))
+        rows.append((f"[{law}] speed", "m/s", part.get("speed_m_s")))
+        for label in ("O1.z", "heel.z"):
+            rms = (part.get("tracking_rms_m") or {}).get(label)
+            rows.append((f"[{law}] tracking RMS {label}", "mm", None if rms is None else 1e3 * rms))
+        peak = part.get("peak_torque_Nm") or {}
+        rows.append((f"[{law}] peak |torque|", "N m", max(peak.values()) if peak else None))
     return rows
 
 
@@ -171,7 +183,10 @@ def _fmt(value) -> str:
 
 def comparison_table(names: list[str], metrics: list[dict]) -> tuple[list[str], list[list[str]]]:
     header = ["metric", "unit"] + names
-    per = [table_rows(m) for m in metrics]
+    laws = list(dict.fromkeys(law for m in metrics for law in (m.get("by_law") or {})))
+    if len(laws) < 2 and all(len(m.get("by_law") or {}) < 2 for m in metrics):
+        laws = []                  # no run switched its law: the whole-run rows say it all
+    per = [table_rows(m, laws) for m in metrics]
     body = []
     for i, (label, unit, _) in enumerate(per[0]):
         body.append([label, unit] + [_fmt(p[i][2]) for p in per])

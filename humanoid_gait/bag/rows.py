@@ -49,7 +49,7 @@ STAMPED = {T.JOINT_STATES.name, T.APPLIED_EFFORT.name}        # JointState: (pos
 # the topics the rows are read from
 TOPICS = (JOINTS, PHASE, KEY_POINTS, T.JOINT_ACCEL.name, T.COMMAND_ACCEL.name, T.APPLIED_EFFORT.name,
           T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name,
-          T.CONTACT.name)
+          T.CONTACT.name, T.ACTIVE_LAW.name)
 
 
 class BagConfigWarning(UserWarning):
@@ -63,6 +63,7 @@ class BagRun:
     cfg: dict
     controller: str = ""
     reaction_labels: tuple = ()
+    laws: tuple = ()                                 # the run's control laws (row "law" indexes them)
     metadata: dict = field(default_factory=dict)     # the "humanoid_gait" record (strings)
     run: dict = field(default_factory=dict)          # the "humanoid_gait.run" record, JSON-decoded
     counts: dict = field(default_factory=dict)       # messages per topic in the bag
@@ -179,17 +180,27 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     are all there (`BagRun.damage` says how much was read, a note too)."""
 
     path = Path(path)
-    raw, check = raw_messages(path, list(TOPICS))
+    cfg, info, run, notes = bag_config(path)
+    # a namespaced or remapped run records under the resolved names (the recorder's "topic_names")
+    try:
+        recorded_as = {t: str(r) for t, r in json.loads(info.get("topic_names", "") or "{}").items()}
+    except (ValueError, AttributeError):
+        recorded_as = {}
+        notes.append("metadata topic_names is not a JSON object; the table's names are read")
+    table_name = {recorded_as.get(t, t): t for t in TOPICS}
+    raw, check = raw_messages(path, list(table_name))
     stated = summary_counts(path)
+    if stated is not None:
+        stated = {table_name.get(t, t): n for t, n in stated.items()}
     damage = "" if check.ok else partial_read(
         check, None if stated is None else sum(stated.get(t, 0) for t in TOPICS))
-    cfg, info, run, notes = bag_config(path)
     if damage:
         notes.insert(0, f"damaged bag: {damage}")
     if tick_period is None:
         tick_period = float(info.get("tick_period", cfg.get("simulation", {}).get("dt", 0.01)))
     period_ns = int(round(tick_period * 1e9))
-    counts = {t: n for t, n in stated.items() if n} if stated is not None else dict(check.counts)
+    counts = {t: n for t, n in stated.items() if n} if stated is not None else \
+        {table_name.get(t, t): n for t, n in check.counts.items()}
     total = len(raw)
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -197,7 +208,7 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     reaction_labels: tuple = ()
     done = undecodable = 0
     for record in raw:
-        topic = record.topic
+        topic = table_name.get(record.topic, record.topic)
         try:
             msg = typestore.deserialize_cdr(record.data, record.type_name)
         except Exception:
@@ -232,7 +243,7 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
     ticks = sorted(set(by[JOINTS]) & set(by[PHASE]) & set(by[KEY_POINTS]))
     if damage:
         # a damaged bag: keep the ticks whose every per-tick message (and ground wrench in contact) was read
-        dense = [t for t in TOPICS if by[t] and t not in GROUND_WRENCH.values()]
+        dense = [t for t in TOPICS if by[t] and t not in GROUND_WRENCH.values() and t != T.ACTIVE_LAW.name]
         whole = [k for k in ticks if all(k in by[t] for t in dense) and all(
             k in by[GROUND_WRENCH[foot]]
             for j, foot in enumerate(T.FEET) if by[COP]
@@ -281,6 +292,8 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
         rows["ref_p"] = np.array([padded(r[2][1], r[1][0]) for r in ref])
         rows["ref_v"] = np.array([padded(r[2][1], r[1][1]) for r in ref])
         rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
+    if by[T.ACTIVE_LAW.name] and complete(T.ACTIVE_LAW.name):
+        rows["law"] = vector(T.ACTIVE_LAW.name)[:, 0].astype(int)
     if by[T.CONTACT.name] and complete(T.CONTACT.name):
         rows["contact"] = vector(T.CONTACT.name).reshape(len(ticks), *T.CONTACT.layout.shape)
     if by[COP] and complete(COP):
@@ -297,7 +310,8 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
 
     controller = str(info.get("controller", "")) or str(run.get(T.CONTROLLER, {}).get("controller", ""))
     reported = run.get(T.CONTROLLER, {}).get("controller")
-    return BagRun(path=path, rows=rows, cfg=cfg, controller=str(reported or controller),
+    laws = tuple(str(n) for n in run.get(T.CONTROLLER, {}).get("laws", ()) or ())
+    return BagRun(path=path, rows=rows, cfg=cfg, controller=str(reported or controller), laws=laws,
                   reaction_labels=tuple(reaction_labels), metadata=info, run=run, counts=counts,
                   notes=notes, config_from_bag="config" in info, damage=damage, read=check.messages)
 

@@ -39,6 +39,9 @@ class GraphNode(Node):
     the parameters of a node composed into this process."""
 
     _alive: "weakref.WeakSet[GraphNode]" = weakref.WeakSet()
+    # the ROS arguments (after --ros-args: namespace, remaps) of the nodes composed into this process;
+    # a node process takes its own from its command line
+    composed_ros_arguments: list[str] = []
 
     @classmethod
     def nodes_in_process(cls) -> int:
@@ -57,6 +60,7 @@ class GraphNode(Node):
             name,
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
             use_global_arguments=not in_process,
+            cli_args=["--ros-args", *GraphNode.composed_ros_arguments] if in_process else None,
             allow_undeclared_parameters=True,
             automatically_declare_parameters_from_overrides=True,   # the core keys among them
             start_parameter_services=False,
@@ -133,7 +137,7 @@ class GraphNode(Node):
         self.published[topic] += 1
 
     def add_output(self, topic: c.Topic):
-        pub = self.create_publisher(topic.msg_type, topic.name, c.DATA_QOS)
+        pub = self.create_publisher(topic.msg_type, c.ros_name(topic.name), c.DATA_QOS)
         self._data_pubs[topic.name] = pub
         self.published[topic.name] += 0
         wanted = self.expected_subscribers(topic) if topic.in_loop else 0
@@ -150,7 +154,8 @@ class GraphNode(Node):
         if topic.in_loop and self.get_name() in topic.subscribers:
             self._lockstep_inputs.append(topic.name)
         guarded = self._guarded_raw(topic.name, callback) if raw else self._guarded(topic.name, callback)
-        sub = self.create_subscription(topic.msg_type, topic.name, guarded, c.DATA_QOS, raw=raw or serialized)
+        sub = self.create_subscription(topic.msg_type, c.ros_name(topic.name), guarded, c.DATA_QOS,
+                                       raw=raw or serialized)
         self.add_link_check(f"{topic.name} <- publisher", lambda: sub.get_publisher_count() >= 1)
         return sub
 

@@ -16,7 +16,7 @@ from ..topics import (CONTROLLER, HEADER_LEN, PLANT, RECORDER, REFERENCE, SELECT
 __all__ = ["CONTROLLER", "HEADER_LEN", "NS_PER_S", "PLANT", "RECORDER", "REFERENCE", "SELECTOR", "STAGE_NODES",
            "TOPIC", "TOPICS", "TORQUE", "VISUALIZER", "VIZ_TOPICS", "Topic", "inputs_of", "observed_by",
            "outputs_of", "qos_profile", "DATA_QOS", "LATCHED_QOS", "CONTROL_TYPE", "READY", "REPORT", "STOP",
-           "STATUS", "FAULT", "TickClock", "wired_inputs"]
+           "STATUS", "FAULT", "SWITCH", "REQUEST_QOS", "TickClock", "wired_inputs", "ros_name"]
 
 
 def qos_profile(qos: T.Qos) -> QoSProfile:
@@ -28,13 +28,23 @@ def qos_profile(qos: T.Qos) -> QoSProfile:
 DATA_QOS = qos_profile(T.DATA_LINK)
 LATCHED_QOS = qos_profile(T.HANDSHAKE)
 
+
+def ros_name(table_name: str) -> str:
+    """The name a node creates a publisher or subscription with: the table's name made relative, so
+    that the node's namespace (`-r __ns:=/robot1`) applies; in the root namespace it resolves to the
+    table's name. Remaps (`-r /joint_states:=/x/joint_states`) apply to it as to any topic name."""
+    return table_name.lstrip("/")
+
+
 # The handshake: std_msgs/String (JSON), latched; not recorded.
 CONTROL_TYPE = String
-READY = T.READY.name
-REPORT = T.REPORT.name
-STOP = T.STOP.name
-STATUS = T.STATUS.name
-FAULT = T.FAULT.name
+READY = ros_name(T.READY.name)
+REPORT = ros_name(T.REPORT.name)
+STOP = ros_name(T.STOP.name)
+STATUS = ros_name(T.STATUS.name)
+FAULT = ros_name(T.FAULT.name)
+SWITCH = ros_name(T.SWITCH_CONTROLLER.name)
+REQUEST_QOS = qos_profile(T.CONTROL_REQUEST)
 
 
 def wired_inputs(node: str, handlers: dict) -> list:

@@ -17,7 +17,7 @@ import numpy as np
 from humanoid_gait import topics as T
 from humanoid_gait.errors import GaitError
 
-FAULT = T.FAULT.name
+FAULT = T.FAULT.name.lstrip("/")       # relative: the node's namespace applies (contract.ros_name)
 MAX_LOGGED_REJECTIONS = 20        # per node: the first ones are logged and reported with their reason
 
 

@@ -74,7 +74,12 @@ PARAMETER_TABLE = (
                   0.0, False),
     NodeParameter("expect_visualizer", False, "plant: wait for the visualizer's ready (and its links) before tick 0"),
     NodeParameter("record_viz", False, "recorder: also record /viz/walker and /viz/tracking"),
-    NodeParameter("controller", "", "controller node: registry spec; '' = simulation.controller"),
+    NodeParameter("controller", "", "controller node: registry spec; '' = simulation.controller; bringup: "
+                  "'external' = leave the controller node out, a node of the user's takes its place"),
+    NodeParameter("switch_laws", "", "controller node: further laws (comma-separated specs) built before tick 0, "
+                  "so /humanoid_gait/switch_controller can switch to them (those of simulation.switch are added)"),
+    NodeParameter("switch_requests", 0, "controller node: switch requests to receive before it is ready "
+                  "(bringup --switch sets it, so every scheduled switch is in before tick 0)", 0),
     NodeParameter("tick_timeout", 5.0, "wall s a stage (or the plant) waits for an input of its tick before it "
                   "reports a stall on /humanoid_gait/fault (bringup then ends the run)", 0.0, False),
     # the observers (recorder, visualizer; config/nodes.yaml) yield the CPU to the loop, whose stages

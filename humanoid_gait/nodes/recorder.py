@@ -51,12 +51,14 @@ class RecorderNode(GraphNode):
         self.reporters = {c.TOPIC[name].publisher for name in topics} | set(c.STAGE_NODES)
         bag_path = self.param("bag_path") or f"bags/run-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
         self.bag = RawMcapWriter(Path(bag_path))
-        self._write_config_metadata()
         self.drain_timeout = float(self.param("drain_timeout"))
+        # the bag's channels carry the resolved names (namespace, remaps); the metadata maps them back
+        self.resolved = {name: self.resolve_topic_name(c.ros_name(name)) for name in topics}
         for name in topics:
             topic = c.TOPIC[name]
-            self.bag.add_topic(name, topic.type_name, qos_yaml(c.qos_profile(topic.qos)))
+            self.bag.add_topic(self.resolved[name], topic.type_name, qos_yaml(c.qos_profile(topic.qos)))
             self.add_input(topic, self._writer_for(topic), raw=True)
+        self._write_config_metadata()
         self.reports: dict[str, dict] = {}
         self.expected: Counter | None = None
         self._drain_timer = None
@@ -80,6 +82,9 @@ class RecorderNode(GraphNode):
             "tick_period": repr(self.tick_clock.period_ns / c.NS_PER_S),     # = simulation.dt
             "walker_config": str(self.param("walker_config")),
             "overrides": json.dumps(self.core_overrides(), default=str),
+            "namespace": self.get_namespace(),
+            # {topic of the table: the name it was recorded under}, where they differ
+            "topic_names": json.dumps({n: r for n, r in self.resolved.items() if n != r}),
         })
 
     def _writer_for(self, topic: c.Topic):
@@ -88,7 +93,7 @@ class RecorderNode(GraphNode):
         builtin_interfaces/Time of header.stamp or Clock.clock). A message without a stamp (an empty
         MarkerArray) or with one MCAP cannot hold (negative: a foreign message of tick -1) is logged at
         the topic's previous stamp."""
-        write = self.bag.writer_for(topic.name)
+        write = self.bag.writer_for(self.resolved[topic.name])
         stamp_of = stamp_reader(topic.type_name, self.tick_clock.period_ns)
         last = [0]
 

@@ -16,6 +16,12 @@ Distance, duration, speed. distance = x of O1 at the last tick - at the first; d
 t_first (the time over which that distance is travelled); speed = distance / duration.
 
 Peak torque. max over the recorded ticks of |T_j| per joint.
+
+By law (a run that switched its control law, runner/switching.py; row `law` the index of the law
+active at each tick): the same metrics over the ticks each law computed. A law's distance is the sum
+over its stretches of x of O1 at the first tick after the stretch (the last tick for the final one)
+- x at its first tick; its duration the same sum of times; a tracking error counts for the law that
+published the reference (tick j), a torque for the law active at its tick.
 """
 from __future__ import annotations
 
@@ -127,10 +133,45 @@ def peak_torques(rows) -> dict:
     return {name: float(v) for name, v in zip(JOINT_NAMES, peak)}
 
 
-def run_summary(rows, body_weight: float | None = None) -> dict:
+def law_runs(law) -> list:
+    """[(law index, first row, end row)] of consecutive ticks computed by one law."""
+    return phase_runs(law)
+
+
+def metrics_by_law(rows, laws) -> dict:
+    """{law name: {ticks, duration_s, distance_m, speed_m_s, tracking_rms_m, peak_torque_Nm}} over the
+    ticks each law computed (module docstring); rows need `law` (indices into `laws`)."""
+    law = np.asarray(rows["law"]).astype(int)
+    t = np.asarray(rows["t"], float)
+    x = np.asarray(rows["points"], float)[:, I_O1, 0]
+    err = tracking_errors(rows) if "ref_p" in rows and "ref_dt" in rows else None
+    out = {}
+    for i in sorted(set(law.tolist())):
+        name = str(laws[i]) if 0 <= i < len(laws) else f"law {i}"
+        mask = law == i
+        dist = dur = 0.0
+        for li, a, b in law_runs(law):
+            if li == i:
+                end = min(b, len(t) - 1)
+                dist += float(x[end] - x[a])
+                dur += float(t[end] - t[a])
+        m = {"ticks": int(mask.sum()), "duration_s": dur, "distance_m": dist,
+             "speed_m_s": dist / dur if dur > 0 else None}
+        if err is not None:
+            m["tracking_rms_m"] = {lab: v for j, lab in enumerate(REF_LABELS)
+                                   if (v := rms_peak(err[mask, j])["rms"]) is not None}
+        if "torques" in rows and len(rows["torques"]):
+            peak = np.max(np.abs(np.asarray(rows["torques"], float)[mask]), axis=0)
+            m["peak_torque_Nm"] = {n: float(v) for n, v in zip(JOINT_NAMES, peak)}
+        out[name] = m
+    return out
+
+
+def run_summary(rows, body_weight: float | None = None, laws=None) -> dict:
     """The summary metrics every report shows (keys: phases; with two ticks or more distance_m,
     duration_s, speed_m_s; peak_torque_Nm; tracking_rms_m of the outputs compared at least once;
-    with the contact rows and the body weight [N], contact: dynamics.contact.summarize_contacts)."""
+    with the contact rows and the body weight [N], contact: dynamics.contact.summarize_contacts; with a
+    `law` row and the run's `laws` of which more than one was active, by_law: metrics_by_law)."""
     out = {"phases": phase_sequence(rows["phase"])}
     if len(rows["t"]) > 1:
         out.update(distance_m=distance(rows), duration_s=duration(rows), speed_m_s=speed(rows))
@@ -140,6 +181,8 @@ def run_summary(rows, body_weight: float | None = None) -> dict:
         out["tracking_rms_m"] = {lab: v for lab, v in tracking_rms(rows).items() if v is not None}
     if "contact" in rows and body_weight and len(rows["contact"]):
         out["contact"] = summarize_contacts(rows["phase"], rows["contact"], body_weight, PHASES)
+    if laws and "law" in rows and len(set(np.asarray(rows["law"]).astype(int).tolist())) > 1:
+        out["by_law"] = metrics_by_law(rows, laws)
     return out
 
 

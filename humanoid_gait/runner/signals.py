@@ -32,6 +32,7 @@ class Record:
     wall_time: float = 0.0
     cycles: int = 0
     body_weight: float = 0.0          # [N], for the contact figures in body weights
+    laws: tuple = ()                  # the run's control laws; row "law" is the index of the active one
 
     def append(self, **signals):
         for k, v in signals.items():
@@ -53,7 +54,7 @@ class Record:
         np.savez_compressed(path, joint_names=np.array(self.joint_names),
                             key_point_names=np.array(self.key_point_names),
                             reaction_labels=np.array(self.reaction_labels),
-                            reference_labels=np.array(REF_LABELS),
+                            reference_labels=np.array(REF_LABELS), laws=np.array(self.laws),
                             status=self.status, message=self.message, **self.rows)
 
     @property

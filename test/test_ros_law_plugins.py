@@ -1,0 +1,106 @@
+"""The control law in the ROS graph: switched mid-run by requests on /humanoid_gait/switch_controller
+(the same commands as in-process), replaced by an external node (controller:=external with
+examples/external_node), and two namespaced walkers side by side in one domain."""
+import os
+import re
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+from ros_support import (REPO, OutputReader, end_process, private_domain_id, ros_env, run_bringup,
+                         start_bringup)
+
+from humanoid_gait.bag.reader import summary_counts
+from humanoid_gait.bag.rows import read_run
+from humanoid_gait.config import load_config
+from humanoid_gait.sim import Simulation
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+SCHEDULE = ["80:resolved_acceleration", "200:opc"]
+EXAMPLE = REPO / "examples" / "external_node"
+STARTUP = 180.0          # s of wall time for a start-up on a loaded machine
+RUN = 600.0              # s for a whole run
+
+
+def test_switch_schedule_in_the_graph_agrees_with_in_process(tmp_path):
+    """Processes, in a namespace: OPC -> resolved acceleration -> OPC walks two cycles; the bag holds the
+    law of every tick; the joint angles equal the in-process run's with the same schedule."""
+    args = ["--no-viz", "--cycles", "2"] + [a for s in SCHEDULE for a in ("--switch", s)]
+    summary, output = run_bringup(tmp_path, "switch", *args, "--ros-args", "-r", "__ns:=/walker")
+    bag = summary["bag"]
+    assert all(t.startswith("/walker/") for t in summary_counts(bag)), summary_counts(bag)
+    run = read_run(bag)
+    assert run.laws == ("opc", "resolved_acceleration")
+    assert run.run["opc_controller"]["switches"] == ["0:opc", *SCHEDULE]
+    rec = Simulation(load_config(), switch=SCHEDULE).run(cycles=2)
+    assert rec.status == "ok" and rec.cycles == 2
+    assert np.array_equal(run.rows["tick"], np.arange(rec.n_ticks))
+    assert np.array_equal(run.rows["law"], rec["law"])
+    assert np.max(np.abs(run.rows["q"] - rec["q"])) <= 1e-9
+    by_law = summary["analysis"]["by_law"]
+    assert by_law["resolved_acceleration"]["ticks"] == 120
+    assert by_law["opc"]["ticks"] == rec.n_ticks - 120
+
+
+def test_external_controller_node_reproduces_the_builtin_run(tmp_path):
+    """controller:=external: bringup starts no controller and waits; the example package's node (a
+    separate process) joins the lockstep and the run equals the built-in node's run of the same law."""
+    project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["humanoid-gait-external-node"] == "humanoid_gait_external_node.node:main"
+    domain = private_domain_id()
+    proc = start_bringup(tmp_path, "external", "--composed", "--no-viz", "--cycles", "2", "controller:=external",
+                         domain_id=domain)
+    out = OutputReader(proc)
+    node = None
+    try:
+        line = out.wait_for(r"controller:=external: waiting .* its parameters: \S+", STARTUP)
+        params = re.search(r"its parameters: (\S+)", line).group(1)
+        env = dict(ros_env(domain), PYTHONPATH=os.pathsep.join([str(EXAMPLE), str(REPO),
+                                                                os.environ.get("PYTHONPATH", "")]))
+        log = open(tmp_path / "external_node.log", "wb")
+        node = subprocess.Popen([sys.executable, "-m", "humanoid_gait_external_node", "--ros-args",
+                                 "--params-file", params], env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT)
+        log.close()
+        text = out.finish(RUN)
+    finally:
+        end_process(proc)
+        if node is not None:
+            end_process(node)
+    assert proc.returncode == 0, text + (tmp_path / "external_node.log").read_text()[-3000:]
+    assert "started opc_controller" not in text
+    external = read_run(tmp_path / "external.mcap")
+    assert external.controller == "resolved_acceleration"
+    summary, _ = run_bringup(tmp_path, "builtin", "--composed", "--no-viz", "--cycles", "2",
+                             "controller:=resolved_acceleration")
+    builtin = read_run(summary["bag"])
+    assert summary["cycles"] == 2 if "cycles" in summary else True
+    assert external.n_ticks == builtin.n_ticks > 200
+    assert np.max(np.abs(external.rows["q"] - builtin.rows["q"])) <= 1e-9
+
+
+def test_two_namespaced_walkers_run_side_by_side_in_one_domain(tmp_path):
+    """Two graphs in one domain, /robot1 and /robot2 (the second with a topic remap): both walk, each
+    bag holds its own graph's resolved names, and the two runs agree (nothing of one reached the other)."""
+    domain = private_domain_id()
+    common = ["--composed", "--no-viz", "--cycles", "2"]
+    first = start_bringup(tmp_path, "robot1", *common, "--ros-args", "-r", "__ns:=/robot1", domain_id=domain)
+    second = start_bringup(tmp_path, "robot2", *common, "--ros-args", "-r", "__ns:=/robot2",
+                           "-r", "joint_states:=/robot2/remapped/joint_states", domain_id=domain)
+    outputs = []
+    try:
+        for proc in (first, second):
+            outputs.append(proc.communicate(timeout=RUN)[0])
+    finally:
+        end_process(first)
+        end_process(second)
+    assert first.returncode == 0 and second.returncode == 0, "\n".join(outputs)
+    one, two = (read_run(tmp_path / f"{name}.mcap") for name in ("robot1", "robot2"))
+    topics_one, topics_two = set(summary_counts(one.path)), set(summary_counts(two.path))
+    assert "/robot1/joint_states" in topics_one and all(t.startswith("/robot1/") for t in topics_one)
+    assert "/robot2/remapped/joint_states" in topics_two and all(t.startswith("/robot2/") for t in topics_two)
+    assert one.n_ticks == two.n_ticks > 200
+    assert np.array_equal(one.rows["q"], two.rows["q"])
