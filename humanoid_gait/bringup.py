@@ -44,7 +44,7 @@ from humanoid_gait import supervision as sv
 from humanoid_gait.config import ConfigError
 from humanoid_gait.errors import GaitError
 from humanoid_gait.live.foxglove_server import FoxgloveLive
-from humanoid_gait.live.live_node import LiveNode
+from humanoid_gait.live.live_node import LiveNode, default_topics
 from humanoid_gait.model.phases import PHASES
 from humanoid_gait.nodes import contract as c
 from humanoid_gait.nodes.base import GraphNode
@@ -169,7 +169,9 @@ class Supervisor:
             return
         self.live_url = self.live.url          # the server's port reads 0 once it has stopped
         dt = core_config_of(self.plan.parameters[c.PLANT])["simulation"]["dt"]
-        self.live_node = LiveNode(self.live, tick_period=dt)
+        # the run's topics under their resolved names (namespace, remaps)
+        topics = [(self.node.resolve_topic_name(c.ros_name(name)), msg_type) for name, msg_type in default_topics()]
+        self.live_node = LiveNode(self.live, topics, tick_period=dt)
         self.executor.add_node(self.live_node)
         print(f"[bringup] live: Foxglove WebSocket server on {self.live_url} "
               f"(Foxglove: Open connection > Foxglove WebSocket > {self.live_url}; "

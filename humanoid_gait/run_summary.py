@@ -41,6 +41,8 @@ def summarise(plan, sup, wall: float) -> dict:
         "bag_bytes": recorder.get("bag_bytes"), "recorded": recorder.get("recorded"),
         "missing": recorder.get("missing"), "compression": recorder.get("compression"),
         "controller": controller.get("controller"), "controller_spec": controller.get("controller_spec"),
+        "controller_switches": controller.get("switches"), "switches_refused": controller.get("switches_refused"),
+        "namespace": plan.namespace, "external_controller": plan.external_controller,
         "visualizer": plan.visualize, "visualizer_report": sup.reports.get(VISUALIZER),
         "live_url": getattr(sup, "live_url", None),
         "live_forwarded": dict(sup.live.counts) if sup.live is not None else None,
@@ -75,7 +77,16 @@ def print_summary(s: dict) -> None:
         f"  phases: {' '.join(s['phases'])}",
     ]
     if s.get("controller"):
-        lines.append(f"  controller: {s['controller']} (spec {s.get('controller_spec')!r})")
+        lines.append(f"  controller: {s['controller']} (spec {s.get('controller_spec')!r})"
+                     + (" in an external node" if s.get("external_controller") else ""))
+    if len(s.get("controller_switches") or []) > 1:
+        lines.append(f"  law switches (tick:law): {', '.join(s['controller_switches'])}")
+    if s.get("switches_refused"):
+        lines.append(f"  switch requests refused: {'; '.join(s['switches_refused'])}")
+    for law, m in (a.get("by_law") or {}).items():
+        lines.append(f"    {law}: {m['ticks']} ticks, distance {m['distance_m']:.3f} m"
+                     + "".join(f", {k} RMS {1e3 * v:.2f} mm" for k, v in (m.get("tracking_rms_m") or {}).items()
+                               if k in ("O1.z", "heel.z")))
     if "distance_m" in a:
         lines.append(f"  distance {a['distance_m']:.3f} m, speed {a['speed_m_s']:.3f} m/s (O1, x)")
     if "peak_torque_Nm" in a:

@@ -3,7 +3,9 @@ metrics split by law, and an in-process run OPC -> resolved acceleration -> OPC 
 import numpy as np
 import pytest
 
-from humanoid_gait.config import load_config
+from humanoid_gait import bringup, supervision
+from humanoid_gait.bag.report import comparison_table
+from humanoid_gait.config import ConfigError, load_config
 from humanoid_gait.runner.metrics import metrics_by_law, run_summary
 from humanoid_gait.runner.switching import (LawSwitcher, SwitchError, SwitchRequest, parse_schedule,
                                             parse_switch)
@@ -77,3 +79,49 @@ def test_in_process_run_walks_through_opc_resolved_acceleration_opc():
     law = rec["law"]
     assert (law[:80] == 0).all() and (law[80:200] == 1).all() and (law[200:] == 0).all()
     assert len(law) > 200
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--switch", "80:no_such_law"], "unknown controller 'no_such_law'"),
+    (["--switch", "eighty:opc"], "switch 'eighty:opc': expected TICK:LAW"),
+    (["--ros-args", "-r", "__ns:=robot1"], "the namespace must be absolute"),
+    (["--ros-args", "-r", "joint_states"], "remap 'joint_states': expected from:=to"),
+    (["--ros-args", "-r", "__node:=other"], "only __ns and topic remaps apply to the whole graph"),
+])
+def test_bringup_refuses_a_bad_switch_or_remap_before_anything_starts(tmp_path, capsys, args, message):
+    code = bringup.main(["--bag-dir", str(tmp_path / "bags"), "--run-name", "bad", "--domain-id", "230",
+                         "--quiet", *args])
+    out = capsys.readouterr()
+    assert code == 2 and message in out.err, out.err
+    assert not (tmp_path / "bags").exists()
+
+
+def test_one_domain_holds_one_run_per_namespace(tmp_path):
+    """The run lock is (domain, namespace): a second run in the same domain and namespace is refused
+    (here held by another process), one in another namespace is not."""
+    import subprocess
+    import sys
+    holder = subprocess.Popen([sys.executable, "-c",
+                               "import sys; from humanoid_gait import supervision as s; "
+                               "s.claim_domain(229, 'holder', '/robot1'); print('held', flush=True); sys.stdin.read()"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(ConfigError, match="namespace /robot1, is in use by holder"):
+            supervision.claim_domain(229, "test", "/robot1")
+        supervision.claim_domain(229, "test", "/robot2")
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=60)
+
+
+def test_compare_table_has_rows_per_law_when_a_run_switched():
+    switched = {"by_law": {"opc": {"ticks": 188, "distance_m": 0.8, "speed_m_s": 0.4,
+                                   "tracking_rms_m": {"O1.z": 1e-4}, "peak_torque_Nm": {"theta2": 90.0}},
+                           "resolved_acceleration": {"ticks": 120, "distance_m": 0.5, "speed_m_s": 0.4}}}
+    header, body = comparison_table(["a", "b"], [switched, {}])
+    labels = {row[0]: row[2:] for row in body}
+    assert labels["[opc] ticks"] == ["188", "-"]
+    assert labels["[resolved_acceleration] distance"] == ["0.5", "-"]
+    assert labels["[opc] tracking RMS O1.z"] == ["0.1", "-"]
+    assert not any(r[0].startswith("[") for r in comparison_table(["a"], [{}])[1])

@@ -9,15 +9,15 @@ import tomllib
 
 import numpy as np
 import pytest
-from ros_support import (REPO, OutputReader, end_process, private_domain_id, ros_env, run_bringup,
-                         start_bringup)
+from ros_support import REPO, OutputReader, end_process, private_domain_id, ros_env, run_bringup, start_bringup
 
 from humanoid_gait.bag.reader import summary_counts
+from humanoid_gait.bag.report import run_metrics
 from humanoid_gait.bag.rows import read_run
 from humanoid_gait.config import load_config
 from humanoid_gait.sim import Simulation
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.ros
 
 SCHEDULE = ["80:resolved_acceleration", "200:opc"]
 EXAMPLE = REPO / "examples" / "external_node"
@@ -25,6 +25,7 @@ STARTUP = 180.0          # s of wall time for a start-up on a loaded machine
 RUN = 600.0              # s for a whole run
 
 
+@pytest.mark.slow
 def test_switch_schedule_in_the_graph_agrees_with_in_process(tmp_path):
     """Processes, in a namespace: OPC -> resolved acceleration -> OPC walks two cycles; the bag holds the
     law of every tick; the joint angles equal the in-process run's with the same schedule."""
@@ -40,12 +41,14 @@ def test_switch_schedule_in_the_graph_agrees_with_in_process(tmp_path):
     assert np.array_equal(run.rows["tick"], np.arange(rec.n_ticks))
     assert np.array_equal(run.rows["law"], rec["law"])
     assert np.max(np.abs(run.rows["q"] - rec["q"])) <= 1e-9
+    assert run_metrics(run)["by_law"].keys() == {"opc", "resolved_acceleration"}      # analyze's metrics
     by_law = summary["analysis"]["by_law"]
     assert by_law["resolved_acceleration"]["ticks"] == 120
     assert by_law["opc"]["ticks"] == rec.n_ticks - 120
 
 
-def test_external_controller_node_reproduces_the_builtin_run(tmp_path):
+@pytest.mark.slow
+def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
     """controller:=external: bringup starts no controller and waits; the example package's node (a
     separate process) joins the lockstep and the run equals the built-in node's run of the same law."""
     project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())
@@ -74,14 +77,12 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path):
     assert "started opc_controller" not in text
     external = read_run(tmp_path / "external.mcap")
     assert external.controller == "resolved_acceleration"
-    summary, _ = run_bringup(tmp_path, "builtin", "--composed", "--no-viz", "--cycles", "2",
-                             "controller:=resolved_acceleration")
-    builtin = read_run(summary["bag"])
-    assert summary["cycles"] == 2 if "cycles" in summary else True
+    builtin = read_run(ra_bag[1])                      # the built-in node, same law, two cycles
     assert external.n_ticks == builtin.n_ticks > 200
     assert np.max(np.abs(external.rows["q"] - builtin.rows["q"])) <= 1e-9
 
 
+@pytest.mark.slow
 def test_two_namespaced_walkers_run_side_by_side_in_one_domain(tmp_path):
     """Two graphs in one domain, /robot1 and /robot2 (the second with a topic remap): both walk, each
     bag holds its own graph's resolved names, and the two runs agree (nothing of one reached the other)."""
@@ -104,3 +105,28 @@ def test_two_namespaced_walkers_run_side_by_side_in_one_domain(tmp_path):
     assert "/robot2/remapped/joint_states" in topics_two and all(t.startswith("/robot2/") for t in topics_two)
     assert one.n_ticks == two.n_ticks > 200
     assert np.array_equal(one.rows["q"], two.rows["q"])
+
+
+def test_controller_node_takes_switch_requests_for_coming_ticks_only(ros):
+    """A request names a law the node built and a tick not yet computed, else it is refused (kept for the
+    report); without a tick it takes effect at the next tick boundary."""
+    import json
+
+    from std_msgs.msg import String
+
+    from humanoid_gait.nodes.controller import ControllerNode
+    node = ControllerNode(parameters={"switch_laws": "resolved_acceleration"})
+    try:
+        assert node.switcher.names == ["opc", "resolved_acceleration"]
+        node._on_switch_request(String(data=json.dumps({"tick": 5, "controller": "resolved_acceleration"})))
+        node._on_switch_request(String(data=json.dumps({"tick": 9, "controller": "no_such_law"})))
+        node._on_switch_request(String(data="not json"))
+        node.switcher.select(0, 0)
+        node._on_switch_request(String(data=json.dumps({"tick": 0, "controller": "opc"})))
+        node._on_switch_request(String(data=json.dumps({"controller": "opc"})))
+        assert node.switcher.pending == {5: "resolved_acceleration", 1: "opc"}
+        assert len(node.refused) == 3 and "no_such_law" in node.refused[0]
+        report = node.report()
+        assert report["laws"] == ["opc", "resolved_acceleration"] and len(report["switches_refused"]) == 3
+    finally:
+        node.destroy_node()

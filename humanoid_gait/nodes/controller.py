@@ -87,7 +87,7 @@ class ControllerNode(StageNode):
             body = json.loads(msg.data)
             law = str(body.get("controller", ""))
             tick = body.get("tick")
-            tick = self.inputs.next_tick if tick is None else int(tick)
+            tick = max(self.inputs.next_tick, self.switcher.next_tick) if tick is None else int(tick)
             request = SwitchRequest(tick, law)
             self.switcher.request(request)
         except (ValueError, TypeError, AttributeError, SwitchError) as error:
