@@ -74,12 +74,24 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
         if node is not None:
             end_process(node)
     assert proc.returncode == 0, text + (tmp_path / "external_node.log").read_text()[-3000:]
-    assert "started opc_controller" not in text
     external = read_run(tmp_path / "external.mcap")
+    assert external.run["opc_controller"]["pid"] == node.pid        # the example's process ran the law
     assert external.controller == "resolved_acceleration"
     builtin = read_run(ra_bag[1])                      # the built-in node, same law, two cycles
     assert external.n_ticks == builtin.n_ticks > 200
     assert np.max(np.abs(external.rows["q"] - builtin.rows["q"])) <= 1e-9
+
+
+@pytest.mark.slow
+def test_external_controller_that_never_joins_ends_the_run_naming_it(tmp_path):
+    proc = start_bringup(tmp_path, "nobody", "--composed", "--no-viz", "--no-bag", "--startup-timeout", "5",
+                         "controller:=external")
+    try:
+        output = proc.communicate(timeout=RUN)[0]
+    finally:
+        end_process(proc)
+    assert proc.returncode == 1, output
+    assert "controller:=external: no node named opc_controller joined" in output
 
 
 @pytest.mark.slow
