@@ -54,7 +54,7 @@ def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:
     """Parameters of a ROS 2 parameter file that apply to `node` ('/**' then the node's own section)."""
     doc = yaml.safe_load(Path(path).read_text()) or {}
     params: dict[str, Any] = {}
-    for scope in ("/**", "**", node, f"/{node}" if node else None):
+    for scope in ("/**", "**", node, f"/{node}" if node else None, f"/**/{node}" if node else None):
         if scope and isinstance(doc.get(scope), dict):
             params.update(flatten(doc[scope].get("ros__parameters", {}) or {}))
     return params

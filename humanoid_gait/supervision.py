@@ -71,7 +71,7 @@ def check_parameter_files(files: list, node_names: list[str]) -> None:
             raise config_error(f"parameter file {f}: expected sections '<node>: ros__parameters: {{...}}', "
                                f"got a {type(doc).__name__}")
         for section, body in doc.items():
-            name = str(section).lstrip("/")
+            name = str(section).removeprefix("/**/").lstrip("/")     # /**/node: in any namespace
             if section not in ("/**", "**") and name not in known:
                 raise config_error(f"parameter file {f}: section {section!r} is no node of the graph "
                                    f"(expected /** or one of {', '.join(sorted(known))})")

@@ -125,3 +125,14 @@ def test_compare_table_has_rows_per_law_when_a_run_switched():
     assert labels["[resolved_acceleration] distance"] == ["0.5", "-"]
     assert labels["[opc] tracking RMS O1.z"] == ["0.1", "-"]
     assert not any(r[0].startswith("[") for r in comparison_table(["a"], [{}])[1])
+
+
+def test_a_parameter_file_bringup_writes_for_a_namespaced_node_reads_back(tmp_path):
+    """Bringup writes each node's section as /**/<node> (so it applies in any namespace); such a file
+    is accepted again as a --params-file and read for that node."""
+    from humanoid_gait.run_plan import read_parameter_file
+    path = tmp_path / "p.yaml"
+    path.write_text("/**/plant:\n  ros__parameters:\n    cycles: 3\n")
+    supervision.check_parameter_files([path], ["plant", "opc_controller"])
+    assert read_parameter_file(path, "plant") == {"cycles": 3}
+    assert read_parameter_file(path, "opc_controller") == {}
