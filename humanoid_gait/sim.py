@@ -22,8 +22,8 @@ from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
 from .runner.signals import REF_LABELS, Record, actual_outputs, ground_rows, padded_reference  # noqa: F401
 from .runner.stages import STAGES, build_model, build_stage, build_stages  # noqa: F401
-from .runner.switching import LawSwitcher, parse_schedule, schedule_laws
-from .control.registry import load_controller
+from .runner.switching import LawSwitcher, SwitchError, parse_schedule, schedule_laws
+from .control.registry import ControllerLoadError, load_controller
 
 
 def tick_once(st: SimpleNamespace):
@@ -54,8 +54,12 @@ def build_switcher(cfg: dict, model, initial, schedule=None, extra_laws=()) -> L
     else:
         first = str(initial.name)
         laws = {first: initial}
+    source = {r.law: f"switch {r.text()}" for r in reversed(requests)}
     for spec in schedule_laws(first, requests, extra_laws)[1:]:
-        laws[spec] = load_controller(spec, model, cfg)
+        try:
+            laws[spec] = load_controller(spec, model, cfg)
+        except ControllerLoadError as error:        # say where the law was asked for
+            raise SwitchError(f"{source.get(spec, f'switch_laws {spec!r}')}: {error}") from None
     return LawSwitcher(laws, first, requests)
 
 

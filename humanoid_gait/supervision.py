@@ -118,14 +118,15 @@ def validate_plan(plan) -> None:
             checked[key] = cfg
         else:
             cfg, stages = checked[key], None
-        if node == CONTROLLER and (stages is not None or plan.switches or node_params.get("switch_laws")):
-            # every law the run may switch to is built before tick 0: build them now
+        if node == CONTROLLER:
+            # every law the run may switch to (simulation.switch, switch_laws, --switch) is built before
+            # tick 0: build them now
+            requested = [r.text() for r in getattr(plan, "switches", [])]
+            scheduled = [s for s in str(cfg["simulation"]["switch"]).split(",") if s.strip()] + requested
             extra = [s.strip() for s in str(node_params.get("switch_laws", "")).split(",") if s.strip()]
             model = stages.model if stages is not None else build_model(cfg)
             initial = stages.controller if stages is not None else (spec or None)
-            switcher = build_switcher(cfg, model, initial, None, extra)
-            for request in getattr(plan, "switches", []):
-                switcher.request(request)
+            build_switcher(cfg, model, initial, scheduled, extra)
 
 
 # --- run locks: one ROS domain and one bag per run on this machine ------------------------------------

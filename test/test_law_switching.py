@@ -82,7 +82,9 @@ def test_in_process_run_walks_through_opc_resolved_acceleration_opc():
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--switch", "80:no_such_law"], "unknown controller 'no_such_law'"),
+    (["--switch", "80:no_such_law"], "switch 80:no_such_law: unknown controller 'no_such_law'"),
+    (["switch_laws:=other_law"], "switch_laws 'other_law': unknown controller 'other_law'"),
+    (["simulation.switch:=90:third_law"], "switch 90:third_law: unknown controller 'third_law'"),
     (["--switch", "eighty:opc"], "switch 'eighty:opc': expected TICK:LAW"),
     (["--ros-args", "-r", "__ns:=robot1"], "the namespace must be absolute"),
     (["--ros-args", "-r", "joint_states"], "remap 'joint_states': expected from:=to"),
