@@ -139,7 +139,8 @@ class Supervisor:
             params = self.plan.write_parameter_file(c.CONTROLLER)
             self.say(f"controller:=external: waiting up to {self.plan.args.startup_timeout:g} s for a node named "
                      f"{c.CONTROLLER} in namespace {self.plan.namespace} of domain {self.plan.domain_id} "
-                     f"(docs/external_node.md); its parameters: {params}")
+                     f"(docs/external_node.md); its parameters: {params}"
+                     + (f"; its ROS arguments: {' '.join(self.plan.ros_arguments())}" if self.plan.ros_arguments() else ""))
         self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)

@@ -73,12 +73,16 @@ def test_sim_refuses_a_bad_switch_before_it_starts(capsys):
 
 
 def test_in_process_run_walks_through_opc_resolved_acceleration_opc():
-    rec = Simulation(load_config(), switch=SCHEDULE).run(cycles=2)
-    assert rec.status == "ok" and rec.cycles == 2, rec.message
+    """Four gait cycles: the walk goes on after both switches (each law's stretch moves forward)."""
+    rec = Simulation(load_config(), switch=SCHEDULE).run(cycles=4)
+    assert rec.status == "ok" and rec.cycles == 4, rec.message
     assert rec.laws == ("opc", "resolved_acceleration")
     law = rec["law"]
     assert (law[:80] == 0).all() and (law[80:200] == 1).all() and (law[200:] == 0).all()
-    assert len(law) > 200
+    assert len(law) > 400
+    by_law = run_summary(rec.rows, laws=rec.laws)["by_law"]
+    assert by_law["resolved_acceleration"]["ticks"] == 120
+    assert by_law["opc"]["distance_m"] > 0 and by_law["resolved_acceleration"]["distance_m"] > 0
 
 
 @pytest.mark.parametrize("args,message", [

@@ -50,22 +50,25 @@ def test_switch_schedule_in_the_graph_agrees_with_in_process(tmp_path):
 @pytest.mark.slow
 def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
     """controller:=external: bringup starts no controller and waits; the example package's node (a
-    separate process) joins the lockstep and the run equals the built-in node's run of the same law."""
+    separate process) joins the lockstep and the run equals the built-in node's run of the same law.
+    A topic remap applies to the composed nodes and, handed on by bringup's message, to the external one."""
     project = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())
     assert project["project"]["scripts"]["humanoid-gait-external-node"] == "humanoid_gait_external_node.node:main"
     domain = private_domain_id()
     proc = start_bringup(tmp_path, "external", "--composed", "--no-viz", "--cycles", "2", "controller:=external",
-                         domain_id=domain)
+                         "--ros-args", "-r", "/joint_states:=/x/joint_states", domain_id=domain)
     out = OutputReader(proc)
     node = None
     try:
         line = out.wait_for(r"controller:=external: waiting .* its parameters: \S+", STARTUP)
-        params = re.search(r"its parameters: (\S+)", line).group(1)
+        params = re.search(r"its parameters: ([^;\s]+)", line).group(1)
+        ros_arguments = re.search(r"its ROS arguments: (.*)$", line).group(1).split()
+        assert ros_arguments == ["-r", "/joint_states:=/x/joint_states"]
         env = dict(ros_env(domain), PYTHONPATH=os.pathsep.join([str(EXAMPLE), str(REPO),
                                                                 os.environ.get("PYTHONPATH", "")]))
         log = open(tmp_path / "external_node.log", "wb")
         node = subprocess.Popen([sys.executable, "-m", "humanoid_gait_external_node", "--ros-args",
-                                 "--params-file", params], env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                 "--params-file", params, *ros_arguments], env=env, stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT)
         log.close()
         text = out.finish(RUN)
@@ -74,6 +77,7 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
         if node is not None:
             end_process(node)
     assert proc.returncode == 0, text + (tmp_path / "external_node.log").read_text()[-3000:]
+    assert "/x/joint_states" in summary_counts(tmp_path / "external.mcap")
     external = read_run(tmp_path / "external.mcap")
     assert external.run["opc_controller"]["pid"] == node.pid        # the example's process ran the law
     assert external.controller == "resolved_acceleration"
