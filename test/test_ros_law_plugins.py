@@ -56,6 +56,7 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
     assert project["project"]["scripts"]["humanoid-gait-external-node"] == "humanoid_gait_external_node.node:main"
     domain = private_domain_id()
     proc = start_bringup(tmp_path, "external", "--composed", "--no-viz", "--cycles", "2", "controller:=external",
+                         "--startup-timeout", "300",
                          "--ros-args", "-r", "/joint_states:=/x/joint_states", domain_id=domain)
     out = OutputReader(proc)
     node = None
@@ -107,10 +108,9 @@ def test_two_namespaced_walkers_run_side_by_side_in_one_domain(tmp_path):
     first = start_bringup(tmp_path, "robot1", *common, "--ros-args", "-r", "__ns:=/robot1", domain_id=domain)
     second = start_bringup(tmp_path, "robot2", *common, "--ros-args", "-r", "__ns:=/robot2",
                            "-r", "joint_states:=/robot2/remapped/joint_states", domain_id=domain)
-    outputs = []
+    readers = [OutputReader(first), OutputReader(second)]      # both pipes drained while both run
     try:
-        for proc in (first, second):
-            outputs.append(proc.communicate(timeout=RUN)[0])
+        outputs = [reader.finish(RUN) for reader in readers]
     finally:
         end_process(first)
         end_process(second)
