@@ -15,9 +15,7 @@ from humanoid_gait.sim import build_stages, tick_once
 from .common import stats, support_kind
 
 
-def _timed(bound, name: str, current: dict):
-    clock = time.perf_counter
-
+def _timed(bound, name: str, current: dict, clock=time.perf_counter):
     def call(*args, **kwargs):
         t0 = clock()
         try:
@@ -31,10 +29,10 @@ class _TimedStage:
     """A stage object (one that refuses new attributes, e.g. a frozen dataclass) seen through a
     proxy whose timed methods are its own attributes; anything else reads through."""
 
-    def __init__(self, stage, timed: dict, current: dict):
+    def __init__(self, stage, timed: dict, current: dict, clock=time.perf_counter):
         object.__setattr__(self, "_stage", stage)
         for method, name in timed.items():
-            object.__setattr__(self, method, _timed(getattr(stage, method), name, current))
+            object.__setattr__(self, method, _timed(getattr(stage, method), name, current, clock))
 
     def __getattr__(self, name):
         return getattr(self._stage, name)
@@ -47,7 +45,10 @@ class StageTimer:
     """Times the stage calls of `sim.tick_once` (and the plant's step) and sums them per tick: the
     methods are shadowed on the stage instance (the plant, whose attributes tick_once also reads), or
     the stage is put behind a proxy (frozen stages, only called). About 0.4 us per timed call, 8
-    calls per tick."""
+    calls per tick. `clock`: time.perf_counter (wall) or time.thread_time (this thread's CPU time,
+    which the other processes of a shared machine do not inflate; about 1.5 us per call here).
+    Inside the computed torque, the double-support contact QP's build (its kernel) and solve are
+    timed as well ("ds_qp_build", "ds_qp_solve": parts of computed_torque, not further stages)."""
 
     TIMED = {"selector": {"select": "select"},
              "plant": {"set_phase": "set_phase", "key_points": "key_points",
@@ -55,51 +56,59 @@ class StageTimer:
              "reference": {"update": "reference"}, "controller": {"command": "opc"},
              "torque": {"compute": "computed_torque"}}
     NAMES = ("select", "set_phase", "key_points", "reference", "opc", "computed_torque", "plant_step")
+    QP_PARTS = ("ds_qp_build", "ds_qp_solve")
 
-    def __init__(self, stages):
-        self.current = dict.fromkeys(self.NAMES, 0.0)
-        self.samples: dict[str, dict[str, list]] = {n: {"SS": [], "DS": []} for n in self.NAMES}
+    def __init__(self, stages, clock=time.perf_counter):
+        self.current = dict.fromkeys(self.NAMES + self.QP_PARTS, 0.0)
+        self.samples: dict[str, dict[str, list]] = {n: {"SS": [], "DS": []} for n in self.current}
         self.stages = SimpleNamespace(**vars(stages))
+        dist = getattr(stages.torque, "distribution", None)
+        if dist is not None:                  # the DS contact QP (control/contact_distribution.py)
+            dist._qp_kernel = _timed(dist._qp_kernel, "ds_qp_build", self.current, clock)
+            solver = dist.solver
+            solver.solve = _timed(solver.solve, "ds_qp_solve", self.current, clock)
         for attr, timed in self.TIMED.items():
             stage = getattr(stages, attr)
-            wrappers = {m: _timed(getattr(stage, m), name, self.current) for m, name in timed.items()}
+            wrappers = {m: _timed(getattr(stage, m), name, self.current, clock) for m, name in timed.items()}
             try:
                 for method, wrapper in wrappers.items():
                     setattr(stage, method, wrapper)
             except AttributeError:            # frozen: a proxy instead
                 for method in wrappers:
                     stage.__dict__.pop(method, None)
-                stage = _TimedStage(stage, timed, self.current)
+                stage = _TimedStage(stage, timed, self.current, clock)
             setattr(self.stages, attr, stage)
 
     def begin(self) -> None:
-        for name in self.NAMES:
+        for name in self.current:
             self.current[name] = 0.0
 
     def commit(self, phase_type: str) -> None:
-        for name in self.NAMES:
-            self.samples[name][phase_type].append(self.current[name])
+        for name, value in self.current.items():
+            self.samples[name][phase_type].append(value)
 
 
-def _core_pass(cfg: dict, cycles: int, collect_states: bool) -> dict:
-    """One in-process run of `cycles` gait cycles, every tick timed (see run_core)."""
+def _core_pass(cfg: dict, cycles: int, collect_states: bool, clock=time.perf_counter,
+               timed_stages: bool = True) -> dict:
+    """One in-process run of `cycles` gait cycles, every tick timed by `clock` (see run_core);
+    timed_stages False: the tick only (no per-stage clock reads)."""
     raw = build_stages(cfg)
-    timer = StageTimer(raw)
-    st = timer.stages                   # the same stages, their calls timed
+    timer = StageTimer(raw, clock) if timed_stages else None
+    st = timer.stages if timer else raw
     plant = raw.plant
     start_phase = previous = plant.phase
     completed = 0
     max_duration = 4.0 * max(cycles, 1) + 2.0
     walls, types, switched, states = [], [], [], []
     status, message = "ok", ""
-    clock = time.perf_counter
     try:
         while True:
             if plant.t > max_duration:
                 status, message = "stalled", f"{cycles} gait cycles not completed within {max_duration:.1f} s"
                 break
             phase_before = plant.phase
-            timer.begin()
+            if timer:
+                timer.begin()
             t0 = clock()
             phase, _pts, _vel, _ref, _u, torques = tick_once(st)
             t1 = clock()
@@ -118,7 +127,8 @@ def _core_pass(cfg: dict, cycles: int, collect_states: bool) -> dict:
             walls.append((t1 - t0) + (t3 - t2))
             types.append(kind)
             switched.append(phase != phase_before)
-            timer.commit(kind)
+            if timer:
+                timer.commit(kind)
             if collect_states:
                 states.append(state)
     except GaitError as exc:
@@ -155,12 +165,58 @@ def run_core(cfg: dict, cycles: int, collect_states: bool = True, passes: int = 
                            for name, by_type in timer.samples.items()},
         "stage_mean_s": {name: float(np.mean(by_type["SS"] + by_type["DS"])) if by_type["SS"] + by_type["DS"] else None
                          for name, by_type in timer.samples.items()},
+        "cpu": _cpu_figures(cfg, cycles, max(passes, 1)),
         "integrator": first["integrator"], "substeps": first["substeps"],
         "note": "tick = sim.tick_once (selector, set_phase, key points, reference, OPC, computed torque) "
                 "+ plant.step (direct dynamics with all reactions, integration, loop projection); "
                 "recording excluded",
     }
     return result, first["states"]
+
+
+def _per_tick_min(arrays: list) -> np.ndarray | None:
+    """Each tick's smallest value over passes of the same (deterministic) run; None when the passes differ."""
+    if not arrays or any(a.shape != arrays[0].shape for a in arrays):
+        return None
+    return np.min(np.vstack(arrays), axis=0)
+
+
+def _cpu_figures(cfg: dict, cycles: int, passes: int) -> dict:
+    """The core's CPU time (time.thread_time: this thread's, so the other processes on a shared
+    machine do not count; only their pressure on the caches and memory does). `passes` passes
+    timing the tick only, for the real-time factor, and `passes` with every stage timed (each
+    clock read ~1.5 us, so the stages' sum is ~20 us more than the tick); each tick's best pass."""
+    clock = time.thread_time
+    plain = [_core_pass(cfg, cycles, False, clock, timed_stages=False) for _ in range(passes)]
+    staged = [_core_pass(cfg, cycles, False, clock) for _ in range(passes)]
+    types, dt = plain[0]["types"], plain[0]["dt"]
+    ticks = _per_tick_min([r["walls"] for r in plain])
+    if ticks is None:
+        ticks = plain[0]["walls"]
+    out = {"clock": "time.thread_time", "passes": passes, "ticks": int(ticks.size),
+           "cpu_s": float(ticks.sum()),
+           "real_time_factor": float(ticks.size * dt / ticks.sum()) if ticks.size else float("nan"),
+           "tick_s": {"all": stats(ticks), "SS": stats(ticks[types == "SS"]), "DS": stats(ticks[types == "DS"])},
+           "stage_mean_s": {}, "stage_mean_by_kind_s": {}}
+    stypes = staged[0]["types"]
+    names = staged[0]["timer"].samples.keys()
+    for name in names:
+        per = _per_tick_min([np.asarray(r["timer"].samples[name]["SS"] + r["timer"].samples[name]["DS"], float)
+                             for r in staged])
+        if per is None or not per.size:
+            continue
+        # samples are kept per kind, SS first: rebuild the kinds in that order
+        kinds = np.array(["SS"] * len(staged[0]["timer"].samples[name]["SS"])
+                         + ["DS"] * len(staged[0]["timer"].samples[name]["DS"]))
+        out["stage_mean_s"][name] = float(per.mean())
+        out["stage_mean_by_kind_s"][name] = {k: (float(per[kinds == k].mean()) if (kinds == k).any() else None)
+                                             for k in ("SS", "DS")}
+    n_ds = int((stypes == "DS").sum())
+    qp = [out["stage_mean_by_kind_s"].get(k, {}).get("DS") for k in StageTimer.QP_PARTS]
+    if n_ds and all(v is not None for v in qp) and sum(qp) > 0.0:
+        out["ds_qp_per_ds_tick_s"] = {"build": qp[0], "solve": qp[1], "total": qp[0] + qp[1]}
+        out["ds_qp_per_tick_s"] = (qp[0] + qp[1]) * n_ds / stypes.size
+    return out
 
 
 def profile_core(cfg: dict, cycles: int, top: int = 25) -> dict:

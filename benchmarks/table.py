@@ -51,6 +51,10 @@ class Table:
         return "\n".join(lines)
 
 
+def _ms3(v) -> str:
+    return "—" if v is None else f"{1e3 * v:.3f}"
+
+
 def build_table(res: dict) -> Table:
     t = Table()
     m = res["machine"]
@@ -82,8 +86,30 @@ def build_table(res: dict) -> Table:
             t.add(sec, f"tick with phase switch, median (n={s['n']})", s["median"], ms(s["median"]), unit="s")
         rtf = core["real_time_factor"]
         t.add(sec, "real-time factor", rtf, f"{rtf:.2f} x", "≥ 50 x", TARGET_CORE_RTF, better="high")
-        split = ", ".join(f"{k} {1e3 * v:.3f}" for k, v in core["stage_mean_s"].items() if v is not None)
-        t.note(sec, f"mean ms per tick by stage: {split}")
+        split = ", ".join(f"{k} {1e3 * v:.3f}" for k, v in core["stage_mean_s"].items()
+                          if v is not None and k not in ("ds_qp_build", "ds_qp_solve"))
+        t.note(sec, f"mean ms per tick by stage (wall): {split}")
+        cpu = core.get("cpu")
+        if cpu:
+            rtf = cpu["real_time_factor"]
+            t.add(sec, "real-time factor on CPU time (thread_time)", rtf, f"{rtf:.2f} x", "≥ 50 x",
+                  TARGET_CORE_RTF, better="high")
+            for kind in ("all", "SS", "DS"):
+                s = cpu["tick_s"][kind]
+                if s["n"]:
+                    t.add(sec, f"CPU per tick, {kind} mean (n={s['n']})", s["mean"], ms(s["mean"]),
+                          "≤ 0.200 ms" if kind == "all" else "", TARGET_CORE_TICK_S if kind == "all" else None,
+                          unit="s")
+            by = cpu["stage_mean_by_kind_s"]
+            split = ", ".join(f"{k} {1e3 * cpu['stage_mean_s'][k]:.3f} (SS {_ms3(by[k]['SS'])} / DS {_ms3(by[k]['DS'])})"
+                              for k in cpu["stage_mean_s"] if k not in ("ds_qp_build", "ds_qp_solve"))
+            t.note(sec, f"CPU ms per tick by stage, mean over all ticks (SS / DS ticks): {split}")
+            qp = cpu.get("ds_qp_per_ds_tick_s")
+            if qp:
+                t.add(sec, "DS contact QP, CPU per DS tick (build + solve)", qp["total"],
+                      f"{ms(qp['total'])} ({ms(qp['build'])} + {ms(qp['solve'])})", unit="s")
+                t.add(sec, "DS contact QP, CPU per tick (all ticks)", cpu["ds_qp_per_tick_s"],
+                      ms(cpu["ds_qp_per_tick_s"]), unit="s")
     pino = res.get("pinocchio")
     if pino:
         sec = "2. plant direct dynamics vs Pinocchio (same states)"

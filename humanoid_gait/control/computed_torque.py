@@ -29,6 +29,7 @@ class ComputedTorque:
         self.weights = np.asarray(ct["weights"], dtype=float)
         self.power_weight = float(ct.get("power_weight", 0.0))
         self.rtol = rtol
+        self._weights_positive = bool((self.weights > 0).all())
         if self.weights.shape != (12,):
             raise ValueError(f"computed_torque.weights must have 12 entries, got {self.weights.shape}")
         mode = str(ct.get("distribution", "min_norm"))
@@ -41,6 +42,8 @@ class ComputedTorque:
             self.distribution = ContactDistribution(model, ct["contact_qp"], contact, dt, heel_o1_distance)
 
     def weighting(self, qd) -> np.ndarray:
+        if self.power_weight == 0.0:       # w (1 + 0 qd^2) = w exactly for the finite qd the plant holds
+            return self.weights.copy()
         return self.weights * (1.0 + self.power_weight * np.asarray(qd, float) ** 2)
 
     def compute(self, phase, q, qd, u) -> np.ndarray:
@@ -48,21 +51,20 @@ class ComputedTorque:
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         w = self.weighting(qd)
-        if chain.closed and not (w > 0).all():
+        if chain.closed and not (self._weights_positive if self.power_weight == 0.0 else (w > 0).all()):
             raise ValueError("computed-torque weights must be > 0")
         # dynamics are translation invariant: evaluated with the welded heel at the origin
         act = chain.active
+        q_a, qd_a, u_a, w_a = q[act], qd[act], np.asarray(u, dtype=float)[act], w[act]
         geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
         if chain.closed and self.distribution is not None:
-            T_a = self.distribution.torques(chain, q[act], qd[act], np.asarray(u, dtype=float)[act],
-                                            w[act], self.rtol)
+            T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol)
             if T_a is not None:
                 T = np.zeros(12)
                 T[act] = T_a
                 return T
-        ok, T_a, P = kernels.computed_torque(geo, ne, q[act], qd[act], origin, self.model.params.gravity,
-                                             6 * len(chain.moving_bodies), act, np.asarray(u, dtype=float)[act],
-                                             w[act], self.rtol)
+        ok, T_a, P = kernels.computed_torque(geo, ne, q_a, qd_a, origin, self.model.params.gravity,
+                                             6 * len(chain.moving_bodies), act, u_a, w_a, self.rtol)
         if ok:
             if self.distribution is not None and not chain.closed:   # the stance foot's load
                 i = ground_args[0]

@@ -107,29 +107,36 @@ class ContactState(NamedTuple):
         return not self.violated
 
 
-def _local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple:
-    """(fx, fy, fz, tx, ty, tz) as floats: the hot path of contact_state (one call per foot and tick)."""
-    f0, f1, f2 = float(force[0]), float(force[1]), float(force[2])
+def _local_wrench(rect: SupportRectangle, f0, f1, f2, m_cop0, m_cop1, m_cop2, p0, p1, p2) -> tuple:
+    """(fx, fy, fz, tx, ty, tz) from the world force, moment about the CoP and CoP as floats: the
+    hot path of contact_state (one call per foot and tick)."""
     centre = rect.centre
-    r0, r1, r2 = float(cop[0]) - centre[0], float(cop[1]) - centre[1], float(cop[2]) - centre[2]
-    m0 = float(moment_about_cop[0]) + r1 * f2 - r2 * f1
-    m1 = float(moment_about_cop[1]) + r2 * f0 - r0 * f2
-    m2 = float(moment_about_cop[2]) + r0 * f1 - r1 * f0
+    r0, r1, r2 = p0 - centre[0], p1 - centre[1], p2 - centre[2]
+    m0 = m_cop0 + r1 * f2 - r2 * f1
+    m1 = m_cop1 + r2 * f0 - r0 * f2
+    m2 = m_cop2 + r0 * f1 - r1 * f0
     c, s = rect.heading
     return c * f0 + s * f1, -s * f0 + c * f1, f2, c * m0 + s * m1, -s * m0 + c * m1, m2
+
+
+def _floats(v) -> list:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
 def local_wrench(rect: SupportRectangle, force, moment_about_cop, cop) -> tuple[np.ndarray, np.ndarray]:
     """The ground's wrench on the foot at the rectangle's centre, in the rectangle's frame:
     (f, tau), tau = m_cop + (cop - centre) x f."""
-    w = _local_wrench(rect, force, moment_about_cop, cop)
+    w = _local_wrench(rect, *_floats(force), *_floats(moment_about_cop), *_floats(cop))
     return np.array(w[:3]), np.array(w[3:])
 
 
 def yaw_torque_bounds(f, tau, X: float, Y: float, mu: float) -> tuple[float, float]:
     """(tau_min, tau_max) of the closed form (Caron et al. 2015) for the local wrench (f, tau)."""
     fx, fy, fz = (float(v) for v in f)
-    tx, ty = float(tau[0]), float(tau[1])
+    return _yaw_bounds(fx, fy, fz, float(tau[0]), float(tau[1]), X, Y, mu)
+
+
+def _yaw_bounds(fx, fy, fz, tx, ty, X, Y, mu) -> tuple[float, float]:
     return (-mu * (X + Y) * fz + abs(Y * fx - mu * tx) + abs(X * fy - mu * ty),
             mu * (X + Y) * fz - abs(Y * fx + mu * tx) - abs(X * fy + mu * ty))
 
@@ -138,7 +145,12 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
                   min_normal_force: float) -> ContactState:
     """Check the ground's wrench on a foot (force, moment about the CoP, the CoP on the ground plane,
     all world frame) against `rect`."""
-    fx, fy, fz, tx, ty, tz = _local_wrench(rect, force, moment_about_cop, cop)
+    return _contact_state(rect, _floats(force), _floats(moment_about_cop), cop, _floats(cop), mu,
+                          min_normal_force)
+
+
+def _contact_state(rect, force, moment, cop, cop_floats, mu, min_normal_force) -> ContactState:
+    fx, fy, fz, tx, ty, tz = _local_wrench(rect, *force, *moment, *cop_floats)
     X, Y = rect.half_length, rect.half_width
     # CoP in the rectangle's frame from the wrench at the centre (tau_x = y f_z, tau_y = -x f_z)
     if fz > 0.0:
@@ -147,7 +159,7 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
         friction = math.hypot(fx, fy) / (mu * fz)
     else:
         margin, friction = -math.inf, math.inf
-    tau_min, tau_max = yaw_torque_bounds((fx, fy, fz), (tx, ty), X, Y, mu)
+    tau_min, tau_max = _yaw_bounds(fx, fy, fz, tx, ty, X, Y, mu)
     if tz >= 0.0:
         yaw = tz / tau_max if tau_max > 0.0 else (0.0 if tz == 0.0 else math.inf)
     else:
@@ -217,10 +229,37 @@ class ContactModel:
         return out
 
     def evaluate(self, kin, phase, ground: dict) -> dict[str, ContactState]:
-        """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench)."""
-        return {side: contact_state(rect, ground[side].force, ground[side].moment, ground[side].cop,
-                                    self.mu, self.min_normal_force)
-                for side, rect in self.rectangles(kin, phase).items()}
+        """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench). The same
+        rectangles as `rectangles`, read from the kinematics' arrays once (the plant's per-tick path)."""
+        R, P, index = kin.R, kin.P, kin.index
+        a = -self.a_ankle
+        mu, fmin = self.mu, self.min_normal_force
+        out = {}
+        i = index[phase.flat_foot]
+        rect = _sole_rectangle(R[i], P[i], a, *self._sole)
+        w = ground[phase.flat_side]
+        out[phase.flat_side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop,
+                                              w.cop.tolist(), mu, fmin)
+        if phase.double_support:
+            i = index[phase.swing_foot]
+            heel_z = P[i, 2] + R[i, 2, 2] * a
+            if heel_z <= self.heel_contact_height:
+                rect = _sole_rectangle(R[i], P[i], a, *self._sole)
+            else:
+                rect = self.toe_pad(kin, phase.swing_toe)
+            w = ground[phase.swing_side]
+            out[phase.swing_side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop,
+                                                   w.cop.tolist(), mu, fmin)
+        return out
+
+
+def _sole_rectangle(R, P, a: float, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:
+    """ContactModel.sole from a foot's rotation R and origin P: the heel P + R (0, 0, a) is
+    P + a R[:, 2] exactly (the other products are zeros), as kin.point computes it."""
+    (r00, _, r02), (r10, _, r12), (_, _, r22) = R.tolist()
+    p0, p1, p2 = P.tolist()
+    return support_rectangle((p0 + r02 * a, p1 + r12 * a, p2 + r22 * a), ((r00,), (r10,)), centre_x,
+                             half_length, half_width)
 
 
 # One foot's row in the recorded per-tick contact array (both feet: shape (2, len(FIELDS)),

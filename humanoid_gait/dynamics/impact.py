@@ -29,21 +29,33 @@ from .kinematics import ChainKinematics
 from .loop import closure_jacobian
 
 
+def _mass_spec(model, chain) -> tuple:
+    """(chain body indices (B,), mass centres (B, 3), masses (B,), sqrt of the principal inertias
+    (B, 3)) of the chain's massive bodies, kept in the chain's cache."""
+    return chain.cache.get("mass_spec", lambda: _build_mass_spec(model, chain))
+
+
+def _build_mass_spec(model, chain) -> tuple:
+    bodies = [b for b in chain.bodies if model.bodies[b].mass > 0.0]
+    return (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
+            np.array([model.bodies[b].com for b in bodies], dtype=float),
+            np.array([model.bodies[b].mass for b in bodies], dtype=float),
+            np.sqrt(np.array([model.bodies[b].inertia for b in bodies], dtype=float)))
+
+
 def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
-    """M (n x n) of the chain: sum over bodies of m Jv' Jv + Jw' R I R' Jw (at the mass centres)."""
+    """M (n x n) of the chain: sum over bodies of m Jv' Jv + Jw' R I R' Jw (at the mass centres),
+    stacked as one product L'L: rows sqrt(m) Jv and diag(sqrt(I)) R' Jw of every body."""
     n = kin.chain.n
-    M = np.zeros((n, n))
-    for b in kin.chain.bodies:
-        body = model.bodies[b]
-        if body.mass <= 0.0:
-            continue
-        x = kin.point(b, body.com)
-        Jv = kin.point_jacobian(b, x)
-        Jw = kin.angular_jacobian(b)
-        R = kin.rotation(b)
-        Iw = (R * body.inertia) @ R.T
-        M += body.mass * Jv.T @ Jv + Jw.T @ Iw @ Jw
-    return M
+    m, com, mass, root_inertia = _mass_spec(model, kin.chain)
+    Jv, _ = kin.batch_jacobians(m, kin.points(m, com))           # (B, 3, n)
+    Jw = np.zeros((m.shape[0], 3, n))                          # omega_b = sum of the axes up to b
+    for i, k in enumerate(m.tolist()):
+        Jw[i, :, :k] = kin.W[:k].T
+    RtJw = np.einsum("bji,bjn->bin", kin.R[m], Jw)               # body-frame angular Jacobians
+    L = np.concatenate([(np.sqrt(mass)[:, None, None] * Jv).reshape(-1, n),
+                        (root_inertia[:, :, None] * RtJw).reshape(-1, n)])
+    return L.T @ L
 
 
 def kinetic_energy(model, kin: ChainKinematics, qd_chain: np.ndarray) -> float:

@@ -7,6 +7,7 @@ loop-closure error never accumulates; its size after the projection is reported.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -66,8 +67,13 @@ class StepOutput:
     loop_orientation_error: float = 0.0   # [rad]
     rank: int = 0
     conditioning: float = 1.0
-    joint_wrench_arrays: tuple | None = None    # (names, forces, moments, points), see `joints`
+    joint_wrench_source: object = None    # () -> (names, forces, moments, points), see `joints`
     contacts: dict = field(default_factory=dict)   # side -> contact.ContactState (feet in contact)
+
+    @cached_property
+    def joint_wrench_arrays(self) -> tuple | None:
+        """(names, forces (J, 3), moments (J, 3), points (J, 3)) of every joint, built on first use."""
+        return None if self.joint_wrench_source is None else self.joint_wrench_source()
 
     @cached_property
     def joints(self) -> dict:
@@ -84,6 +90,29 @@ def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -
     lay = chain_layout(model, system.chain)
     names = lay.joint_names
     return names, reactions[:3 * len(names)].reshape(-1, 3), moments, system.kin.P[lay.joint_point_index] + shift
+
+
+class _TickConstants:
+    """What the compiled tick needs of a phase that never changes (looked up once per phase)."""
+
+    def __init__(self, model: WalkerModel, phase: int):
+        self.phase = Phase.of(phase)
+        self.chain = chain = model.chain(phase)
+        self.act = chain.active
+        self.n = chain.n
+        (self.geo, self.ne, self.moments_args, self.ground_args, self.sides,
+         self.origin) = stage_kernel_args(model, chain)
+        lay = chain_layout(model, chain)
+        self.labels = lay.labels
+        self.joint_names = lay.joint_names
+        self.n_joint_forces = 3 * len(lay.joint_names)
+        self.joint_point_index = lay.joint_point_index
+        self._slots = None
+
+    def reaction_slots(self, plant: "Plant") -> np.ndarray:
+        if self._slots is None:
+            self._slots = np.array([plant._reaction_index[lab] for lab in self.labels], dtype=np.int64)
+        return self._slots
 
 
 class Plant:
@@ -111,6 +140,8 @@ class Plant:
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
         self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics)
+        self._tick_cache: dict = {}              # phase -> _TickConstants
+        self._held_points = None                 # (ChainKinematics, its key points)
         self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
         self.tick = 0
@@ -175,11 +206,20 @@ class Plant:
 
     def key_points(self) -> np.ndarray:
         # with velocities: the same kinematics then answers key_point_velocities, the
-        # controller and the computed torque
-        return key_points(self.model, self.kinematics(True))
+        # controller and the computed torque; kept with it (a tick asks before and after the
+        # phase selection, and for the velocities, at the same state)
+        kin = self.kinematics(True)
+        held = self._held_points
+        if held is not None and held[0] is kin:
+            return held[1]
+        pts = key_points(self.model, kin)
+        self._held_points = (kin, pts)
+        return pts
 
     def key_point_velocities(self) -> np.ndarray:
-        return key_point_velocities(self.model, self.kinematics(True))
+        kin = self.kinematics(True)
+        pts = self.key_points()
+        return key_point_velocities(self.model, kin, pts)
 
     def kinetic_energy(self) -> float:
         """The walker's kinetic energy [J] in the current state."""
@@ -268,28 +308,34 @@ class Plant:
         T = np.asarray(torques, dtype=float)
         if T.shape != (12,):
             self._fail(f"torques must have 12 entries, got shape {T.shape}")
-        if not np.isfinite(T).all():
+        if not math.isfinite(T.sum()):           # one reduction; the exact test only when it flags
             bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
-            self._fail(f"non-finite torque on {', '.join(bad)}")
-        chain = self.model.chain(self.phase)
+            if bad:
+                self._fail(f"non-finite torque on {', '.join(bad)}")
+        tc = self._tick_constants(self.phase)
+        chain = tc.chain
         T = T * chain.active_mask                 # a copy, zero on joints outside the chain
         kin = self.kinematics() if self.contact is not None else None   # the state of tick k
-        out = self._compiled_step(chain, T) if self.compiled else None
+        out = self._compiled_step(tc, T) if self.compiled else None
         if out is None:
             out = self._reference_step(chain, T)
         if kin is not None:
-            out.contacts = self.contact.evaluate(kin, Phase.of(out.phase), out.ground)
+            out.contacts = self.contact.evaluate(kin, tc.phase, out.ground)
         return out
 
-    def _compiled_step(self, chain, T) -> StepOutput | None:
+    def _tick_constants(self, phase: int) -> "_TickConstants":
+        tc = self._tick_cache.get(phase)
+        if tc is None:
+            tc = self._tick_cache[phase] = _TickConstants(self.model, phase)
+        return tc
+
+    def _compiled_step(self, tc, T) -> StepOutput | None:
         """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
         reference path (a rank-deficient double-support system or a non-finite result)."""
-        model = self.model
-        geo, ne, moments_args, ground_args, sides, origin = stage_kernel_args(model, chain)
-        act = chain.active
+        act = tc.act
         ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_step(
-            geo, ne, moments_args, ground_args, self.q[act], self.qd[act], origin, self.root_origin,
-            self.toe_anchor, model.params.gravity, T, self.dt, self.substeps,
+            tc.geo, tc.ne, tc.moments_args, tc.ground_args, self.q[act], self.qd[act], tc.origin,
+            self.root_origin, self.toe_anchor, self.model.params.gravity, T, self.dt, self.substeps,
             self.integrator == "rk4", self.loop_tol, self.rtol, 20)
         if not ok:
             return None
@@ -297,29 +343,33 @@ class Plant:
         qd = self.qd.copy()
         q[act] = q_a
         qd[act] = qd_a
-        self._check_state(chain, q, qd, pos_err)
-        lay = chain_layout(model, chain)
+        self._check_state(tc.chain, q, qd, pos_err)
         qdd = np.zeros(12)
         qdd[act] = qdd_a
-        reactions = x[chain.n:]
-        shift = self.root_origin - origin
+        reactions = x[tc.n:]
+        shift = self.root_origin - tc.origin
+        sides = tc.sides
         ground_out = {sides[0]: GroundWrench(ground[0, :3], ground[0, 3:6], ground[0, 6:] + shift)}
         if sides[1] is not None:
             ground_out[sides[1]] = GroundWrench(ground[1, :3], ground[1, 3:6], ground[1, 6:] + shift)
-        out = StepOutput(self.t, self.tick, self.phase, qdd, T,
-                         self._fixed_reactions(lay.labels, reactions), ground_out, pos_err, ori_err,
+        fixed = np.zeros(len(self.reaction_labels))
+        fixed[tc.reaction_slots(self)] = reactions
+        out = StepOutput(self.t, self.tick, self.phase, qdd, T, fixed, ground_out, pos_err, ori_err,
                          x.shape[0], float(rcond),
-                         (lay.joint_names, reactions[:3 * len(lay.joint_names)].reshape(-1, 3), moments,
-                          P[lay.joint_point_index] + shift))
+                         lambda: (tc.joint_names, reactions[:tc.n_joint_forces].reshape(-1, 3), moments,
+                                  P[tc.joint_point_index] + shift))
         self._advance(q, qd, pos_err)
         return out
 
     def _check_state(self, chain, q, qd, pos_err) -> None:
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            self._fail("the state became non-finite")
-        fastest = float(np.max(np.abs(qd)))
+        speeds = np.abs(qd)
+        fastest = float(speeds.max())            # NaN when qd has one
+        # q.sum() is finite when every q is (up to overflow, which the exact test then clears)
+        if not (math.isfinite(fastest) and math.isfinite(q.sum())):
+            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+                self._fail("the state became non-finite")
         if fastest > self.max_joint_speed:
-            k = int(np.argmax(np.abs(qd)))
+            k = int(np.argmax(speeds))
             self._fail(f"diverging state: theta{k + 2} at {fastest:.1f} rad/s "
                        f"(> simulation.max_joint_speed = {self.max_joint_speed:g})")
         if chain.closed and pos_err > self.loop_failure:
@@ -358,11 +408,12 @@ class Plant:
                 q, qd, pos_err, ori_err = project(self.model, chain, q, qd, self.root_origin,
                                                   self.toe_anchor, self.loop_tol, self.rtol)
         self._check_state(chain, q, qd, pos_err)
+        arrays = joint_wrench_arrays(first.system, self.model, first.reactions, first.moments,
+                                     self.root_origin - dynamics_origin(self.model))
         out = StepOutput(self.t, self.tick, self.phase, first.qdd, T,
                          self._fixed_reactions(first.reaction_labels, first.reactions), first.ground,
                          pos_err, ori_err, first.rank, first.conditioning,
-                         joint_wrench_arrays(first.system, self.model, first.reactions, first.moments,
-                                             self.root_origin - dynamics_origin(self.model)))
+                         lambda: arrays)
         self._advance(q, qd, pos_err)
         return out
 
@@ -397,7 +448,7 @@ def key_points(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
     return kin.points(*_key_point_spec(model, kin.chain))
 
 
-def key_point_velocities(model: WalkerModel, kin: ChainKinematics) -> np.ndarray:
-    """(6, 3) velocities of the key points (same order as `key_points`)."""
+def key_point_velocities(model: WalkerModel, kin: ChainKinematics, points: np.ndarray | None = None) -> np.ndarray:
+    """(6, 3) velocities of the key points (same order as `key_points`; `points`: them, if known)."""
     m, local = _key_point_spec(model, kin.chain)
-    return kin.point_velocities(m, kin.points(m, local))
+    return kin.point_velocities(m, kin.points(m, local) if points is None else points)
