@@ -125,6 +125,18 @@ def body_points(R, P, m, local):
 
 
 @njit(**_OPTS)
+def kinematics_with_points(forward, is_x, axes, offsets, q, qd, root, m, local):
+    """frames and rates at (q, qd), and the world positions and velocities of the body-frame points
+    local of chain bodies m, in one call (the plant's kinematics and key points of a tick):
+    (R, P, W, O, omega, v_joint, wdot, alpha_b, X, V)."""
+    R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    X = body_points(R, P, m, local)
+    V = point_velocities(O, omega, v_joint, m, X)
+    return R, P, W, O, omega, v_joint, wdot, alpha_b, X, V
+
+
+@njit(**_OPTS)
 def _point_jacobians_into(J, W, O, m, X):
     for p in range(X.shape[0]):
         for j in range(m[p]):

@@ -109,6 +109,24 @@ class ChainKinematics:
             self.omega, self.v_joint, self.wdot_q, self.alpha_bias = kernels.rates(
                 self.W, self.O, self.qd_active)
 
+    @classmethod
+    def with_points(cls, model: WalkerModel, chain: PhaseChain, q, qd, root_origin, m, local):
+        """(ChainKinematics at (q, qd) with velocities, world positions (P, 3) and velocities (P, 3)
+        of the body-frame points local (P, 3) of chain bodies m): one kernel call, the same numbers
+        as the constructor, kin.points and kin.point_velocities."""
+        kin = cls.__new__(cls)
+        kin.model = model
+        kin.chain = chain
+        geo = kin._geo = chain_geometry(model, chain)
+        kin.q_active = np.asarray(q, dtype=float)[geo.active]
+        kin.qd_active = np.asarray(qd, dtype=float)[geo.active]
+        (kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin.wdot_q, kin.alpha_bias, X, V) = \
+            kernels.kinematics_with_points(geo.forward, geo.is_x, geo.axes, geo.offsets, kin.q_active,
+                                           kin.qd_active, np.asarray(root_origin, dtype=float), m, local)
+        kin.index = chain.body_index
+        kin.systems = {}
+        return kin, X, V
+
     # -- positions ----------------------------------------------------------------------
     def rotation(self, body: int) -> np.ndarray:
         return self.R[self.index[body]]

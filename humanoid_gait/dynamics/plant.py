@@ -139,9 +139,8 @@ class Plant:
         self.reaction_labels = reaction_layout(model)
         self._reaction_index = {lab: i for i, lab in enumerate(self.reaction_labels)}
         self._reaction_slots: dict = {}          # a phase's labels -> positions in the layout
-        self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics)
+        self._held_kinematics = None             # (phase, q, qd, root_origin, ChainKinematics, key points, velocities)
         self._tick_cache: dict = {}              # phase -> _TickConstants
-        self._held_points = None                 # (ChainKinematics, its key points)
         self.compiled = True                     # False: every tick through _reference_step
         self.t = 0.0
         self.tick = 0
@@ -194,32 +193,27 @@ class Plant:
     def kinematics(self, with_velocity=True) -> ChainKinematics:
         """Kinematics of the current state (with velocities either way: one build serves the
         key points, their velocities and the phase switch), kept until the state arrays or the
-        phase are replaced (the plant never edits them in place without a phase change)."""
+        phase are replaced (the plant never edits them in place without a phase change). Built
+        with the key points and their velocities in the same kernel call (a tick asks for them
+        before and after the phase selection)."""
         held = self._held_kinematics
         if (held is not None and held[0] == self.phase and held[1] is self.q and held[2] is self.qd
                 and held[3] is self.root_origin):
             return held[4]
-        kin = ChainKinematics(self.model, self.model.chain(self.phase), self.q, self.qd,
-                              self.root_origin)
-        self._held_kinematics = (self.phase, self.q, self.qd, self.root_origin, kin)
+        chain = self.model.chain(self.phase)
+        kin, pts, vel = ChainKinematics.with_points(self.model, chain, self.q, self.qd, self.root_origin,
+                                                    *_key_point_spec(self.model, chain))
+        self._held_kinematics = (self.phase, self.q, self.qd, self.root_origin, kin, pts, vel)
         return kin
 
     def key_points(self) -> np.ndarray:
-        # with velocities: the same kinematics then answers key_point_velocities, the
-        # controller and the computed torque; kept with it (a tick asks before and after the
-        # phase selection, and for the velocities, at the same state)
-        kin = self.kinematics(True)
-        held = self._held_points
-        if held is not None and held[0] is kin:
-            return held[1]
-        pts = key_points(self.model, kin)
-        self._held_points = (kin, pts)
-        return pts
+        """(6, 3) key points of the current state (see `key_points`; kept with the kinematics)."""
+        self.kinematics()
+        return self._held_kinematics[5]
 
     def key_point_velocities(self) -> np.ndarray:
-        kin = self.kinematics(True)
-        pts = self.key_points()
-        return key_point_velocities(self.model, kin, pts)
+        self.kinematics()
+        return self._held_kinematics[6]
 
     def kinetic_energy(self) -> float:
         """The walker's kinetic energy [J] in the current state."""
