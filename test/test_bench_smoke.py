@@ -22,6 +22,10 @@ CORE_KEYS = (
     "core.tick_s.all.median", "core.tick_s.all.p95",
     "core.tick_s.SS.median", "core.tick_s.SS.p95", "core.tick_s.DS.median", "core.tick_s.DS.p95",
     "core.stage_mean_s.plant_step", "core.stage_mean_s.opc", "core.stage_mean_s.computed_torque",
+    "core.cpu.real_time_factor", "core.cpu.tick_s.all.mean", "core.cpu.tick_s.SS.mean", "core.cpu.tick_s.DS.mean",
+    "core.cpu.stage_mean_s.plant_step", "core.cpu.stage_mean_s.computed_torque", "core.cpu.stage_mean_s.opc",
+    "core.cpu.stage_mean_s.key_points", "core.cpu.stage_mean_s.reference",
+    "core.cpu.ds_qp_per_ds_tick_s.build", "core.cpu.ds_qp_per_ds_tick_s.solve", "core.cpu.ds_qp_per_tick_s",
 )
 PINOCCHIO_KEYS = tuple(
     f"pinocchio.{kind}.{key}" for kind in ("SS", "DS")
@@ -77,6 +81,14 @@ def test_quick_core_and_pinocchio(tmp_path):
     assert data["core"]["status"] == "ok", data["core"]["message"]
     _assert_finite(data, CORE_KEYS)
     assert data["core"]["tick_s"]["SS"]["n"] > 0 and data["core"]["tick_s"]["DS"]["n"] > 0
+    cpu = data["core"]["cpu"]
+    assert cpu["ticks"] == data["core"]["ticks"]            # the CPU passes ran the same ticks
+    # the QP is part of the computed torque's time, on the double-support ticks only
+    assert 0.0 < cpu["ds_qp_per_ds_tick_s"]["total"] <= cpu["stage_mean_by_kind_s"]["computed_torque"]["DS"]
+    assert cpu["stage_mean_by_kind_s"]["ds_qp_build"]["SS"] == 0.0
+    shown = {row["figure"] for row in data["table"]}
+    assert "real-time factor on CPU time (thread_time)" in shown
+    assert "DS contact QP, CPU per DS tick (build + solve)" in shown
     if have_pinocchio:
         assert data["pinocchio"]["status"] == "ok", data["pinocchio"].get("message")
         _assert_finite(data, PINOCCHIO_KEYS)
