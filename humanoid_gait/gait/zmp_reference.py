@@ -192,18 +192,19 @@ class PreviewReferenceGenerator:
         return self.zmp_plan[k]
 
     def evaluate(self, tau: float, phase: int, start: np.ndarray, start_velocity: np.ndarray) -> Reference:
-        ds = is_double_support(phase)
+        ph = Phase.of(phase)
+        ds = ph.double_support
         dt = self.dt_ds if ds else self.dt_ss
         tp = tau + dt
         k = min(max(int(round(tp / self.dt)), 0), self.traj.shape[0] - 1)
-        (cx, cy), (vx, vy) = self.traj[k, 0].tolist(), self.traj[k, 1].tolist()
+        (cx, cy), (vx, vy) = self.traj[k, :2].tolist()
         common_p = [cx, cy, self.o1_height, 0.0, 0.0]
         common_v = [vx, vy, 0.0, 0.0, 0.0]
         if ds:
             T = self.plan["t_ds"]
             sr = min(max(tp / T, 0.0), 1.0)
             sig, dsig = smoothstep(sr)
-            z0 = float(start[Phase.of(phase).swing_heel, 2])
+            z0 = float(start[ph.swing_heel, 2])
             heel_z = z0 + (self.heel_rise - z0) * sig
             heel_vz = (self.heel_rise - z0) * dsig / T if tp < T else 0.0
             return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
@@ -215,12 +216,12 @@ class PreviewReferenceGenerator:
         if self._swing is None or self._swing[0] is not start:
             T = self.plan["t_ss"] / self.s_touchdown
             rate = 1.0 / T                                    # ds/dt
-            h0 = start[Phase.of(phase).swing_heel].tolist()
+            h0 = start[ph.swing_heel].tolist()
             self._swing = (start, rate, h0,
-                           [v / rate for v in start_velocity[Phase.of(phase).swing_heel].tolist()],  # in d/ds
-                           float(start[Phase.of(phase).flat_heel, 0]) + self.plan["step_length"] - h0[0],
-                           float(start[Phase.of(phase).swing_toe_point, 2] - start[Phase.of(phase).swing_heel, 2]),
-                           float(start_velocity[Phase.of(phase).swing_toe_point, 2] - start_velocity[Phase.of(phase).swing_heel, 2]) / rate)
+                           [v / rate for v in start_velocity[ph.swing_heel].tolist()],  # in d/ds
+                           float(start[ph.flat_heel, 0]) + self.plan["step_length"] - h0[0],
+                           float(start[ph.swing_toe_point, 2] - start[ph.swing_heel, 2]),
+                           float(start_velocity[ph.swing_toe_point, 2] - start_velocity[ph.swing_heel, 2]) / rate)
         _, rate, h0, hv0, L, pitch0, rate0 = self._swing    # per swing: lift-off state, travel
         s_raw = tp * rate
         s = min(max(s_raw, 0.0), 1.0)
