@@ -43,6 +43,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml") + glob("config/*.json")
                                            + glob("config/*.xml"))),
+        (f"share/{PACKAGE}/config/studies", sorted(glob("config/studies/*.yaml"))),
     ],
     package_data={PACKAGE: ["nodes/*.xml"]},
     install_requires=["setuptools"],

@@ -139,6 +139,9 @@ def run(opts) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["studies"]:               # the studies benchmark has options of its own
+        from .studies import main as studies_main
+        return studies_main(argv[1:])
     return run(build_parser().parse_args(argv))
 
 

@@ -5,6 +5,9 @@
     humanoid-gait analyze BAG [--out DIR] [--no-gif]    figures, metrics, animation from the bag alone
     humanoid-gait compare BAG_A BAG_B [--out DIR]       side-by-side metrics and overlaid plots
     humanoid-gait bench [...]                           speed of the core and the graph
+    humanoid-gait sweep STUDY.yaml [--engine ray]       a parameter study into one results table
+    humanoid-gait tune STUDY.yaml                       Optuna tuning; writes the best config YAML
+    humanoid-gait study-report RESULTS                  heat maps, Pareto front, history, summary
 """
 from __future__ import annotations
 
@@ -21,6 +24,9 @@ COMMANDS = {
     "analyze": ("humanoid_gait.bag.report:analyze_main", "thesis figures, metrics JSON/CSV and gait.gif of a bag"),
     "compare": ("humanoid_gait.bag.report:compare_main", "compare the metrics and signals of two bags"),
     "bench": ("humanoid_gait.cli:bench_main", "benchmarks of the core and the ROS graph (from a source checkout)"),
+    "sweep": ("humanoid_gait.study.sweep", "a parameter study (grid, random, Latin hypercube) into a results table"),
+    "tune": ("humanoid_gait.study.tune", "tune parameters with Optuna for an objective with constraints"),
+    "study-report": ("humanoid_gait.study.report", "figures and a Markdown summary of a sweep's or tune's results"),
 }
 
 

@@ -44,10 +44,12 @@ class Simulation:
         self.stages = build_stages(self.cfg, controller=controller)
 
     def run(self, cycles: int | None = 2, duration: float | None = None,
-            progress=None, max_duration: float | None = None) -> Record:
+            progress=None, max_duration: float | None = None, on_cycle=None) -> Record:
         """Run from the starting phase for `cycles` full gait cycles (a cycle ends when the
         start phase comes round again) or `duration` seconds of simulated time; `max_duration`
-        [s] overrides the stall limit (runner/run_rule.py)."""
+        [s] overrides the stall limit (runner/run_rule.py). `on_cycle(rec, completed)` is called
+        when a cycle completes and the run goes on (rec.rows hold lists of the ticks so far); a true
+        return value stops the run there (status "stopped")."""
         st = self.stages
         rec = Record(reaction_labels=st.plant.reaction_labels, body_weight=st.model.params.weight)
         rule = RunRule(int(st.plant.phase), cycles=cycles, duration=duration, stall_after=max_duration)
@@ -67,7 +69,11 @@ class Simulation:
                 except (np.linalg.LinAlgError, FloatingPointError) as exc:
                     raise NumericalFailure(f"controller/torque stage: {exc}", tick,
                                            PHASES[st.plant.phase]) from exc
+                cycles_before = rule.completed
                 if rule.phase_selected(phase):
+                    break
+                if on_cycle is not None and rule.completed != cycles_before and on_cycle(rec, rule.completed):
+                    rec.status, rec.message = "stopped", f"stopped by the caller after {rule.completed} gait cycles"
                     break
                 q, qd = st.plant.q.copy(), st.plant.qd.copy()
                 ref_p, ref_v = padded_reference(ref)

@@ -11,9 +11,7 @@ Tracking, distance, duration, speed and peak torques: humanoid_gait.runner.metri
 definition, which sim and bringup's summary report too). 'heel' is the swing heel in single support
 and the pivoting heel (z only) in double support.
 
-Work. Joint power P_j = T_j thetad_j [W]; mechanical work W = int sum_j |P_j| dt and positive
-work W+ = int sum_j max(P_j, 0) dt, by the trapezoidal rule over the recorded ticks.
-Cost of transport COT = W+ / (m g d), d the forward travel of O1.
+Work and cost of transport: runner.metrics.work_metrics.
 
 Steps. A step ends at each heel strike, the first tick of a double-support phase: step
 length = x-advance of the new flat heel over the previous one, step time = time between the
@@ -29,8 +27,9 @@ import numpy as np
 
 from ..model.names import JOINT_NAMES, KEY_POINTS
 from ..model.phases import PHASE, PHASES
-from ..runner.metrics import (double_support_mask, duration, distance, peak_torques, phase_runs,  # noqa: F401
-                              reference_mask, rms_peak, speed, tick_period, tracking_errors)
+from ..runner.metrics import (double_support_mask, duration, distance, joint_power, peak_torques,  # noqa: F401
+                              phase_runs, reference_mask, rms_peak, speed, tick_period, tracking_errors,
+                              work_metrics)
 from ..runner.signals import REF_LABELS
 
 
@@ -44,27 +43,6 @@ def tracking_metrics(rows) -> dict:
         out["single_support"][lab] = rms_peak(err[~ds, j])
         out["double_support"][lab] = rms_peak(err[ds, j])
     return out
-
-
-def joint_power(rows) -> np.ndarray:
-    """(N, 12) P = T thetad [W]."""
-    return np.asarray(rows["torques"], float) * np.asarray(rows["qd"], float)
-
-
-def work_metrics(rows, mass: float, gravity: float, distance: float) -> dict:
-    t = np.asarray(rows["t"], float)
-    P = joint_power(rows)
-    abs_j = np.trapezoid(np.abs(P), t, axis=0)
-    pos_j = np.trapezoid(np.maximum(P, 0.0), t, axis=0)
-    w_pos = float(pos_j.sum())
-    cot = w_pos / (mass * gravity * distance) if distance > 0 and mass > 0 and gravity > 0 else None
-    return {
-        "mechanical_work_J": float(abs_j.sum()),
-        "positive_work_J": w_pos,
-        "mechanical_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, abs_j))),
-        "positive_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, pos_j))),
-        "cost_of_transport": cot,
-    }
 
 
 def step_metrics(rows) -> dict:

@@ -16,6 +16,13 @@ Distance, duration, speed. distance = x of O1 at the last tick - at the first; d
 t_first (the time over which that distance is travelled); speed = distance / duration.
 
 Peak torque. max over the recorded ticks of |T_j| per joint.
+
+Work. Joint power P_j = T_j thetad_j [W]; mechanical work W = int sum_j |P_j| dt and positive
+work W+ = int sum_j max(P_j, 0) dt, by the trapezoidal rule over the recorded ticks.
+Cost of transport COT = W+ / (m g d), d the forward travel of O1 (None unless d > 0).
+
+Overall tracking RMS. sqrt of the mean square of every compared entry of the error array (all
+outputs, all compared ticks): one figure of how well a run tracked its reference.
 """
 from __future__ import annotations
 
@@ -103,6 +110,11 @@ def tracking_rms(rows) -> dict:
     return {lab: rms_peak(err[:, j])["rms"] for j, lab in enumerate(REF_LABELS)}
 
 
+def tracking_rms_overall(rows) -> float | None:
+    """RMS [m] over every compared output and tick (None when nothing was compared)."""
+    return rms_peak(tracking_errors(rows))["rms"]
+
+
 def distance(rows) -> float:
     """Forward travel of O1 [m]: x at the last tick - x at the first."""
     pts = np.asarray(rows["points"], float)
@@ -125,6 +137,27 @@ def peak_torques(rows) -> dict:
     """{joint name: max |T| [N m]} over the recorded ticks."""
     peak = np.max(np.abs(np.asarray(rows["torques"], float)), axis=0)
     return {name: float(v) for name, v in zip(JOINT_NAMES, peak)}
+
+
+def joint_power(rows) -> np.ndarray:
+    """(N, 12) P = T thetad [W]."""
+    return np.asarray(rows["torques"], float) * np.asarray(rows["qd"], float)
+
+
+def work_metrics(rows, mass: float, gravity: float, distance: float) -> dict:
+    t = np.asarray(rows["t"], float)
+    P = joint_power(rows)
+    abs_j = np.trapezoid(np.abs(P), t, axis=0)
+    pos_j = np.trapezoid(np.maximum(P, 0.0), t, axis=0)
+    w_pos = float(pos_j.sum())
+    cot = w_pos / (mass * gravity * distance) if distance > 0 and mass > 0 and gravity > 0 else None
+    return {
+        "mechanical_work_J": float(abs_j.sum()),
+        "positive_work_J": w_pos,
+        "mechanical_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, abs_j))),
+        "positive_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, pos_j))),
+        "cost_of_transport": cot,
+    }
 
 
 def run_summary(rows, body_weight: float | None = None) -> dict:
