@@ -11,6 +11,8 @@ Every figure comes from one run, as ratios of wall times measured back to back o
                    does: part files and the journal), per trial
   local/ray all    the same with every worker; speed-up = (1-worker wall) / (all-worker wall)
   overhead         (engine 1-worker per trial - bare per trial) / bare per trial
+  CPU overhead     the same in CPU seconds (the command's process + the worker's per trial): the
+                   figure that holds on a loaded machine, where wall ratios measure the other load
 The workers are started and warmed before the timing (their start-up is printed apart).
 Targets (printed, never asserted): speed-up >= 1.8 with 2 workers; overhead <= 5 % per 2-cycle trial.
 """
@@ -36,27 +38,27 @@ def _study(cycles: int, trials: int):
                             "seed": 1, "run": {"cycles": cycles}})
 
 
-def bare(study) -> float:
-    """Wall s per trial of a hand-written loop over the runner."""
+def bare(study) -> tuple[float, float]:
+    """(wall s, CPU s) per trial of a hand-written loop over the runner."""
     from humanoid_gait.config import load_config
     from humanoid_gait.sim import Simulation
     trials = study.trials()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for t in trials:
         cfg = load_config(study.walker_config, study.overrides_for(t.params))
         rec = Simulation(cfg).run(**study.run_length())
         assert rec.status == "ok", rec.message
-    return (time.perf_counter() - t0) / len(trials)
+    return (time.perf_counter() - t0) / len(trials), (time.process_time() - c0) / len(trials)
 
 
-def in_process(study) -> float:
+def in_process(study) -> tuple[float, float]:
     from humanoid_gait.study.sweep import study_tasks
     from humanoid_gait.study.trial import run_task
     tasks = study_tasks(study, study.trials())
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for task in tasks:
         assert run_task(task)["status"] == "ok"
-    return (time.perf_counter() - t0) / len(tasks)
+    return (time.perf_counter() - t0) / len(tasks), (time.process_time() - c0) / len(tasks)
 
 
 def through_engine(study, engine_name: str, workers: int, address=None) -> dict:
@@ -78,14 +80,16 @@ def through_engine(study, engine_name: str, workers: int, address=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="bench-studies-") as tmp:
         store = ResultStore(Path(tmp) / "r", study, fresh=True)
         progress = StudyProgress(len(trials), 0, "bench", stream=io.StringIO())
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rows = list(run_tasks(engine, study_tasks(study, trials), store, progress))
-        wall = time.perf_counter() - t0
+        wall, parent_cpu = time.perf_counter() - t0, time.process_time() - c0
         store.close()
     engine.close()
     bad = [r for r in rows if r["status"] != "ok"]
     assert not bad, bad[0]["reason"]
-    return {"start_s": start, "per_trial_s": wall / len(trials), "workers": engine.workers}
+    worker_cpu = sum(r["cpu_time_s"] for r in rows)
+    return {"start_s": start, "per_trial_s": wall / len(trials), "workers": engine.workers,
+            "cpu_per_trial_s": (parent_cpu + worker_cpu) / len(trials), "parent_cpu_per_trial_s": parent_cpu / len(trials)}
 
 
 def run(opts) -> dict:
@@ -97,14 +101,15 @@ def run(opts) -> dict:
     res = {"trials": opts.trials, "cycles": opts.cycles, "workers": workers, "cpus": available_cpus(),
            "load_average_at_start": list(os.getloadavg())}
     bare(_study(opts.cycles, 2))                          # the first build of each stage in this process
-    res["bare_s"] = bare(study)
-    res["trial_in_process_s"] = in_process(study)
+    res["bare_s"], res["bare_cpu_s"] = bare(study)
+    res["trial_in_process_s"], res["trial_in_process_cpu_s"] = in_process(study)
     engines = ["local"] + ([] if opts.no_ray else ["ray"])
     for name in engines:
         one = through_engine(study, name, 1)
         many = through_engine(study, name, workers)
         res[name] = {"one": one, "all": many, "speedup": one["per_trial_s"] / many["per_trial_s"],
                      "overhead": one["per_trial_s"] / res["bare_s"] - 1.0,
+                     "cpu_overhead": one["cpu_per_trial_s"] / res["bare_cpu_s"] - 1.0,
                      "throughput_one_per_s": 1.0 / one["per_trial_s"],
                      "throughput_all_per_s": 1.0 / many["per_trial_s"]}
     res["load_average_at_end"] = list(os.getloadavg())
@@ -115,9 +120,10 @@ def render(res: dict) -> str:
     lines = [f"studies: {res['trials']} trials of {res['cycles']} gait cycles, {res['workers']} workers "
              f"({res['cpus']} CPUs), load average at start {res['load_average_at_start'][0]:.2f}, "
              f"at end {res['load_average_at_end'][0]:.2f}",
-             f"  bare runner             {1e3 * res['bare_s']:8.1f} ms/trial",
-             f"  trial in-process        {1e3 * res['trial_in_process_s']:8.1f} ms/trial "
-             f"(+{100 * (res['trial_in_process_s'] / res['bare_s'] - 1):.1f} %: the study's metrics and row)"]
+             f"  bare runner             {1e3 * res['bare_s']:8.1f} ms/trial wall, {1e3 * res['bare_cpu_s']:.1f} ms CPU",
+             f"  trial in-process        {1e3 * res['trial_in_process_s']:8.1f} ms/trial wall, "
+             f"{1e3 * res['trial_in_process_cpu_s']:.1f} ms CPU "
+             f"(CPU +{100 * (res['trial_in_process_cpu_s'] / res['bare_cpu_s'] - 1):.1f} %: the study's metrics and row)"]
     for name in ("local", "ray"):
         if name not in res:
             continue
@@ -130,7 +136,9 @@ def render(res: dict) -> str:
                   f"{e['throughput_all_per_s']:.2f} trials/s (start + warm-up {e['all']['start_s']:.1f} s)",
                   f"  {name:5s} speed-up          {e['speedup']:8.2f} x   (target >= {TARGET_SPEEDUP_2} with 2) {sp_ok}",
                   f"  {name:5s} overhead          {100 * e['overhead']:8.1f} %   (target <= "
-                  f"{100 * TARGET_OVERHEAD:.0f} % per trial vs bare) {ov_ok}"]
+                  f"{100 * TARGET_OVERHEAD:.0f} % per trial vs bare, wall) {ov_ok}",
+                  f"  {name:5s} CPU overhead      {100 * e['cpu_overhead']:8.1f} %   (CPU s of the command and its "
+                  f"worker per trial vs bare; {1e3 * e['one']['parent_cpu_per_trial_s']:.1f} ms in the command)"]
     return "\n".join(lines)
 
 

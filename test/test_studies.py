@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -41,7 +40,7 @@ def cli(*args: str) -> int:
 
 
 def comparable(row: dict) -> dict:
-    return {k: v for k, v in row.items() if k not in ("wall_time_s", "worker")}
+    return {k: v for k, v in row.items() if k not in ("wall_time_s", "cpu_time_s", "worker")}
 
 
 # --- the study file ---------------------------------------------------------------------------------
@@ -275,6 +274,23 @@ def test_the_best_config_of_tune_runs_in_bringup(tmp_path):
     summary, _ = run_bringup(tmp_path, "best", "--composed", "--no-viz", "--cycles", "1",
                              "--walker-config", str(root / "best.yaml"))
     assert summary["ok"] and summary["cycles"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@pytest.mark.slow
+def test_graph_every_runs_that_trial_in_bringup_beside_the_in_process_run(tmp_path):
+    from ros_support import private_domain_id
+    body = {"name": "graph", "parameters": {"walker.mass": {"values": [70.0, 80.0]}},
+            "run": {"cycles": 1, "graph_every": 2,
+                    "graph_args": ["--composed", "--domain-id", str(private_domain_id())]}}
+    path = write_study(tmp_path / "graph.yaml", body)
+    assert cli("sweep", str(path), "--out", str(tmp_path / "r"), "--workers", "1") == 0
+    from humanoid_gait.study.store import read_table
+    first, second = read_table(tmp_path / "r" / "results.parquet")
+    assert first["graph_status"] == "ok" and first["graph_cycles"] == first["cycles"] == 1
+    assert first["graph_exit_code"] == 0
+    assert second.get("graph_status") is None and second["status"] == "ok"
 
 
 @pytest.mark.slow

@@ -1,6 +1,6 @@
 """The ROS graph for a subset of a study's trials (run.graph_every: K runs every K-th trial through
 `bringup` as well, with the trial's resolved config as its --walker-config): its summary's status,
-cycles and tracking figures go into the trial's row beside the in-process ones."""
+cycles and exit code go into the trial's row beside the in-process ones."""
 from __future__ import annotations
 
 import json
@@ -17,7 +17,8 @@ GRAPH_TIMEOUT = 900.0        # wall s for one bringup run
 
 def write_walker_config(cfg: dict, path: Path, header: str = "") -> Path:
     """A config as a ROS 2 parameter file bringup --walker-config (and load_config) reads."""
-    text = yaml.safe_dump({"/**": {"ros__parameters": cfg}}, sort_keys=False)
+    text = yaml.safe_dump({"/**": {"ros__parameters": cfg}}, sort_keys=False, default_flow_style=None,
+                          width=110)
     path.write_text((header + "\n" if header else "") + text)
     return path
 
@@ -42,7 +43,6 @@ def run_graph(cfg: dict, study, ctx) -> dict:
             tail = (proc.stderr or proc.stdout or "").strip().splitlines()[-1:] or [""]
             return {"graph_status": "error", "graph_reason": f"bringup exited {proc.returncode}: {tail[0]}"}
         s = json.loads(summary.read_text())
-    analysis = s.get("analysis") or {}
     return {"graph_status": "ok" if s.get("ok") else "failed", "graph_reason": s.get("failure") or "",
             "graph_cycles": s.get("cycles"), "graph_exit_code": proc.returncode,
             "graph_wall_s": s.get("wall_s")}

@@ -145,14 +145,7 @@ def pareto_plot(path: Path, rows, title: str, highlight: dict | None = None) -> 
     for name, row in (highlight or {}).items():
         if row is not None and _num(row.get("cost_of_transport")) is not None:
             ax.plot(row["tracking_rms_m"] * 1e3, row["cost_of_transport"], "*", ms=14, label=name)
-    ax.set_xlabel("tracking RMS [mm]")
-    ax.set_ylabel("cost of transport W+/(m g d)")
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, ax, path, "tracking RMS [mm]", "cost of transport W+/(m g d)", title)
 
 
 def history_plot(path: Path, rows, title: str, minimise: bool = True) -> Path | None:
@@ -177,8 +170,13 @@ def history_plot(path: Path, rows, title: str, minimise: bool = True) -> Path | 
         ax.plot(pruned, [lo] * len(pruned), "v", color="C1", ms=5, label="pruned")
     if bad:
         ax.plot(bad, [lo] * len(bad), "x", color="0.4", ms=5, label="fell / infeasible")
-    ax.set_xlabel("trial")
-    ax.set_ylabel("objective")
+    return _save(fig, ax, path, "trial", "objective", title)
+
+
+def _save(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
+    import matplotlib.pyplot as plt
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()

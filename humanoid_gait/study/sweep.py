@@ -25,13 +25,19 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None, help="with --engine ray: the address of a running Ray cluster")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="humanoid-gait sweep", description=__doc__.split("\n\n")[0])
-    p.add_argument("study", help="study file (YAML; see docs/studies.md)")
-    p.add_argument("--out", default=None, help="results directory (default ./<study name>-results)")
+def study_parser(command: str, doc: str, study_help: str, out_default: str) -> argparse.ArgumentParser:
+    """The options sweep and tune share: the study file, the results directory, the engine."""
+    p = argparse.ArgumentParser(prog=f"humanoid-gait {command}", description=doc.split("\n\n")[0])
+    p.add_argument("study", help=study_help)
+    p.add_argument("--out", default=None, help=f"results directory (default ./<study name>-{out_default})")
     p.add_argument("--fresh", action="store_true", help="discard the results directory's earlier trials")
-    p.add_argument("--max-trials", type=int, default=None, help="run at most this many of the remaining trials")
     add_engine_options(p)
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = study_parser("sweep", __doc__, "study file (YAML; see docs/studies.md)", "results")
+    p.add_argument("--max-trials", type=int, default=None, help="run at most this many of the remaining trials")
     return p
 
 

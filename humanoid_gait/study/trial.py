@@ -71,7 +71,7 @@ def run_task(task: dict) -> dict:
     """The result row of one trial (never raises)."""
     worker_setup()
     from .spec import StudyError, study_from_dict
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     tr = task["trial"]
     row = {"trial": tr["trial"], "point": tr["point"], "repeat": tr["repeat"], "seed": tr["seed"],
            "status": "error", "reason": "", "sustainable": False, "config": None}
@@ -100,6 +100,7 @@ def run_task(task: dict) -> dict:
         where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
         row["status"], row["reason"] = "error", f"{type(exc).__name__}: {exc}{where}"
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.process_time() - cpu0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return {k: _plain(v) for k, v in row.items()}
 

@@ -30,19 +30,15 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError, flatten, load_config
-from .sweep import Interrupted, add_engine_options, run_tasks, study_tasks
+from .sweep import Interrupted, run_tasks, study_parser, study_tasks
 
 SAMPLERS = ("tpe", "cmaes", "random")
 TUNE_KEYS = {"sampler", "trials", "batch", "objective", "direction", "constraints", "pruner", "penalty"}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="humanoid-gait tune", description=__doc__.split("\n\n")[0])
-    p.add_argument("study", help="study file with a tune: section (docs/studies.md)")
-    p.add_argument("--out", default=None, help="results directory (default ./<study name>-tune)")
-    p.add_argument("--fresh", action="store_true", help="discard the results directory's earlier trials")
+    p = study_parser("tune", __doc__, "study file with a tune: section (docs/studies.md)", "tune")
     p.add_argument("--trials", type=int, default=None, help="override tune.trials")
-    add_engine_options(p)
     return p
 
 
@@ -160,7 +156,8 @@ def best_config_text(study_spec, params: dict, row: dict, spec: TuneSpec) -> str
               f"{spec.objective} = {row.get(spec.objective)!r} ({spec.direction}), constraints "
               f"{spec.constraints or 'none'}.\n# Tuned: " + ", ".join(f"{k} = {v!r}" for k, v in params.items())
               + "\n# Use: humanoid-gait bringup --walker-config THIS_FILE")
-    return header + "\n" + yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
+    return header + "\n" + yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False,
+                                       default_flow_style=None, width=110)
 
 
 def main(argv: list[str] | None = None) -> int:
