@@ -193,6 +193,15 @@ def test_a_results_directory_of_another_study_is_refused(tmp_path, capsys):
 
 
 # --- tune -----------------------------------------------------------------------------------------------
+def test_a_tune_objective_that_is_no_metric_is_refused_naming_it(tmp_path, capsys):
+    body = {"parameters": {"opc.r_ss": {"low": 0.5, "high": 2.0, "scale": True}}, "run": {"cycles": 2},
+            "tune": {"objective": "cost_of_transprot"}}
+    path = write_study(tmp_path / "t.yaml", body)
+    assert cli("tune", str(path), "--out", str(tmp_path / "r")) == 2
+    err = capsys.readouterr().err
+    assert "cost_of_transprot" in err and "did you mean cost_of_transport" in err
+
+
 def _tune(tmp_path: Path, name: str, sampler: str, workers: int, batch: int, trials: int) -> Path:
     body = {"name": "toy-tune", "seed": 11,
             "parameters": {"gait.speed_ss": {"low": 0.1, "high": 0.5}, "gait.step_length": {"low": 0.2, "high": 0.6}},

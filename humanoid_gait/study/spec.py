@@ -308,6 +308,11 @@ def study_from_dict(raw: dict, path: Path | None = None, check: bool = True) -> 
                   base_overrides=overrides, parameters=parameters, sampling=sampling, samples=int(samples or 0),
                   repeats=int(raw.get("repeats", 1)), seed=int(raw.get("seed", 0)), run=run,
                   metrics=raw.get("metrics"), tune=dict(raw.get("tune") or {}), raw=raw)
+    gridless = [p.name for p in parameters if p.values is None and p.num is None]
+    if sampling == "grid" and gridless:
+        if not study.tune:                       # a tune-only file needs no grid
+            raise StudyError(f"parameters.{gridless[0]}: grid sampling needs values or num")
+        return study
     if check and not run.get("evaluator"):       # the in-process runner: every point's config must load
         for point in study.points() if sampling == "grid" else study.points()[:1]:
             try:

@@ -65,6 +65,17 @@ def run_tasks(engine, tasks, store, progress):
             signal.signal(s, h)
 
 
+def start_engine(engine, command: str) -> bool:
+    """Start the engine; False (after a one-line message) when its package is missing."""
+    try:
+        engine.start()
+    except ImportError as exc:
+        print(f"humanoid-gait {command}: --engine {engine.name} needs {exc.name or exc} "
+              f"(pip install -r requirements.txt)", file=sys.stderr)
+        return False
+    return True
+
+
 def study_tasks(study, trials) -> list[dict]:
     return [{"study": study.raw, "study_path": str(study.path) if study.path else None,
              "trial": {"trial": t.trial, "point": t.point, "repeat": t.repeat, "seed": t.seed,
@@ -78,16 +89,21 @@ def main(argv: list[str] | None = None) -> int:
     from .spec import load_study
     from .store import ResultStore
     try:
+        import pyarrow  # noqa: F401  (the results table; checked before any trial runs)
+    except ImportError:
+        print("humanoid-gait sweep: needs pyarrow (pip install -r requirements.txt)", file=sys.stderr)
+        return 2
+    try:
         if args.workers is not None and args.workers < 1:
             raise ConfigError(f"--workers = {args.workers}: expected a whole number >= 1")
         study = load_study(args.study)
+        trials = study.trials()
+        engine = make_engine(args.engine, args.workers, args.address)
         out = Path(args.out or f"{study.name}-results")
         store = ResultStore(out, study, fresh=args.fresh)
-        engine = make_engine(args.engine, args.workers, args.address)
     except (ConfigError, ValueError) as exc:
         print(f"humanoid-gait sweep: {exc}", file=sys.stderr)
         return 2
-    trials = study.trials()
     done = store.done_trials()
     todo = [t for t in trials if t.trial not in done]
     if args.max_trials is not None:
@@ -98,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         if todo:
-            engine.start()
+            if not start_engine(engine, "sweep"):
+                return 2
             for _ in run_tasks(engine, study_tasks(study, todo), store, progress):
                 pass
     except (Interrupted, KeyboardInterrupt) as exc:

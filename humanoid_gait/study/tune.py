@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 
 from ..config import ConfigError, flatten, load_config
-from .sweep import Interrupted, run_tasks, study_parser, study_tasks
+from .sweep import Interrupted, run_tasks, start_engine, study_parser, study_tasks
 
 SAMPLERS = ("tpe", "cmaes", "random")
 TUNE_KEYS = {"sampler", "trials", "batch", "objective", "direction", "constraints", "pruner", "penalty"}
@@ -71,6 +71,16 @@ class TuneSpec:
         self.pruner = None if pr in (None, "none", False) else {"startup_trials": int((pr or {}).get("startup_trials", 5)),
                                                                 "warmup_cycles": int((pr or {}).get("warmup_cycles", 1))}
         self.penalty = float(t.get("penalty", 1.0e6))
+        if not study.run.get("evaluator"):       # the runner's columns (a plug-in names its own)
+            from .trial import METRIC_COLUMNS
+            known = set(METRIC_COLUMNS) | {"sustainable"}
+            for what, name in [("objective", self.objective)] + [(f"constraints[{i}].metric", c["metric"])
+                                                                 for i, c in enumerate(self.constraints)]:
+                if name not in known:
+                    import difflib
+                    near = difflib.get_close_matches(name, sorted(known), n=1)
+                    raise StudyError(f"tune.{what} = {name!r}: not a metric of the runner"
+                                     + (f" (did you mean {near[0]}?)" if near else ""))
         if not study.parameters:
             raise StudyError("tune: the study has no parameters to tune")
         for p in study.parameters:
@@ -171,13 +181,18 @@ def main(argv: list[str] | None = None) -> int:
         spec = TuneSpec(study_spec)
         if args.trials is not None:
             spec.trials = int(args.trials)
+        engine = make_engine(args.engine, args.workers, args.address)
         out = Path(args.out or f"{study_spec.name}-tune")
         store = ResultStore(out, study_spec, fresh=args.fresh, kind="tune")
-        engine = make_engine(args.engine, args.workers, args.address)
     except (ConfigError, ValueError) as exc:
         print(f"humanoid-gait tune: {exc}", file=sys.stderr)
         return 2
-    import optuna
+    try:
+        import optuna
+        import pyarrow  # noqa: F401  (the trials table)
+    except ImportError as exc:
+        print(f"humanoid-gait tune: needs {exc.name} (pip install -r requirements.txt)", file=sys.stderr)
+        return 2
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -193,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{spec.objective} {spec.direction} -> {out}", file=sys.stderr)
     code = 0
     try:
-        engine.start()
+        if not start_engine(engine, "tune"):
+            return 2
         while True:
             n_done = len([t for t in study.get_trials(deepcopy=False) if t.state.is_finished()])
             if n_done >= spec.trials:
