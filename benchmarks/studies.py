@@ -11,6 +11,8 @@ Every figure comes from one run, as ratios of wall times measured back to back o
                    does: part files and the journal), per trial
   local/ray all    the same with every worker; speed-up = (1-worker wall) / (all-worker wall)
   overhead         (engine 1-worker per trial - bare per trial) / bare per trial
+  overhead, fastest  the fastest of the trials' round trips through a warm 1-worker engine (one in
+                   flight) against the fastest bare trial: the least disturbed by other load
   CPU overhead     the same in CPU seconds (the command's process + the worker's per trial): the
                    figure that holds on a loaded machine, where wall ratios measure the other load
 The workers are started and warmed before the timing (their start-up is printed apart).
@@ -44,11 +46,47 @@ def bare(study) -> tuple[float, float]:
     from humanoid_gait.sim import Simulation
     trials = study.trials()
     t0, c0 = time.perf_counter(), time.process_time()
+    each = []
     for t in trials:
+        t1 = time.perf_counter()
         cfg = load_config(study.walker_config, study.overrides_for(t.params))
         rec = Simulation(cfg).run(**study.run_length())
         assert rec.status == "ok", rec.message
+        each.append(time.perf_counter() - t1)
+    BARE_EACH[:] = each
     return (time.perf_counter() - t0) / len(trials), (time.process_time() - c0) / len(trials)
+
+
+BARE_EACH: list = []        # the last bare() call's wall s of each trial
+
+
+def round_trips(study, engine_name: str) -> list:
+    """Wall s of each trial through a warm 1-worker engine, one trial in flight at a time (submit to
+    row written): its fastest against the bare runner's fastest is the overhead least disturbed by
+    other load on the machine."""
+    from humanoid_gait.study.engines import make_engine
+    from humanoid_gait.study.progress import StudyProgress
+    from humanoid_gait.study.store import ResultStore
+    from humanoid_gait.study.sweep import study_tasks
+    trials = study.trials()
+    engine = make_engine(engine_name, 1)
+    engine.start()
+    warm = study_tasks(study, trials[:1])
+    warm[0]["trial"] = dict(warm[0]["trial"], trial=10_000)
+    list(engine.run(warm))
+    out = []
+    with tempfile.TemporaryDirectory(prefix="bench-studies-") as tmp:
+        store = ResultStore(Path(tmp) / "r", study, fresh=True)
+        progress = StudyProgress(len(trials), 0, "bench", stream=io.StringIO())
+        for task in study_tasks(study, trials):
+            t0 = time.perf_counter()
+            for _task, row in engine.run([task], in_flight=1):
+                store.write(row)
+                progress.update(row)
+            out.append(time.perf_counter() - t0)
+        store.close()
+    engine.close()
+    return out
 
 
 def in_process(study) -> tuple[float, float]:
@@ -112,6 +150,12 @@ def run(opts) -> dict:
                      "cpu_overhead": one["cpu_per_trial_s"] / res["bare_cpu_s"] - 1.0,
                      "throughput_one_per_s": 1.0 / one["per_trial_s"],
                      "throughput_all_per_s": 1.0 / many["per_trial_s"]}
+        res["bare_each_s"] = list(BARE_EACH)
+        bare(study)
+        trips = round_trips(study, name)
+        res[name]["round_trip_min_s"] = min(trips)
+        res[name]["bare_min_s"] = min(BARE_EACH)
+        res[name]["overhead_min"] = min(trips) / min(BARE_EACH) - 1.0
     res["load_average_at_end"] = list(os.getloadavg())
     return res
 
@@ -137,6 +181,9 @@ def render(res: dict) -> str:
                   f"  {name:5s} speed-up          {e['speedup']:8.2f} x   (target >= {TARGET_SPEEDUP_2} with 2) {sp_ok}",
                   f"  {name:5s} overhead          {100 * e['overhead']:8.1f} %   (target <= "
                   f"{100 * TARGET_OVERHEAD:.0f} % per trial vs bare, wall) {ov_ok}",
+                  f"  {name:5s} overhead, fastest {100 * e['overhead_min']:8.1f} %   (fastest round trip "
+                  f"{1e3 * e['round_trip_min_s']:.1f} ms vs fastest bare trial {1e3 * e['bare_min_s']:.1f} ms) "
+                  + ("PASS" if e["overhead_min"] <= TARGET_OVERHEAD else "MISS"),
                   f"  {name:5s} CPU overhead      {100 * e['cpu_overhead']:8.1f} %   (CPU s of the command and its "
                   f"worker per trial vs bare; {1e3 * e['one']['parent_cpu_per_trial_s']:.1f} ms in the command)"]
     return "\n".join(lines)

@@ -314,3 +314,14 @@ def test_shipped_study_files_load():
     masses = {t.params["walker.mass"] for t in env.trials()}
     heights = {t.params["walker.height"] for t in env.trials()}
     assert min(masses) == 40 and max(masses) == 100 and min(heights) == 1.4 and max(heights) == 2.0
+
+
+@pytest.mark.slow
+def test_the_studies_benchmark_prints_throughput_and_overhead_per_engine(capsys):
+    sys.path.insert(0, str(REPO))
+    from benchmarks import studies
+    assert studies.main(["--trials", "2", "--cycles", "1", "--no-ray"]) == 0
+    out = capsys.readouterr().out
+    for words in ("bare runner", "local 1 worker", "local speed-up", "local overhead", "local CPU overhead"):
+        assert words in out
+    assert "ray" not in out.split("\n", 1)[1]
