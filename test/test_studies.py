@@ -250,6 +250,17 @@ def test_a_trial_worse_than_the_pruning_threshold_stops_at_that_cycle_with_its_i
     assert step == 1 and value > 0.0
 
 
+def test_a_study_keeps_only_the_metrics_it_names():
+    from humanoid_gait.study.trial import run_task
+    with pytest.raises(StudyError, match="cost_of_transprot"):
+        study_from_dict({"metrics": ["cost_of_transprot"]})
+    body = {"parameters": {"walker.mass": [60.0]}, "run": {"cycles": 1}, "metrics": ["cost_of_transport"]}
+    trial = {"trial": 0, "point": 0, "repeat": 0, "seed": 1, "params": {"walker.mass": 60.0}}
+    row = run_task({"study": body, "study_path": None, "trial": trial})
+    assert row["status"] == "ok" and row["cost_of_transport"] > 0 and row["cycles"] == 1
+    assert "tracking_rms_m" not in row and "peak_torque_max_Nm" not in row
+
+
 def test_a_plug_in_that_raises_is_an_error_row_not_a_crash():
     from humanoid_gait.study.trial import run_task
     body = {"parameters": {"walker.mass": [60.0]}, "run": {"cycles": 1, "evaluator": "humanoid_gait.study.toy:nothing"}}

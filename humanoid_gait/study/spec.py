@@ -13,6 +13,7 @@
     repeats: 1                          # trials per point (each its own seed)
     seed: 1
     run: {cycles: 2}                    # or {seconds: 3.0}; max_seconds: the stall limit; graph_every: K
+    metrics: [cost_of_transport, tracking_rms_m]   # the metric columns to keep (default: all)
     tune: {...}                         # humanoid-gait tune only (study/tune.py)
 
 Every trial's overrides are checked by config.load_config before anything runs (a wrong key or
@@ -304,10 +305,20 @@ def study_from_dict(raw: dict, path: Path | None = None, check: bool = True) -> 
     for k in ("seconds", "max_seconds"):
         if k in run:
             _number(f"run.{k}", run[k], positive=True)
+    metrics = raw.get("metrics")
+    if metrics is not None:
+        if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+            raise StudyError("metrics: expected a list of metric names (default: all)")
+        if not run.get("evaluator"):
+            from .trial import METRIC_COLUMNS
+            unknown_metrics = [m for m in metrics if m not in METRIC_COLUMNS]
+            if unknown_metrics:
+                raise StudyError(f"metrics: unknown metric(s) {unknown_metrics} (expected some of "
+                                 f"{', '.join(METRIC_COLUMNS)})")
     study = Study(name=str(raw.get("name") or (path.stem if path else "study")), path=path, walker_config=walker,
                   base_overrides=overrides, parameters=parameters, sampling=sampling, samples=int(samples or 0),
                   repeats=int(raw.get("repeats", 1)), seed=int(raw.get("seed", 0)), run=run,
-                  metrics=raw.get("metrics"), tune=dict(raw.get("tune") or {}), raw=raw)
+                  metrics=metrics, tune=dict(raw.get("tune") or {}), raw=raw)
     gridless = [p.name for p in parameters if p.values is None and p.num is None]
     if sampling == "grid" and gridless:
         if not study.tune:                       # a tune-only file needs no grid

@@ -87,6 +87,9 @@ def run_task(task: dict) -> dict:
         np.random.seed(tr["seed"] % 2 ** 32)          # for plug-ins that draw random numbers
         evaluator = load_evaluator(study.run.get("evaluator"))
         metrics = evaluator(cfg, ctx)
+        if study.metrics is not None:          # the study keeps these (status, reason, cycles always)
+            keep = set(study.metrics) | {"status", "reason", "cycles", "cycles_wanted", "sustainable"}
+            metrics = {k: v for k, v in metrics.items() if k in keep}
         row.update(metrics)
         row["intermediate"] = json.dumps(ctx.intermediate) if ctx.intermediate else None
         every = int(study.run.get("graph_every") or 0)

@@ -81,6 +81,11 @@ class TuneSpec:
                     near = difflib.get_close_matches(name, sorted(known), n=1)
                     raise StudyError(f"tune.{what} = {name!r}: not a metric of the runner"
                                      + (f" (did you mean {near[0]}?)" if near else ""))
+        if study.metrics is not None:
+            dropped = [m for m in [self.objective] + [c["metric"] for c in self.constraints]
+                       if m not in study.metrics and m not in ("cycles", "sustainable")]
+            if dropped:
+                raise StudyError(f"metrics: the study drops {dropped}, which tune needs")
         if not study.parameters:
             raise StudyError("tune: the study has no parameters to tune")
         for p in study.parameters:
