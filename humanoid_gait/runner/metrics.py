@@ -22,6 +22,13 @@ active at each tick): the same metrics over the ticks each law computed. A law's
 over its stretches of x of O1 at the first tick after the stretch (the last tick for the final one)
 - x at its first tick; its duration the same sum of times; a tracking error counts for the law that
 published the reference (tick j), a torque for the law active at its tick.
+
+Work. Joint power P_j = T_j thetad_j [W]; mechanical work W = int sum_j |P_j| dt and positive
+work W+ = int sum_j max(P_j, 0) dt, by the trapezoidal rule over the recorded ticks.
+Cost of transport COT = W+ / (m g d), d the forward travel of O1 (None unless d > 0).
+
+Overall tracking RMS. sqrt of the mean square of every compared entry of the error array (all
+outputs, all compared ticks): one figure of how well a run tracked its reference.
 """
 from __future__ import annotations
 
@@ -109,6 +116,11 @@ def tracking_rms(rows) -> dict:
     return {lab: rms_peak(err[:, j])["rms"] for j, lab in enumerate(REF_LABELS)}
 
 
+def tracking_rms_overall(rows) -> float | None:
+    """RMS [m] over every compared output and tick (None when nothing was compared)."""
+    return rms_peak(tracking_errors(rows))["rms"]
+
+
 def distance(rows) -> float:
     """Forward travel of O1 [m]: x at the last tick - x at the first."""
     pts = np.asarray(rows["points"], float)
@@ -165,6 +177,27 @@ def metrics_by_law(rows, laws) -> dict:
             m["peak_torque_Nm"] = {n: float(v) for n, v in zip(JOINT_NAMES, peak)}
         out[name] = m
     return out
+
+
+def joint_power(rows) -> np.ndarray:
+    """(N, 12) P = T thetad [W]."""
+    return np.asarray(rows["torques"], float) * np.asarray(rows["qd"], float)
+
+
+def work_metrics(rows, mass: float, gravity: float, distance: float) -> dict:
+    t = np.asarray(rows["t"], float)
+    P = joint_power(rows)
+    abs_j = np.trapezoid(np.abs(P), t, axis=0)
+    pos_j = np.trapezoid(np.maximum(P, 0.0), t, axis=0)
+    w_pos = float(pos_j.sum())
+    cot = w_pos / (mass * gravity * distance) if distance > 0 and mass > 0 and gravity > 0 else None
+    return {
+        "mechanical_work_J": float(abs_j.sum()),
+        "positive_work_J": w_pos,
+        "mechanical_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, abs_j))),
+        "positive_work_per_joint_J": dict(zip(JOINT_NAMES, map(float, pos_j))),
+        "cost_of_transport": cot,
+    }
 
 
 def run_summary(rows, body_weight: float | None = None, laws=None) -> dict:
