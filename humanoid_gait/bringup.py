@@ -111,6 +111,10 @@ class Supervisor:
     def publish_stop(self, body: dict) -> None:
         self.stop_pub.publish(c.CONTROL_TYPE(data=json.dumps(body)))
 
+    def request_stop(self, reason: str) -> None:
+        """Stop the plant at the next tick boundary (as SIGINT does), e.g. when the disk is full."""
+        self.stop_requested = self.stop_requested or reason
+
     def finish(self) -> None:
         if not self.done.done():
             self.done.set_result(True)
@@ -236,8 +240,7 @@ class Supervisor:
             self.plant_report_at = time.perf_counter()
         # without a recorder: wait (REPORT_GRACE at most, see _heartbeat) for every node's counts;
         # a dead or hung ("lost") node will not report
-        if ((final in self.reports or final in self.faults.lost)
-                and set(self.plan.node_names) - self.faults.lost <= set(self.reports)):
+        if (final in self.reports or final in self.faults.lost) and self.faults.finished():
             self.finish()
 
     def _heartbeat(self) -> None:
@@ -274,16 +277,21 @@ class Supervisor:
                 self.say(f"{name} (pid {proc.pid}) did not exit in {EXIT_DEADLINE} s: killing it")
                 proc.kill()
                 proc.wait()
+        executor = getattr(self, "executor", None)      # none when the start failed early
         for node in self.nodes:
             node.close()
-            self.executor.remove_node(node)
+            if executor is not None:
+                executor.remove_node(node)
             node.destroy_node()
-        self._stop_live()
+        if executor is not None:
+            self._stop_live()
         if self._latency_fd is not None:
             os.close(self._latency_fd)          # releases the wake-up latency request
             self._latency_fd = None
-        self.executor.shutdown()
-        self.node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        if getattr(self, "node", None) is not None:
+            self.node.destroy_node()
         rclpy.try_shutdown()
 
 
@@ -300,6 +308,18 @@ def _die_with_parent() -> None:
         _LIBC.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
+def _save_traceback(plan: RunPlan) -> str:
+    """The current exception's traceback into the run's log directory (not onto the user's terminal):
+    ' (traceback: <file>)', or '' when it cannot be written."""
+    try:
+        path = plan.log_dir / "bringup.traceback.txt"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(traceback.format_exc())
+    except OSError:
+        return ""
+    return f" (traceback: {path})"
+
+
 def prepare_run(args: argparse.Namespace, overrides: dict[str, Any], files: list[str]) -> RunPlan:
     """The run plan, checked completely before any process starts (humanoid_gait.supervision): parameter
     files, node parameters and core keys with their overrides, the starting posture, the controller;
@@ -310,10 +330,12 @@ def prepare_run(args: argparse.Namespace, overrides: dict[str, Any], files: list
                              [*c.STAGE_NODES, c.RECORDER, c.VISUALIZER])
     plan = RunPlan(args, overrides, files)
     sv.validate_plan(plan)
+    sv.check_destinations(plan)
     note = sv.run_note(plan.run_name)
     sv.claim_domain(plan.domain_id, note)
     if plan.record:
         sv.claim_bag(plan.bag_path, note)
+        sv.check_existing_bag(plan)
     return plan
 
 
@@ -326,6 +348,10 @@ def main(argv: list[str] | None = None) -> int:
         kind = "configuration error: " if isinstance(error, ConfigError) else ""
         print(f"bringup: {kind}{error}", file=sys.stderr, flush=True)
         return EXIT_CONFIG
+    except OSError as error:              # e.g. a lock or the bag directory cannot be touched
+        print(f"bringup: {error.strerror or error}" + (f": {error.filename}" if error.filename else ""),
+              file=sys.stderr, flush=True)
+        return EXIT_CONFIG
     except KeyboardInterrupt:             # Ctrl-C before anything started: nothing to end
         print("bringup: interrupted before the run started", file=sys.stderr, flush=True)
         return 130
@@ -336,15 +362,21 @@ def main(argv: list[str] | None = None) -> int:
         sup.run()
     except (ConfigError, GaitError, ValueError) as error:   # composed mode: a node's constructor
         sup.failure = f"configuration: {error}"
+    except OSError as error:              # e.g. the disk filled up while the run was being set up
+        sup.failure = f"bringup: {error.strerror or error}" + (f": {error.filename}" if error.filename else "")
     except Exception as error:            # never leave without ending the children and the bag
-        traceback.print_exc()
-        sup.failure = f"internal error in bringup: {error!r}"
+        sup.failure = f"internal error in bringup: {error!r}{_save_traceback(plan)}"
     finally:
+        sup.faults.note_unreported_observers()
         sup.stop()
     summary = summarise(plan, sup, time.perf_counter() - wall)
+    summary_error = ""
     if plan.summary_path is not None:
-        plan.summary_path.parent.mkdir(parents=True, exist_ok=True)
-        plan.summary_path.write_text(json.dumps(summary, indent=2))
+        try:
+            plan.summary_path.parent.mkdir(parents=True, exist_ok=True)
+            plan.summary_path.write_text(json.dumps(summary, indent=2))
+        except OSError as error:          # e.g. the disk is full: one line, the printed summary stays
+            summary_error = f"bringup: cannot write the summary {plan.summary_path}: {error.strerror or error}"
     if not plan.record and plan.log_dir.is_dir():
         if summary["ok"]:
             shutil.rmtree(plan.log_dir, ignore_errors=True)     # the temporary logs of a run without a bag
@@ -352,8 +384,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[bringup] logs: {plan.log_dir}", flush=True)
     if not args.quiet:
         print_summary(summary)
-        if plan.summary_path is not None:
+        if plan.summary_path is not None and not summary_error:
             print(f"[bringup] summary: {plan.summary_path}")
+    if summary_error:
+        print(summary_error, file=sys.stderr, flush=True)
+        return EXIT_FAILED
     return EXIT_OK if summary["ok"] else EXIT_FAILED
 
 

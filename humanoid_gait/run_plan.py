@@ -106,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bag-dir", default="bags", help="directory of the recorded bag (default bags/)")
     p.add_argument("--run-name", default=None,
                    help="bag name without .mcap (default run-YYYYmmdd-HHMMSS-PID: start time and bringup's pid)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing bag of the same name (default: refuse to start)")
     p.add_argument("--no-bag", action="store_true",
                    help="run without the recorder; writes no file into --bag-dir (the summary is printed, and "
                         "written only to --summary-json; the nodes' logs go to a temporary directory)")

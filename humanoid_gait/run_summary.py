@@ -3,11 +3,57 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from humanoid_gait import topics as T
+from humanoid_gait.bag.reader import BagError, open_bag, raw_messages, summary_counts
 from humanoid_gait.bag.rows import read_run
 from humanoid_gait.model.phases import PHASES
-from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, STAGE_NODES, VISUALIZER
+from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, STAGE_NODES, TORQUE, VISUALIZER
+from humanoid_gait.nodes.parameters import core_config_of
 from humanoid_gait.realtime import describe
 from humanoid_gait.runner.metrics import contact_lines, run_summary
+
+
+def bag_counts(path) -> dict[str, int] | None:
+    """Messages per topic in the bag file (its summary, else a scan of what is readable); None when
+    there is no readable bag."""
+    if path is None or not Path(path).is_file():
+        return None
+    counts = summary_counts(path)
+    if counts is not None:
+        return counts
+    try:
+        return dict(open_bag(path).counts)
+    except (BagError, OSError):
+        return None
+
+
+def recorded_loss(published: dict[str, int], recorded: dict[str, int] | None) -> dict[str, int]:
+    """Messages lost per topic: what the reporting publishers published minus what the bag holds, for
+    every topic the bag records (a channel of the file); {} without a bag."""
+    if recorded is None:
+        return {}
+    return {t: n - recorded.get(t, 0) for t, n in sorted(published.items())
+            if t in recorded and n > recorded.get(t, 0)}
+
+
+def loss_line(lost: dict[str, int]) -> str:
+    return f"LOST {sum(lost.values())} messages on {len(lost)} topics"
+
+
+def ticks_in_bag(path, tick_period_ns: int) -> int | None:
+    """The ticks the plant completed as the bag shows them: the last tick with results
+    (/plant/joint_accel, published once per stepped tick) + 1; None without a readable bag."""
+    if path is None or not Path(path).is_file():
+        return None
+    try:
+        records, _ = raw_messages(path, topics=[T.JOINT_ACCEL.name])
+    except (BagError, OSError):
+        return None
+    return max((r.log_time // tick_period_ns for r in records), default=-1) + 1
+
+
+def tick_period_ns(plan) -> int:
+    return int(round(core_config_of(plan.parameters[PLANT])["simulation"]["dt"] * 1e9))
 
 
 def summarise(plan, sup, wall: float) -> dict:
@@ -18,11 +64,33 @@ def summarise(plan, sup, wall: float) -> dict:
         published.update(sup.reports.get(name, {}).get("published", {}))
     recorder = sup.reports.get(RECORDER, {})
     controller = sup.reports.get(CONTROLLER, {})
+    part = Path(str(plan.bag_path) + ".part")
+    bag_file = recorder.get("bag") or (str(plan.bag_path) if plan.bag_path.exists() else None)
+    readable = bag_file or (str(part) if part.exists() else None)
+    lost_by_topic = recorded_loss(published, bag_counts(readable)) if plan.record else {}
+    failure = sup.failure
+    pause = max(recorder.get("paused_s") or [0.0])
+    lease = recorder.get("lease_s")
+    if lease and pause > lease:
+        # beyond the DDS lease the publishers dropped the recorder as a reader: the run fails on purpose
+        failure = failure or (f"recorder: did not run for {pause:.1f} s, beyond the {lease:g} s DDS lease "
+                              f"(its subscriptions were dropped): {loss_line(lost_by_topic)}")
+    if lost_by_topic:
+        failure = failure or loss_line(lost_by_topic)
+    ticks, ticks_from = plant.get("ticks", 0), "plant"
+    if not plant:
+        # the plant died: the ticks that ran, as the bag shows them (else the torque stage's count)
+        from_bag = ticks_in_bag(readable, tick_period_ns(plan)) if plan.record else None
+        if from_bag is not None:
+            ticks, ticks_from = from_bag, "bag"
+        else:
+            ticks, ticks_from = int(sup.reports.get(TORQUE, {}).get("ticks", 0)), TORQUE
     summary = {
         "run_name": plan.run_name, "mode": "composed" if plan.composed else "processes",
-        "domain_id": plan.domain_id, "ok": not sup.failure and bool(plant), "failure": sup.failure,
+        "domain_id": plan.domain_id, "ok": not failure and bool(plant), "failure": failure,
         "stop_reason": plant.get("stop_reason", sup.stop_requested),
-        "ticks": plant.get("ticks", 0), "t_end": plant.get("t_end", 0.0), "cycles": plant.get("cycles", 0),
+        "ticks": ticks, "ticks_from": ticks_from,
+        "t_end": plant.get("t_end", 0.0), "cycles": plant.get("cycles", 0),
         "phases": [PHASES[p] for p, _ in plant.get("phase_runs", [])],
         "phase_runs": plant.get("phase_runs", []),
         "loop_wall_s": plant.get("wall_s", 0.0), "ticks_per_s": plant.get("ticks_per_s", 0.0),
@@ -37,9 +105,11 @@ def summarise(plan, sup, wall: float) -> dict:
         "pids": {name: proc.pid for name, proc in sup.children.items()},
         "exit_codes": {name: proc.returncode for name, proc in sup.children.items()},
         "lockstep_errors": {n: r.get("lockstep_errors", []) for n, r in sup.reports.items() if r.get("lockstep_errors")},
-        "bag": recorder.get("bag") or (str(plan.bag_path) if plan.bag_path.exists() else None),
+        "bag": bag_file,
         "bag_bytes": recorder.get("bag_bytes"), "recorded": recorder.get("recorded"),
         "missing": recorder.get("missing"), "compression": recorder.get("compression"),
+        "lost_messages": sum(lost_by_topic.values()), "lost_by_topic": lost_by_topic,
+        "recorder_paused_s": recorder.get("paused_s") or [], "bag_write_error": recorder.get("write_error"),
         "controller": controller.get("controller"), "controller_spec": controller.get("controller_spec"),
         "visualizer": plan.visualize, "visualizer_report": sup.reports.get(VISUALIZER),
         "live_url": getattr(sup, "live_url", None),
@@ -50,7 +120,7 @@ def summarise(plan, sup, wall: float) -> dict:
         "rejections": {n: sup.reports[n]["rejections"] for n in report_order(plan, sup)
                        if sup.reports[n].get("rejections")},
         **sup.faults.summary(),
-        "bag_part": str(plan.bag_path) + ".part" if Path(str(plan.bag_path) + ".part").exists() else None,
+        "bag_part": str(part) if part.exists() else None,
     }
     if summary["bag"] and Path(summary["bag"]).exists():
         try:
@@ -100,6 +170,22 @@ def print_summary(s: dict) -> None:
             for node, by_topic in s["rejected"].items()))
     if s.get("lost"):
         lines.append(f"  ended (dead or hung): {', '.join(s['lost'])}")
+    for node, text in (s.get("observer_faults") or {}).items():
+        lines.append(f"  observer {node}: {text}")
+    viz = s.get("visualizer_report") or {}
+    missed = {t: n for t, n in (viz.get("missing") or {}).items() if isinstance(n, int)}
+    if (viz.get("dropped_ticks") or 0) > 1 or missed:     # the last, cut-short tick of a run is never drawn
+        lines.append(f"  observer visualizer: drew {viz.get('ticks', 0)} ticks, {viz.get('dropped_ticks', 0)} "
+                     f"dropped; inputs that never reached it: {sum(missed.values())}"
+                     + (f" ({', '.join(f'{t} {n}' for t, n in missed.items())})" if missed else ""))
+    if s.get("lost_by_topic"):
+        lines.append(loss_line(s["lost_by_topic"]))
+        lines.extend(f"  lost {n} of {s['published'].get(t, 0)} on {t}" for t, n in s["lost_by_topic"].items())
+    bad_exits = {n: code for n, code in (s.get("exit_codes") or {}).items() if code not in (0, None)
+                 and n not in (s.get("lost") or [])}
+    if bad_exits:                # after their reports: the run's data stands, the exit is worth a look
+        lines.append("  node exits: " + ", ".join(f"{n} {code}" for n, code in bad_exits.items())
+                     + " (see the node logs)")
     if s.get("bag_part"):
         lines.append(f"  bag not finalised: {s['bag_part']} (the recorder did not finish; "
                      f"humanoid_gait.bag.reader reads what it holds)")

@@ -14,7 +14,10 @@ What happens (see README, "Faults and shutdown"):
   numerical failure (NumericalFailure/PlantError) ends the run through the normal end handshake;
 - on a fault bringup publishes /humanoid_gait/stop with "abort": every node reports at once, the
   recorder drains what the live nodes report and finalises the bag, bringup ends every process (a
-  hung or dead one is SIGKILLed), writes the summary and exits 1 naming the node.
+  hung or dead one is SIGKILLed), writes the summary and exits 1 naming the node;
+- an observer (the visualizer) that dies or stalls is named and the run goes on;
+- the recorder's "resource" fault (a full disk) stops the plant at the next tick boundary;
+- where the run writes (bag directory, bag, summary) is checked before anything starts.
 """
 from __future__ import annotations
 
@@ -35,13 +38,14 @@ from typing import Any, Protocol
 import yaml
 
 from humanoid_gait.config import ConfigError, load_config
-from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
+from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC, VISUALIZER
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
 from humanoid_gait.sim import build_stages
 
 STALL_GRACE = 1.0          # wall s without a new stall claim before deciding who holds up the loop
 ABORT_DEADLINE = 15.0      # wall s for the reports and the bag after an abort, then children are ended
-END_GRACE = 10.0           # wall s beyond twice the drain_timeout for the end reports
+END_GRACE = 10.0           # wall s beyond three drain_timeouts for the end reports
+OBSERVERS = frozenset({VISUALIZER})   # nodes that only watch the loop: their death or stall never ends a run
 LOCK_DIR = Path(tempfile.gettempdir())
 _HELD_LOCKS: dict[str, int] = {}
 
@@ -113,6 +117,71 @@ def validate_plan(plan) -> None:
             cfg = load_config(walker, overrides=core)
             build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
             checked[key] = cfg
+
+
+# --- resources: where the run writes (before any process starts) -------------------------------------
+DEFAULT_BAG_DIR = "bags"      # the one bag directory bringup creates when it is missing
+
+
+def _probe_writable(directory: Path) -> str:
+    """'' if a file can be created in `directory`, else why not (a real probe: as root, permission bits
+    say nothing, and a read-only mount shows only when writing)."""
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".humanoid_gait-probe-"):
+            pass
+    except OSError as error:
+        return error.strerror or str(error)
+    return ""
+
+
+def check_existing_bag(plan) -> None:
+    """An existing bag (or a partial one) is refused unless --overwrite, which deletes it now (a failed
+    run must not leave the old file named as its own). After claim_bag: a bag another run is writing
+    is named as that run's."""
+    for path in (Path(plan.bag_path), Path(str(plan.bag_path) + ".part")):
+        if path.exists() and not getattr(plan.args, "overwrite", False):
+            raise config_error(f"bag {path} exists: pass another --run-name, or --overwrite to replace it")
+        if path.exists():
+            try:
+                path.unlink()
+            except OSError as error:
+                raise config_error(f"bag {path}: cannot replace it ({error.strerror})") from None
+
+
+def check_destinations(plan) -> None:
+    """The bag directory exists (only the default bags/ is created), is a directory and writable; the bag
+    path is no directory; the summary path is no directory and its directory is writable. Raises
+    ConfigError naming the path."""
+    args = plan.args
+    if plan.record:
+        bag_dir = Path(plan.bag_dir)
+        option = f"--bag-dir {args.bag_dir}"
+        if not bag_dir.exists():
+            if args.bag_dir != DEFAULT_BAG_DIR:
+                raise config_error(f"{option}: the directory does not exist")
+            try:
+                bag_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as error:
+                raise config_error(f"{option}: cannot create the directory ({error.strerror})") from None
+        if not bag_dir.is_dir():
+            raise config_error(f"{option}: not a directory")
+        why = _probe_writable(bag_dir)
+        if why:
+            raise config_error(f"{option}: cannot write into the directory ({why})")
+        for path in (Path(plan.bag_path), Path(str(plan.bag_path) + ".part")):
+            if path.is_dir():
+                raise config_error(f"bag {path}: is a directory (pass another --run-name)")
+    summary = plan.summary_path
+    if summary is not None:
+        summary = Path(summary)
+        if summary.is_dir():
+            raise config_error(f"--summary-json {summary}: is a directory")
+        parent = summary.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent            # the directories still to be created go below this one
+        why = "not a directory" if not parent.is_dir() else _probe_writable(parent)
+        if why:
+            raise config_error(f"summary {summary}: cannot write into {parent} ({why})")
 
 
 # --- run locks: one ROS domain and one bag per run on this machine ------------------------------------
@@ -225,6 +294,7 @@ class SupervisorView(Protocol):
     def say(self, text: str) -> None: ...              # one progress line
     def record_failure(self, text: str) -> None: ...   # the run's failure, if it has none yet
     def publish_stop(self, body: dict) -> None: ...    # on /humanoid_gait/stop
+    def request_stop(self, reason: str) -> None: ...   # stop the plant at the next tick boundary
     def finish(self) -> None: ...                      # end the run now
 
 
@@ -236,6 +306,7 @@ class FaultMonitor:
         self.lost: set[str] = set()          # dead or hung nodes: they will not report
         self.faults: list[dict] = []         # every fault message (bounded), for the summary
         self.failures: dict[str, str] = {}   # node -> why it could not go on
+        self.observers: dict[str, str] = {}  # observer -> what went wrong with it (the run went on)
         self.stalls: dict[str, dict] = {}
         self.last_claim = None             # when the latest stall claim came in
         self.aborted = ""
@@ -262,6 +333,9 @@ class FaultMonitor:
         elif kind == "failed":
             self.fail(node, body.get("message", "failed"))
             self.abort(f"{node} failed")
+        elif kind == "resource":             # e.g. the recorder's disk is full: end at a tick boundary
+            self.fail(node, body.get("message", "out of a resource"))
+            self.sup.request_stop(f"{node}: {body.get('message', 'out of a resource')}")
 
     def on_report(self, body: dict) -> None:
         node = body.get("node")
@@ -285,6 +359,10 @@ class FaultMonitor:
             if name not in self.lost and proc.poll() is not None and name not in sup.reports:
                 self.lost.add(name)
                 log = sup.plan.log_dir / f"{name}.log"
+                if name in OBSERVERS:        # it only watched: the run goes on without it
+                    self.observer_fault(name, f"process (pid {proc.pid}) {describe_exit(proc.returncode)} "
+                                              f"during the run (log {log}); the run went on without it")
+                    continue
                 self.fail(name, f"process (pid {proc.pid}) {describe_exit(proc.returncode)} during the run "
                                 f"(log {log})")
                 self.abort(f"{name} died")
@@ -297,7 +375,8 @@ class FaultMonitor:
             sup.finish()
         if sup.plan.record and self.plant_report_at is not None and not self.aborted:
             # the visualizer may drain first (its own drain_timeout), then the recorder
-            limit = 2 * float(sup.plan.parameters.get(RECORDER, {}).get("drain_timeout", NODE_PARAMETERS["drain_timeout"])) + END_GRACE
+            # (the recorder waits up to 2 x drain_timeout for an observer's report, then drains)
+            limit = 3 * float(sup.plan.parameters.get(RECORDER, {}).get("drain_timeout", NODE_PARAMETERS["drain_timeout"])) + END_GRACE
             if now - self.plant_report_at > limit:
                 missing = sorted(set(sup.plan.node_names) - set(sup.reports) - self.lost)
                 states = ", ".join(f"{n} {self._state(n)}".strip() for n in missing)
@@ -306,9 +385,27 @@ class FaultMonitor:
                 sup.finish()
 
     def finished(self) -> bool:
-        """Every node that can still report has, and the recorder (if it lives) has finalised."""
+        """Every node that can still report has, and the recorder (if it lives) has finalised; once the
+        recorder has reported, an observer that has not is not waited for (the recorder gave up on it)."""
+        return self.needed_reports() <= set(self.sup.reports)
+
+    def needed_reports(self) -> set[str]:
         needed = set(self.sup.plan.node_names) - self.lost
-        return needed <= set(self.sup.reports)
+        if RECORDER in self.sup.reports:
+            needed -= OBSERVERS
+        return needed
+
+    def observer_fault(self, node: str, text: str) -> None:
+        """An observer died or stalled: said and summarised; the run goes on."""
+        if node not in self.observers:
+            self.observers[node] = text
+            self.sup.say(f"observer {node}: {text}")
+
+    def note_unreported_observers(self) -> None:
+        """At the end: an observer that never reported (stopped, hung) is named."""
+        for name in sorted(OBSERVERS & set(self.sup.plan.node_names) - set(self.sup.reports) - self.lost):
+            self.observer_fault(name, f"no end report {self._state(name)}".strip()
+                                      + "; the run went on without it")
 
     def _state(self, node: str) -> str:
         proc = self.sup.children.get(node)
@@ -358,7 +455,8 @@ class FaultMonitor:
             self.sup.say(f"aborting the run: {reason}")
 
     def summary(self) -> dict[str, Any]:
-        return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures}
+        return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures,
+                "observer_faults": self.observers}
 
 
 # --- ending child processes -------------------------------------------------------------------------

@@ -15,3 +15,7 @@ def test_a_normal_run_logs_no_traceback_and_no_fatal(tmp_path):
         text = log.read_text()
         assert "Traceback" not in text and "FATAL" not in text, f"{log.name}:\n{text[-2000:]}"
     assert "Traceback" not in output
+    # every node ended cleanly after its report (a crash at shutdown must not hide behind "ok")
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    assert summary["lost_messages"] == 0 and summary["observer_faults"] == {}
+    assert "node exits:" not in output

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import array
+import errno
 import itertools
 import os
 import struct
@@ -18,6 +19,8 @@ from .schema import schema_text
 # The MCAP metadata records of a run's bag (the recorder writes them, humanoid_gait.bag.rows reads them).
 METADATA_NAME = "humanoid_gait"          # resolved configuration of the run
 RUN_METADATA_NAME = "humanoid_gait.run"  # the run's end: plant and controller reports
+# fault injection for tests: the bag file fails with ENOSPC after this many bytes (never set in use)
+TEST_ENOSPC_ENV = "HUMANOID_GAIT_TEST_ENOSPC_AFTER_BYTES"
 
 
 def best_compression() -> CompressionType:
@@ -45,6 +48,9 @@ class RawMcapWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp_path = self.path.with_suffix(self.path.suffix + ".part")
         self._file = open(self._tmp_path, "wb")
+        limit = os.environ.get(TEST_ENOSPC_ENV)
+        if limit:
+            self._file = _FullAfter(self._file, int(limit))
         self.compression = best_compression() if compression is None else compression
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=self.compression)
         self._writer.start(profile="ros2", library="humanoid_gait")
@@ -99,14 +105,53 @@ class RawMcapWriter:
         if not self.closed:
             self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
 
+    @property
+    def part_path(self) -> Path:
+        """The file being written (`<bag>.part`, renamed to the bag by close())."""
+        return self._tmp_path
+
     def close(self) -> Path:
-        """Write the summary and index (`finish()`), then move the file into place."""
+        """Write the summary and index (`finish()`), then move the file into place. An OSError (a
+        full disk) leaves the partial file and the writer closed (abandon())."""
         if not self.closed:
             self.closed = True
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.finish()
+                self._file.close()
+            except OSError:
+                self.abandon()
+                raise
             os.replace(self._tmp_path, self.path)
         return self.path
+
+    def abandon(self) -> None:
+        """Stop writing, leaving `<bag>.part` with what reached the disk (every chunk written before
+        the failure; humanoid_gait.bag.reader reads it). Write errors on the way out are ignored."""
+        self.closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
+
+class _FullAfter:
+    """Tests only (TEST_ENOSPC_ENV): a file that fails with ENOSPC once `limit` bytes are written, as a
+    full disk does, where a small tmpfs cannot be mounted."""
+
+    def __init__(self, file, limit: int):
+        self._file, self._left = file, limit
+
+    def write(self, data) -> int:
+        n = len(data)
+        if n > self._left:
+            self._file.write(bytes(data[:self._left]))
+            self._left = 0
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self._left -= n
+        return self._file.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self._file, name)
 
 
 class _PackedMessageIndex(MessageIndex):

@@ -196,7 +196,9 @@ class GraphNode(Node):
         logged, never acted on); any other error is a failure of this node (fault "failed", the run is
         ended)."""
         def on_message(msg) -> None:
-            if self.failure:
+            if self.failure or self.reported:
+                # after its report a node acts on nothing: an input still in flight (a stop cuts a tick
+                # short) must not make it publish beyond the counts it reported
                 return
             before = self.rejected_total
             self._current_topic = topic

@@ -4,9 +4,11 @@
   {"node", "pid", "kind": "stalled", "tick", "waiting_for": [topic...], "publishers": [node...], "waited_s"}
   {"node", "pid", "kind": "resumed", "tick"}            (a stalled node got its input after all)
   {"node", "pid", "kind": "failed", "tick", "message"}  (a stage could not compute its tick)
+  {"node", "pid", "kind": "resource", "tick", "message"} (the recorder cannot write the bag: a full disk)
 bringup answers a fault by publishing /humanoid_gait/stop with "abort": true (and "lost": [nodes that
 are dead or hung]); every node then reports at once, the recorder drains what the others report and
-finalises the bag.
+finalises the bag. A "resource" fault instead stops the plant at the next tick boundary (a plain
+stop, as for SIGINT), and the run fails naming it.
 """
 from __future__ import annotations
 

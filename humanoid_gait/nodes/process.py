@@ -77,7 +77,7 @@ def run_node(node_factory: Callable[[], Node], argv: list[str] | None = None) ->
             stop.set_result(signal.Signals(signum).name)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    node = None
+    node = executor = None
     try:
         try:
             node = node_factory()
@@ -94,6 +94,11 @@ def run_node(node_factory: Callable[[], Node], argv: list[str] | None = None) ->
     finally:
         if node is not None:
             node.close()
+            if executor is not None:
+                # no callback may run on the node once it is being destroyed (the executor's thread
+                # would hand rclpy a dead entity: "Unable to convert call argument" at exit)
+                executor.remove_node(node)
+                executor.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

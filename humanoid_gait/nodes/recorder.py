@@ -6,7 +6,10 @@ first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time)
 also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
 the visualizer when recorded, has reported what it published), the recorder waits until it holds as
 many messages per topic as were published (or until drain_timeout), finalises the file and reports
-what it recorded. SIGINT/SIGTERM also finalise it.
+what it recorded. SIGINT/SIGTERM also finalise it. The visualizer's report is waited for at most
+2 x drain_timeout (an observer never holds up the end). The recorder reports the wall pauses it had
+(`paused_s`: stopped, starved; beyond the DDS lease bringup fails the run), and a bag it cannot write
+(a full disk) stays `<bag>.part` with a "resource" fault (`write_error` in its report).
 
 Metadata. The bag carries MCAP metadata records: "humanoid_gait" (written at start: `config` = YAML of
 the resolved core config, `controller` = the registry spec, `tick_period` (= simulation.dt), `walker_config`,
@@ -30,6 +33,11 @@ from . import contract as c
 from .base import GraphNode, run_node, wall_clock
 
 DRAIN_POLL_PERIOD = 0.02   # s
+PAUSE_PROBE_PERIOD = 0.25  # wall s between the checks that this process runs at all
+PAUSE_NOTED = 2.0          # wall s without running that the report lists (a pause, SIGSTOP, starvation)
+DDS_LEASE_S = 10.0         # participant leaseDuration of nodes/fastdds_fast_discovery.xml
+OBSERVERS = (c.VISUALIZER,)  # publishers the drain waits for only a bounded time (they never steer the loop)
+OBSERVER_GONE_S = 3.0      # wall s an observer's topics must have no publisher before it counts as gone
 
 
 def qos_yaml(qos) -> str:
@@ -61,8 +69,25 @@ class RecorderNode(GraphNode):
         self.expected: Counter | None = None
         self._drain_timer = None
         self._drain_deadline = 0.0
+        self._observer_deadline = None     # until when the drain waits for an observer's report
+        self._observer_gone_since = None   # since when no observer topic has had a publisher
+        self.write_error = ""              # why the bag cannot be written any more (a full disk)
+        self.pauses: list[float] = []      # wall s this process did not run, the longer ones
+        self._last_probe = time.monotonic()
+        self.create_timer(PAUSE_PROBE_PERIOD, self._probe_pause, clock=wall_clock())
         self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
         self.start_link_check()
+
+    def _probe_pause(self) -> None:
+        """A gap between two runs of this timer is time the recorder did not run (stopped, starved):
+        beyond the DDS lease the publishers drop it as a reader, and what they publish meanwhile is lost."""
+        now = time.monotonic()
+        gap = now - self._last_probe
+        self._last_probe = now
+        if gap >= PAUSE_NOTED:
+            self.pauses.append(round(gap, 3))
+            beyond = f", beyond the {DDS_LEASE_S:g} s DDS lease: messages are lost" if gap > DDS_LEASE_S else ""
+            self.get_logger().warning(f"did not run for {gap:.1f} s{beyond}")
 
     def _write_config_metadata(self) -> None:
         """The resolved core config (and the controller spec) as the bag's "humanoid_gait" metadata, so
@@ -93,18 +118,58 @@ class RecorderNode(GraphNode):
         last = [0]
 
         def on_message(data: bytes) -> None:
+            if self.bag.closed:
+                return                  # the disk is full (or the bag finalised): nothing more goes in
             stamp = stamp_of(data)
             if stamp is None or not 0 <= stamp < 1 << 63:     # no stamp, or one MCAP cannot hold
                 stamp = last[0]
             last[0] = stamp
-            write(data, stamp)
+            try:
+                write(data, stamp)
+            except OSError as error:
+                self._write_failed(error)
         return on_message
+
+    def _write_failed(self, error: OSError) -> None:
+        """The bag cannot be written (ENOSPC, EIO...): keep the partial file as it is, stop recording,
+        and ask bringup to stop the run at the next tick boundary (fault "resource")."""
+        if self.write_error:
+            return
+        why = error.strerror or str(error)
+        self.write_error = f"cannot write the bag {self.bag.part_path}: {why[:1].lower()}{why[1:]}"
+        self.bag.abandon()
+        self.get_logger().error(self.write_error)
+        self.publish_fault("resource", message=self.write_error)
 
     def _on_report(self, msg) -> None:
         body = json.loads(msg.data)
         if body.get("node") in self.reporters:
             self.reports[body["node"]] = body
         self._maybe_drain()
+
+    def _observers_settled(self) -> bool:
+        """Whether the drain may start without the observers that have not reported: every other
+        reporter is in, and each such observer has been gone from the graph for OBSERVER_GONE_S (a
+        running participant dropped after a lease expiry is found again well within that) or had
+        2 x drain_timeout (its own drain takes up to one)."""
+        waiting = [n for n in OBSERVERS if n in self.reporters and n not in self.reports]
+        if not waiting:
+            return True
+        now = time.monotonic()
+        if self._observer_deadline is None:
+            self._observer_deadline = now + 2 * self.drain_timeout
+            self._drain_timer = self.create_timer(DRAIN_POLL_PERIOD, self._maybe_drain, clock=wall_clock())
+        if any(self.count_publishers(t.name) for t in T.VIZ_TOPICS):
+            self._observer_gone_since = None
+        elif self._observer_gone_since is None:
+            self._observer_gone_since = now
+        gone = self._observer_gone_since is not None and now - self._observer_gone_since >= OBSERVER_GONE_S
+        if gone or now >= self._observer_deadline:
+            self.get_logger().warning(f"no report from {', '.join(waiting)}: finalising without "
+                                      f"{'it' if len(waiting) == 1 else 'them'}")
+            self.reporters -= set(waiting)
+            return True
+        return False
 
     def on_abort(self, body: dict) -> None:
         """faults: bringup ended the run; a dead or hung node ("lost") will not report, so drain to
@@ -113,29 +178,50 @@ class RecorderNode(GraphNode):
         self._maybe_drain()
 
     def _maybe_drain(self) -> None:
-        if self.expected is None and self.reporters <= set(self.reports):
-            self.expected = Counter()
-            for body in self.reports.values():
+        if self.expected is not None or not set(self.reporters) - set(OBSERVERS) <= set(self.reports):
+            return
+        if not self._observers_settled():
+            return
+        if self._drain_timer is not None:
+            self.destroy_timer(self._drain_timer)
+        self.expected = Counter()
+        for name, body in self.reports.items():
+            if name in self.reporters:
                 self.expected.update({t: n for t, n in body["published"].items() if t in self.bag.counts})
-            self._drain_deadline = time.monotonic() + self.drain_timeout
-            self._drain_timer = self.create_timer(DRAIN_POLL_PERIOD, self._drain, clock=wall_clock())
-            self._drain()
+        self._drain_deadline = time.monotonic() + self.drain_timeout
+        self._drain_timer = self.create_timer(DRAIN_POLL_PERIOD, self._drain, clock=wall_clock())
+        self._drain()
 
     def missing(self) -> dict[str, int]:
         return {t: n - self.bag.counts[t] for t, n in (self.expected or {}).items() if self.bag.counts[t] < n}
 
     def _drain(self) -> None:
-        if self.bag.closed:
+        if self.reported:
             return
         missing = self.missing()
-        if missing and time.monotonic() < self._drain_deadline:
+        if missing and not self.write_error and time.monotonic() < self._drain_deadline:
             return
         self.destroy_timer(self._drain_timer)
-        self._write_run_metadata()
-        path = self.bag.close()
-        self.report(bag=str(path), bag_bytes=path.stat().st_size, recorded=dict(self.bag.counts),
-                    missing=missing, compression=self.bag.compression.name)
+        path = self._finalise()
+        done = {"recorded": dict(self.bag.counts), "missing": missing, "compression": self.bag.compression.name,
+                "paused_s": self.pauses, "lease_s": DDS_LEASE_S}
+        if self.write_error:              # the partial file stays <bag>.part: it holds every chunk written
+            self.report(bag=None, bag_part=str(self.bag.part_path), write_error=self.write_error, **done)
+            return
+        self.report(bag=str(path), bag_bytes=path.stat().st_size, **done)
         self.get_logger().info(f"bag finalised: {path} ({sum(self.bag.counts.values())} messages)")
+
+    def _finalise(self) -> Path | None:
+        """The run's metadata, the summary and the index, the file moved into place; None (and
+        write_error set) when the disk refuses."""
+        if self.bag.closed:
+            return None if self.write_error else self.bag.path
+        try:
+            self._write_run_metadata()
+            return self.bag.close()
+        except OSError as error:
+            self._write_failed(error)
+            return None
 
     def _write_run_metadata(self) -> None:
         run = {name: self.reports[name] for name in (c.PLANT, c.CONTROLLER) if name in self.reports}
@@ -143,9 +229,9 @@ class RecorderNode(GraphNode):
 
     def close(self) -> None:
         if not self.bag.closed:
-            self._write_run_metadata()
-            path = self.bag.close()
-            self.get_logger().info(f"bag finalised on shutdown: {path}")
+            path = self._finalise()
+            if path is not None:
+                self.get_logger().info(f"bag finalised on shutdown: {path}")
 
 
 def main(argv=None) -> int:
