@@ -61,7 +61,7 @@ from humanoid_gait.run_plan import (NODE_PARAMETER_FILE, RunPlan, config_dir, pa
                                     ros_parameter_values)
 from humanoid_gait.run_summary import print_summary, summarise
 
-STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop request
+STOP_DEADLINE = 20.0       # s of wall time for the plant's end report after a stop request
 EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
 REPORT_GRACE = 10.0        # s to wait for the other nodes' reports after the plant's (no recorder)
 NODE_CLASSES = {c.PLANT: PlantNode, c.SELECTOR: PhaseSelectorNode, c.REFERENCE: ReferenceGeneratorNode,
@@ -249,7 +249,10 @@ class Supervisor:
             self.stop_deadline = now + STOP_DEADLINE
             self.say(f"{self.stop_requested}: stopping the plant at the next tick boundary")
             self.publish_stop({"reason": self.stop_requested})
-        if self.signals >= 2 or (self.stop_deadline is not None and now > self.stop_deadline):
+        # the deadline is for the plant's end; after its report the end deadlines of the fault monitor
+        # hold (the recorder's drain, an observer's report)
+        overdue = self.stop_deadline is not None and now > self.stop_deadline and self.plant_report_at is None
+        if self.signals >= 2 or overdue:
             self.failure = self.failure or "stopped before the graph ended cleanly"
             self.finish()
         self.faults.check(now)      # a child died, a node hangs, abort and end deadlines

@@ -224,6 +224,26 @@ def test_a_stage_never_passes_a_rejected_message_on(ros):
 
 
 @pytest.mark.ros
+def test_a_stage_acts_on_no_input_after_its_report(ros):
+    """An abort cuts a tick short: the stage reports at once, and an input of that tick still in flight
+    must not make it publish beyond its reported counts (the bag would hold one message more)."""
+    node = ComputedTorqueNode(parameters={})
+    try:
+        phase, joints = stage_inputs()
+        on_phase, on_joints, on_accel = (feed(node, t) for t in ("/gait/phase", "/joint_states",
+                                                                  "/control/command_accel"))
+        on_phase(phase)
+        on_joints(joints)
+        node.on_abort({"reason": "a test", "abort": True})
+        assert node.reported
+        on_accel(vector_msg(0, np.zeros(12)))            # the last input of tick 0, after the report
+        assert node.published["/control/torques"] == 0 and node.inputs.next_tick == 0
+        assert node.rejected == {} and node.accepted["/control/command_accel"] == 0
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.ros
 def test_a_stage_that_cannot_compute_its_tick_fails_cleanly(ros):
     node = ComputedTorqueNode(parameters={})
     try:

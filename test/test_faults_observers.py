@@ -18,8 +18,10 @@ from ros_support import OutputReader, end_process, kill_leftovers, pid_alive, st
 
 from humanoid_gait import topics as T
 from humanoid_gait.bag.reader import open_bag, raw_messages
+from humanoid_gait.run_summary import print_summary, recorded_loss
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+def ros_slow(test):
+    return pytest.mark.ros(pytest.mark.slow(test))
 
 STARTUP_S = 300            # a loaded 2-core machine starts seven node processes slowly
 END_S = 300
@@ -102,6 +104,7 @@ def kill_visualizer(out, pids) -> None:
     out.wait_for(r"observer visualizer: process .* killed by SIGKILL", 60)
 
 
+@ros_slow
 @pytest.mark.fault(group="observers", attack="SIGKILL the visualizer mid-run")
 def test_a_killed_visualizer_is_reported_and_the_run_goes_on(tmp_path, record_property):
     code, output, summary = run_with_fault(tmp_path, "vizkill", kill_visualizer)
@@ -113,6 +116,7 @@ def test_a_killed_visualizer_is_reported_and_the_run_goes_on(tmp_path, record_pr
     assert lost == 0 and code == 0 and summary["ok"], output
 
 
+@ros_slow
 @pytest.mark.fault(group="observers", attack="SIGSTOP the visualizer 15 s (beyond the DDS lease)")
 def test_a_visualizer_stopped_beyond_the_lease_does_not_stop_the_loop(tmp_path, record_property):
     code, output, summary = run_with_fault(tmp_path, "vizstop", lambda out, pids: stop_for(pids["visualizer"], STOP_S))
@@ -124,6 +128,7 @@ def test_a_visualizer_stopped_beyond_the_lease_does_not_stop_the_loop(tmp_path, 
     assert code == (1 if lost else 0), output
 
 
+@ros_slow
 @pytest.mark.fault(group="observers", attack="SIGSTOP the recorder 15 s (beyond the DDS lease)")
 def test_a_recorder_stopped_beyond_the_lease_fails_the_run_naming_it(tmp_path, record_property):
     code, output, summary = run_with_fault(tmp_path, "recstop", lambda out, pids: stop_for(pids["recorder"], STOP_S),
@@ -137,6 +142,7 @@ def test_a_recorder_stopped_beyond_the_lease_fails_the_run_naming_it(tmp_path, r
     assert "Traceback" not in output
 
 
+@ros_slow
 @pytest.mark.fault(group="observers", attack="SIGKILL the plant mid-run")
 def test_a_killed_plant_summary_counts_the_ticks_that_ran(tmp_path, record_property):
     proc, out = long_run(tmp_path, "plantkill", "--no-viz")
@@ -154,7 +160,26 @@ def test_a_killed_plant_summary_counts_the_ticks_that_ran(tmp_path, record_prope
     records, _ = raw_messages(bag_of(summary), topics=[T.JOINT_ACCEL.name])
     assert summary["ticks_from"] == "bag"
     assert summary["ticks"] == max(r.log_time // TICK_NS for r in records) + 1 > 0
-    # every live node's counts are exact: nothing published after its report, nothing lost
+    # every live node's counts are exact: nothing published after its report (the bag would hold more
+    # than reported: an input in flight when the abort cut the tick short), nothing lost
     lost = assert_loss_rule(summary, output)
     record_property("lost", lost)
+    counts = open_bag(bag_of(summary)).counts
+    assert {t: counts.get(t, 0) for t in summary["published"]} == summary["published"]
     assert lost == 0, summary["lost_by_topic"]
+
+
+def test_a_loss_is_what_the_reports_say_minus_what_the_bag_holds(capsys):
+    published = {"/clock": 1332, "/joint_states": 1332, "/viz/walker": 10, "/not/recorded": 5}
+    recorded = {"/clock": 123, "/joint_states": 1332, "/viz/walker": 12}
+    lost = recorded_loss(published, recorded)
+    assert lost == {"/clock": 1209}                  # more than reported is no loss; unrecorded is not compared
+    assert recorded_loss(published, None) == {}
+    summary = {"run_name": "r", "mode": "processes", "ok": False, "failure": "LOST 1209 messages on 1 topics",
+               "stop_reason": "SIGINT", "ticks": 1332, "t_end": 13.32, "cycles": 0, "phases": [],
+               "wall_s": 1.0, "loop_wall_s": 1.0, "ticks_per_s": 1.0, "real_time_factor": 1.0, "real_time": False,
+               "published": published, "lost_by_topic": lost, "observer_faults": {"visualizer": "died"}}
+    print_summary(summary)
+    lines = capsys.readouterr().out.splitlines()
+    assert "LOST 1209 messages on 1 topics" in lines and "  lost 1209 of 1332 on /clock" in lines
+    assert "  observer visualizer: died" in lines
