@@ -22,7 +22,8 @@ from humanoid_gait.bag.writer import TEST_ENOSPC_ENV
 
 
 def run_main(capsys, *args):
-    code = bringup.main(["--domain-id", "229", "--quiet", "--run-name", "r", *args])
+    # a domain no other run holds: the existing-bag check comes after the domain's lock
+    code = bringup.main(["--domain-id", str(private_domain_id()), "--quiet", "--run-name", "r", *args])
     out = capsys.readouterr()
     return code, out.out + out.err
 
