@@ -31,7 +31,8 @@ def bringup_arguments(domain: int, seconds: float, work: Path, name: str, summar
                       walker_config: str | None) -> list[str]:
     """bringup's command line for one run of the bench."""
     args = ["--domain-id", str(domain), "--seconds", f"{seconds:g}", "--bag-dir", str(work), "--run-name", name,
-            "--summary-json", str(summary), "--startup-timeout", f"{startup_timeout:g}"]
+            "--summary-json", str(summary), "--startup-timeout", f"{startup_timeout:g}",
+            "--on-intrusion", "warn"]          # the /clock probe is a foreign subscriber on purpose
     if composed:
         args.append("--composed")
     if real_time:

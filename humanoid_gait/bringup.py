@@ -46,7 +46,9 @@ from humanoid_gait.errors import GaitError
 from humanoid_gait.live.foxglove_server import FoxgloveLive
 from humanoid_gait.live.live_node import LiveNode
 from humanoid_gait.model.phases import PHASES
+from humanoid_gait.nodes import auth
 from humanoid_gait.nodes import contract as c
+from humanoid_gait.nodes.base import control_callback
 from humanoid_gait.nodes.computed_torque import ComputedTorqueNode
 from humanoid_gait.nodes.controller import ControllerNode
 from humanoid_gait.nodes.faults import FAULT
@@ -64,6 +66,7 @@ from humanoid_gait.run_summary import print_summary, summarise
 STOP_DEADLINE = 20.0       # s of wall time for the graceful end after a stop request
 EXIT_DEADLINE = 5.0        # s for a child to exit after SIGINT before it is killed
 REPORT_GRACE = 10.0        # s to wait for the other nodes' reports after the plant's (no recorder)
+GRAPH_CHECK_PERIOD = 0.5   # wall s between two looks at the ROS graph for foreign nodes
 NODE_CLASSES = {c.PLANT: PlantNode, c.SELECTOR: PhaseSelectorNode, c.REFERENCE: ReferenceGeneratorNode,
                 c.CONTROLLER: ControllerNode, c.TORQUE: ComputedTorqueNode, c.RECORDER: RecorderNode,
                 c.VISUALIZER: VisualizerNode}
@@ -93,6 +96,13 @@ class Supervisor:
         self.live = None               # FoxgloveLive server and its LiveNode (--live)
         self.live_node = None
         self.plant_report_at = None    # wall time of the plant's report (grace for the others' reports)
+        # the run key (docs/security.md): drawn here, in a 0600 file for the node processes
+        self.run_key = auth.new_key()
+        self.key_file = None
+        self.signer = auth.ControlSigner(self.run_key, "bringup")
+        self.ignored = auth.Ignored(self.say)           # control messages not of the run
+        self.intrusions = None                          # IntrusionWatch, once rclpy runs
+        self._next_graph_check = 0.0
 
     # signals: the handler only records; the heartbeat timer acts on it from the executor
     def on_signal(self, signum, _frame) -> None:
@@ -109,7 +119,7 @@ class Supervisor:
         self.failure = self.failure or text
 
     def publish_stop(self, body: dict) -> None:
-        self.stop_pub.publish(c.CONTROL_TYPE(data=json.dumps(body)))
+        self.stop_pub.publish(c.CONTROL_TYPE(data=self.signer.sign(c.STOP, body)))
 
     def finish(self) -> None:
         if not self.done.done():
@@ -121,16 +131,18 @@ class Supervisor:
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
         self._tune_real_time()
+        auth.set_run_key(self.run_key)                  # composed nodes take it from this process
+        self.key_file = auth.write_key_file(self.run_key)
+        self.say(f"run key for nodes joining from outside: {auth.ENV_KEY_FILE}={self.key_file}")
         if not self.plan.composed:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
         rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("bringup", start_parameter_services=False, enable_rosout=False,
                                       parameter_overrides=[Parameter("start_type_description_service", value=False)])
         self.stop_pub = self.node.create_publisher(c.CONTROL_TYPE, c.STOP, c.LATCHED_QOS)
-        self.node.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
-        self.node.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
-        self.node.create_subscription(c.CONTROL_TYPE, c.STATUS, self._on_status, c.LATCHED_QOS)
-        self.node.create_subscription(c.CONTROL_TYPE, FAULT, self.faults.on_fault, c.LATCHED_QOS)
+        for topic, callback in self.control_callbacks():
+            self.node.create_subscription(c.CONTROL_TYPE, topic, callback, c.LATCHED_QOS)
+        self.intrusions = sv.IntrusionWatch(self, self.node, self.plan.node_names, self.plan.args.on_intrusion)
         self.node.create_timer(0.05, self._heartbeat, clock=wall_clock())
         self.executor = make_executor()
         self.executor.add_node(self.node)
@@ -187,6 +199,8 @@ class Supervisor:
 
     def _spawn(self) -> None:
         env = self.plan.environment()
+        env.pop(auth.ENV_KEY, None)                     # the key itself never goes into an environment
+        env[auth.ENV_KEY_FILE] = str(self.key_file)
         # with JIT kernels (no AOT build), compile (first run on a machine) or load them once here,
         # so the node processes load them from numba's cache instead of each compiling them at once
         t0 = time.perf_counter()
@@ -209,17 +223,23 @@ class Supervisor:
             self.say(f"started {name} (pid {proc.pid})")
 
     # handshake callbacks
-    def _on_ready(self, msg) -> None:
-        name = json.loads(msg.data).get("node")
-        if name not in self.ready:
+    def control_callbacks(self) -> list:
+        """(topic, std_msgs/String callback) of each handshake topic bringup follows: only verified
+        messages of the run reach the handlers, anything else is counted in self.ignored."""
+        return [(topic, control_callback(self.run_key, topic, handler, self.ignored))
+                for topic, handler in ((c.READY, self._on_ready), (c.REPORT, self._on_report),
+                                       (c.STATUS, self._on_status), (FAULT, self.faults.on_fault))]
+
+    def _on_ready(self, body: dict) -> None:
+        name = body.get("node")
+        if isinstance(name, str) and name not in self.ready:
             self.ready.add(name)
             self.ready_s[name] = time.perf_counter() - self.wall_start
             if set(self.plan.node_names) <= self.ready:
                 self.say(f"all {len(self.ready)} nodes ready after {time.perf_counter() - self.wall_start:.2f} s "
                           f"(domain {self.plan.domain_id}, {'composed' if self.plan.composed else 'processes'})")
 
-    def _on_status(self, msg) -> None:
-        status = json.loads(msg.data)
+    def _on_status(self, status: dict) -> None:
         now = time.perf_counter()
         if now - self.last_progress >= 1.0:
             self.last_progress = now
@@ -227,8 +247,9 @@ class Supervisor:
             self.say(f"tick {status['tick']:6d}  t = {status['t']:7.2f} s  phase {PHASES[status['phase']]}  "
                       f"cycles {status['cycles']}  {rate:6.0f} ticks/s")
 
-    def _on_report(self, msg) -> None:
-        body = json.loads(msg.data)
+    def _on_report(self, body: dict) -> None:
+        if "node" not in body:
+            raise ValueError("a report without a node name")
         self.reports[body["node"]] = body
         self.faults.on_report(body)                 # a node's failure (the plant's numerical one)
         final = c.RECORDER if self.plan.record else c.PLANT
@@ -250,6 +271,9 @@ class Supervisor:
             self.failure = self.failure or "stopped before the graph ended cleanly"
             self.finish()
         self.faults.check(now)      # a child died, a node hangs, abort and end deadlines
+        if self.intrusions is not None and now >= self._next_graph_check:
+            self._next_graph_check = now + GRAPH_CHECK_PERIOD
+            self.intrusions.check()
         if (not self.plan.record and self.plant_report_at is not None
                 and now - self.plant_report_at > REPORT_GRACE):
             self.finish()           # no recorder: the plant's report ends the run; the rest had their grace
@@ -282,9 +306,12 @@ class Supervisor:
         if self._latency_fd is not None:
             os.close(self._latency_fd)          # releases the wake-up latency request
             self._latency_fd = None
+        if self.intrusions is not None:
+            self.intrusions.check()             # the last look, before the run's own nodes are gone
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown()
+        auth.remove_key_file(self.key_file)
 
 
 try:

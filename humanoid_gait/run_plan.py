@@ -139,6 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "scheduling)")
     p.add_argument("--no-low-latency", action="store_true",
                    help="with the tuning: do not hold the CPUs' wake-up latency at 0 µs (/dev/cpu_dma_latency)")
+    p.add_argument("--on-intrusion", choices=("fail", "warn"), default="fail",
+                   help="a foreign node publishing or subscribing on the run's topics: fail = end the run at "
+                        "once with exit 1 naming it (default); warn = name it and go on (its messages are "
+                        "ignored either way; docs/security.md)")
     p.add_argument("overrides", nargs="*", help="key:=value parameters (node or core config keys)")
     return p
 

@@ -50,6 +50,11 @@ def summarise(plan, sup, wall: float) -> dict:
         "rejections": {n: sup.reports[n]["rejections"] for n in report_order(plan, sup)
                        if sup.reports[n].get("rejections")},
         **sup.faults.summary(),
+        # messages not of the run (unsigned, forged, replayed, malformed) each receiver ignored, per
+        # kind and sender claim; foreign nodes seen on the run's topics (docs/security.md)
+        "ignored": ignored_messages(plan, sup),
+        **(sup.intrusions.summary() if getattr(sup, "intrusions", None) is not None
+           else {"intruders": [], "on_intrusion": getattr(plan.args, "on_intrusion", "fail")}),
         "bag_part": str(plan.bag_path) + ".part" if Path(str(plan.bag_path) + ".part").exists() else None,
     }
     if summary["bag"] and Path(summary["bag"]).exists():
@@ -59,6 +64,16 @@ def summarise(plan, sup, wall: float) -> dict:
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary
+
+
+def ignored_messages(plan, sup) -> dict[str, dict[str, int]]:
+    """receiver -> {"<topic> from <claimed sender>": n}: bringup's own, then each node's report."""
+    out = {"bringup": sup.ignored.as_dict()} if getattr(sup, "ignored", None) is not None else {}
+    for name in report_order(plan, sup):
+        counts = sup.reports[name].get("ignored")
+        if isinstance(counts, dict):
+            out[name] = counts
+    return {name: counts for name, counts in out.items() if counts}
 
 
 def report_order(plan, sup) -> list[str]:
@@ -98,6 +113,13 @@ def print_summary(s: dict) -> None:
         lines.append("  rejected input messages: " + "; ".join(
             f"{node} {sum(by_topic.values())} ({', '.join(f'{t} {n}' for t, n in by_topic.items())})"
             for node, by_topic in s["rejected"].items()))
+    for found in s.get("intruders") or []:
+        lines.append(f"  INTRUDER: {found['kind']} {found['namespace'].rstrip('/')}/{found['node']} on "
+                     f"{found['topic']}")
+    if s.get("ignored"):
+        lines.append("  ignored messages (not of the run): " + "; ".join(
+            f"{node} {sum(counts.values())} ({', '.join(f'{k} {n}' for k, n in counts.items())})"
+            for node, counts in s["ignored"].items()))
     if s.get("lost"):
         lines.append(f"  ended (dead or hung): {', '.join(s['lost'])}")
     if s.get("bag_part"):

@@ -14,7 +14,10 @@ What happens (see README, "Faults and shutdown"):
   numerical failure (NumericalFailure/PlantError) ends the run through the normal end handshake;
 - on a fault bringup publishes /humanoid_gait/stop with "abort": every node reports at once, the
   recorder drains what the live nodes report and finalises the bag, bringup ends every process (a
-  hung or dead one is SIGKILLed), writes the summary and exits 1 naming the node.
+  hung or dead one is SIGKILLed), writes the summary and exits 1 naming the node;
+- a foreign node publishing or subscribing on one of the run's topics (IntrusionWatch, from the ROS
+  graph) is named in the summary; with --on-intrusion fail (the default) the run is aborted at once.
+  Whatever it sends is ignored anyway: every message of the run is signed (humanoid_gait.nodes.auth).
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ import yaml
 
 from humanoid_gait.config import ConfigError, load_config
 from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
+from humanoid_gait.topics import BRINGUP, LIVE
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
 from humanoid_gait.sim import build_stages
 
@@ -243,9 +247,11 @@ class FaultMonitor:
         self.plant_report_at = None
 
     # inputs
-    def on_fault(self, msg) -> None:
-        body = json.loads(msg.data)
-        node, kind = body.get("node", "?"), body.get("kind")
+    def on_fault(self, body: dict) -> None:
+        """A verified fault message (bringup's control_callback drops anything else)."""
+        node, kind = str(body.get("node", "?")), body.get("kind")
+        if kind == "stalled" and not {"waiting_for", "publishers", "tick"} <= set(body):
+            raise ValueError("a stall without its tick, topics and publishers")
         if len(self.faults) < 100:
             self.faults.append(body)
         if kind == "stalled":
@@ -253,14 +259,14 @@ class FaultMonitor:
             # the decision waits until no new claim has come in for STALL_GRACE: a waiting node whose
             # watchdog fires late must not look like the one that holds up the loop
             self.last_claim = time.monotonic()
-            self.sup.say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
-                          f"(from {', '.join(body.get('publishers', []))}) for {body.get('waited_s')} s")
+            self.sup.say(f"{node} waits for {', '.join(body['waiting_for'])} of tick {body['tick']} "
+                          f"(from {', '.join(body['publishers'])}) for {body.get('waited_s')} s")
         elif kind == "resumed":
             self.stalls.pop(node, None)
             if not self.stalls:
                 self.last_claim = None
         elif kind == "failed":
-            self.fail(node, body.get("message", "failed"))
+            self.fail(node, str(body.get("message", "failed")))
             self.abort(f"{node} failed")
 
     def on_report(self, body: dict) -> None:
@@ -359,6 +365,47 @@ class FaultMonitor:
 
     def summary(self) -> dict[str, Any]:
         return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures}
+
+
+# --- foreign nodes on the run's topics -----------------------------------------------------------------
+class IntrusionWatch:
+    """Part of bringup's Supervisor: polls the ROS graph for publishers and subscriptions on the run's
+    topics (the topic table's data, visualizer and handshake topics) of nodes that are not the run's
+    own (by node name and namespace). Each is named once (say, summary); under `mode` "fail" the first
+    one aborts the run."""
+
+    def __init__(self, sup: SupervisorView, node, own_nodes, mode: str):
+        self.sup, self.node, self.mode = sup, node, mode
+        self.own = {(name, "/") for name in (*own_nodes, BRINGUP, LIVE)}
+        self.intruders: list[dict] = []
+        self._seen: set[tuple] = set()
+
+    def check(self) -> None:
+        for name in TOPIC:
+            for kind, infos in (("publisher", self.node.get_publishers_info_by_topic(name)),
+                                ("subscriber", self.node.get_subscriptions_info_by_topic(name))):
+                for info in infos:
+                    if (info.node_name, info.node_namespace) not in self.own:
+                        self._found(info, name, kind)
+
+    def _found(self, info, topic: str, kind: str) -> None:
+        key = (info.node_name, info.node_namespace, topic, kind)
+        if key in self._seen:
+            return
+        self._seen.add(key)
+        namespace = info.node_namespace.rstrip("/")
+        found = {"node": info.node_name, "namespace": info.node_namespace, "topic": topic, "kind": kind,
+                 "gid": ".".join(f"{b:02x}" for b in info.endpoint_gid)}
+        self.intruders.append(found)
+        text = f"foreign {kind} {namespace}/{info.node_name} on {topic}"
+        self.sup.say(f"INTRUSION: {text}" + ("" if self.mode == "fail" else " (--on-intrusion warn: going on; "
+                                                                          "its messages are ignored)"))
+        if self.mode == "fail":
+            self.sup.record_failure(f"intrusion: {text}")
+            self.sup.faults.abort(f"intruder {namespace}/{info.node_name}")
+
+    def summary(self) -> dict:
+        return {"intruders": self.intruders, "on_intrusion": self.mode}
 
 
 # --- ending child processes -------------------------------------------------------------------------

@@ -140,6 +140,7 @@ class Topic:
     observers: tuple[str, ...] = ()   # nodes outside the loop that read it (the visualizer)
     frame_id: str = ""                # of a stamped message
     qos: Qos = DATA_LINK
+    signed: bool = True               # carries the run's MAC trailer (humanoid_gait.nodes.auth)
 
     @property
     def in_loop(self) -> bool:
@@ -169,7 +170,8 @@ def _array(name, publisher, subscribers, description, *layouts, **more) -> Topic
     return Topic(name, ARRAY, publisher, subscribers, description, layouts=layouts, **more)
 
 
-CLOCK = Topic("/clock", CLOCK_TYPE, PLANT, (), "sim time t_k, published as tick k starts")
+# a bounded type: Fast DDS refuses a payload longer than its 12 bytes, so it carries no MAC trailer
+CLOCK = Topic("/clock", CLOCK_TYPE, PLANT, (), "sim time t_k, published as tick k starts", signed=False)
 PRE_SWITCH_PHASE = _array("/plant/pre_switch/phase", PLANT, (SELECTOR,),
                           "plant's phase model at the start of tick k", PHASE_LAYOUT)
 PRE_SWITCH_KEY_POINTS = _array("/plant/pre_switch/key_points", PLANT, (SELECTOR,),
@@ -298,7 +300,10 @@ def markdown() -> str:
         "the table there, not this file. The recorder records every data topic (and, with `record_viz`, the",
         "visualizer's); subscribers are the stages that wait for a topic in lockstep, observers read it outside",
         "the loop. Every array carries `(tick, t)` in its leading padding (`data_offset` = "
-        f"{HEADER_LEN} + extra header values); a layout lists the labels of each dimension.",
+        f"{HEADER_LEN} + extra header values); a layout lists the labels of each dimension. Every data",
+        "message but `/clock` ends with the run's 28-byte MAC trailer after its CDR (other readers ignore it;",
+        "the bag holds the messages without it) and every handshake message carries `seq` and `mac`: see",
+        "docs/security.md.",
         "",
         "## Data topics",
         "",

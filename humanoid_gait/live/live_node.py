@@ -32,6 +32,7 @@ from humanoid_gait.bag.cdr import stamp_reader
 from humanoid_gait.bag.schema import ros_type_name, schema_text
 from humanoid_gait.config import load_config
 from humanoid_gait.nodes import contract as c
+from humanoid_gait.nodes.auth import strip_trailer
 from humanoid_gait.nodes.base import make_executor, spin_until
 
 from .foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
@@ -82,7 +83,7 @@ class LiveNode(Node):
                     stamp = self.latest_ns
                 elif stamp > self.latest_ns:
                     self.latest_ns = stamp
-                forward(topic, type_name, schema, data, stamp)
+                forward(topic, type_name, schema, strip_trailer(data), stamp)      # CDR as in the bag
                 self.forwarded += 1
             except Exception as error:        # a viewer problem must never take the run down
                 self.errors += 1

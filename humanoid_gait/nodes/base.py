@@ -1,10 +1,11 @@
 """What every node of the graph shares, composed from small pieces: its parameters
 (humanoid_gait.nodes.parameters), the ready/report handshake (handshake), rejected inputs and failures
-(faults), the tick watchdog (watchdog), the lockstep input buffer of a stage (lockstep), and counted,
-checked publishers. The process entry point is humanoid_gait.nodes.process. No physics here."""
+(faults), the tick watchdog (watchdog), the lockstep input buffer of a stage (lockstep), counted,
+checked publishers, and the run key's signatures on every message in and out (auth: a node built on
+these classes takes the key from the environment bringup sets, see docs/security.md). The process
+entry point is humanoid_gait.nodes.process. No physics here."""
 from __future__ import annotations
 
-import json
 import os
 import traceback
 import weakref
@@ -13,11 +14,11 @@ from typing import Any, Callable
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-import rclpy.serialization  # noqa: F401 - the codecs use it; imported at set-up, not in the first tick
+from rclpy.serialization import deserialize_message, serialize_message
 
 from humanoid_gait.realtime import policy as scheduling_policy
 
-from . import codec
+from . import auth, codec
 from . import contract as c
 from .codec import BadMessage, check_finite_output, check_finite_values
 from .faults import FAULT, InputCounts, describe_failure
@@ -67,6 +68,10 @@ class GraphNode(Node):
             os.nice(int(self.param("nice")))
         # the tick period is the core's simulation.dt (sim time of tick k = k * dt)
         self.tick_clock = c.TickClock(self.core_config()["simulation"]["dt"])
+        self.run_key = auth.run_key()
+        self.signer = auth.ControlSigner(self.run_key, name)
+        self.ignored = auth.Ignored(self.get_logger().warning)    # messages not of the run
+        self._data_signers: dict[str, auth.DataSigner] = {}
         self.published: Counter = Counter()
         self.lockstep_errors: list[str] = []
         self.input_counts = InputCounts(self.get_logger())
@@ -77,7 +82,7 @@ class GraphNode(Node):
         self._lockstep_inputs: list[str] = []
         self._current_topic = "?"
         self._fault_pub = self.create_publisher(c.CONTROL_TYPE, FAULT, c.LATCHED_QOS)
-        self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop_request, c.LATCHED_QOS)
+        self.add_control_input(c.STOP, self._on_stop_request)
         self.reported = False
         self._data_pubs: dict[str, Any] = {}
         self.handshake = Handshake(self, on_ready=lambda: self.on_links_ready())
@@ -121,20 +126,26 @@ class GraphNode(Node):
 
     def publish_data(self, topic: str, msg) -> None:
         check_finite_output(topic, msg)        # never pass a NaN/Inf on (NumericalFailure)
-        self._data_pubs[topic].publish(msg)
-        self.published[topic] += 1
+        self.publish_signed(topic, serialize_message(msg))
 
     def publish_cdr(self, topic: str, encoded) -> None:
         """Publish a serialized message: `encoded` = (CDR bytes, the values they carry) as an
         encoder's cdr() returns it. The same checks as publish_data, without rclpy's conversion."""
         data, values = encoded
         check_finite_values(topic, values)     # never pass a NaN/Inf on (NumericalFailure)
-        self._data_pubs[topic].publish(data)
+        self.publish_signed(topic, data)
+
+    def publish_signed(self, topic: str, data: bytes) -> None:
+        """Publish serialized CDR with the run's MAC trailer (unsigned topics: as it is)."""
+        signer = self._data_signers.get(topic)
+        self._data_pubs[topic].publish(signer.sign(data) if signer is not None else data)
         self.published[topic] += 1
 
     def add_output(self, topic: c.Topic):
         pub = self.create_publisher(topic.msg_type, topic.name, c.DATA_QOS)
         self._data_pubs[topic.name] = pub
+        if topic.signed:
+            self._data_signers[topic.name] = auth.DataSigner(self.run_key, topic.name)
         self.published[topic.name] += 0
         wanted = self.expected_subscribers(topic) if topic.in_loop else 0
         if wanted:
@@ -146,11 +157,30 @@ class GraphNode(Node):
         """Subscribe `callback` to a data topic. raw: the recorder's way (CDR bytes; an error in the
         callback rejects that message). serialized: CDR bytes too (the decoders of
         humanoid_gait.nodes.codec read them without rclpy's message objects), with a stage's rules;
-        the callback also takes message objects (tests feed those)."""
+        the callback also takes message objects (tests feed those). Neither: message objects.
+        A message without the run's valid MAC trailer never reaches `callback` (counted in
+        self.ignored); the callback gets the CDR without the trailer."""
         if topic.in_loop and self.get_name() in topic.subscribers:
             self._lockstep_inputs.append(topic.name)
         guarded = self._guarded_raw(topic.name, callback) if raw else self._guarded(topic.name, callback)
-        sub = self.create_subscription(topic.msg_type, topic.name, guarded, c.DATA_QOS, raw=raw or serialized)
+        inbox = auth.DataInbox(self.run_key, topic.name) if topic.signed else None
+        message_type = None if raw or serialized else topic.msg_type
+
+        def on_data(data) -> None:
+            if inbox is not None:
+                try:
+                    data = inbox.open(data)
+                except auth.AuthError as error:
+                    self.ignored.add(topic.name, error)
+                    return
+            if message_type is not None:
+                try:
+                    data = deserialize_message(data, message_type)
+                except Exception as error:
+                    self.reject(topic.name, f"unreadable: {type(error).__name__}: {error}")
+                    return
+            guarded(data)
+        sub = self.create_subscription(topic.msg_type, topic.name, on_data, c.DATA_QOS, raw=True)
         self.add_link_check(f"{topic.name} <- publisher", lambda: sub.get_publisher_count() >= 1)
         return sub
 
@@ -168,6 +198,18 @@ class GraphNode(Node):
 
     def on_links_ready(self) -> None:
         """Hook: all links of this node are matched."""
+
+    # --- control messages (signed JSON on the handshake topics) -------------------------------------
+    def add_control_input(self, topic: str, callback: Callable[[dict], None]):
+        """Subscribe `callback(body)` to a handshake topic: only messages of the run, once each, reach
+        it; an unsigned, forged, replayed or malformed one, or one the callback cannot use, is ignored
+        (counted, logged) and never stops the node."""
+        return self.create_subscription(c.CONTROL_TYPE, topic,
+                                        control_callback(self.run_key, topic, callback, self.ignored),
+                                        c.LATCHED_QOS)
+
+    def publish_control(self, publisher, topic: str, body: dict) -> None:
+        publisher.publish(c.CONTROL_TYPE(data=self.signer.sign(topic, body)))
 
     # --- rejected inputs, failures ------------------------------------------------------------------
     def lockstep_error(self, error: Exception, topic: str | None = None) -> None:
@@ -229,7 +271,7 @@ class GraphNode(Node):
 
     def publish_fault(self, kind: str, **body) -> None:
         msg = {"node": self.get_name(), "pid": os.getpid(), "kind": kind, "tick": self.waiting_tick(), **body}
-        self._fault_pub.publish(c.CONTROL_TYPE(data=json.dumps(msg)))
+        self.publish_control(self._fault_pub, FAULT, msg)
 
     def failing_tick(self) -> int:
         """The tick this node was working on when a callback failed."""
@@ -261,8 +303,7 @@ class GraphNode(Node):
         self.watchdog.progress()
 
     # --- the end ------------------------------------------------------------------------------------
-    def _on_stop_request(self, msg) -> None:
-        body = json.loads(msg.data)
+    def _on_stop_request(self, body: dict) -> None:
         if body.get("abort"):
             self.stop_watchdog()
             self.on_abort(body)
@@ -276,7 +317,8 @@ class GraphNode(Node):
         body = {"node": self.get_name(), "pid": os.getpid(), "published": dict(self.published),
                 "lockstep_errors": self.lockstep_errors,
                 "rejected": dict(self.rejected), "rejections": self.rejections,
-                "failure": self.failure, "nice": os.getpriority(os.PRIO_PROCESS, 0),
+                "failure": self.failure, "ignored": self.ignored.as_dict(),
+                "nice": os.getpriority(os.PRIO_PROCESS, 0),
                 "sched": scheduling_policy(), **extra}
         self.handshake.publish_report(body)
         self.reported = True
@@ -286,6 +328,25 @@ class GraphNode(Node):
         """Hook: release resources before the node is destroyed (the recorder finalises its bag)."""
 
 
+def control_callback(key: bytes, topic: str, callback: Callable[[dict], None], ignored: auth.Ignored) -> Callable:
+    """A std_msgs/String subscription callback handing `callback` the verified bodies (bringup's and
+    the nodes' subscriptions to the handshake topics)."""
+    inbox = auth.ControlInbox(key, topic)
+
+    def on_control(msg) -> None:
+        try:
+            body = inbox.open(msg.data)
+        except auth.AuthError as error:
+            ignored.add(topic, error)
+            return
+        try:
+            callback(body)
+        except Exception as error:       # a signed body this receiver cannot use: never a crash
+            ignored.add(topic, auth.AuthError(f"unusable: {type(error).__name__}: {error}",
+                                              str(body.get("node", "?"))[:40]))
+    return on_control
+
+
 class StageNode(GraphNode):
     """A stage that computes one output set per tick from its lockstep inputs, then reports when the
     plant has reported the end of the run."""
@@ -293,10 +354,9 @@ class StageNode(GraphNode):
     def __init__(self, name: str, parameters: dict[str, Any] | None = None):
         super().__init__(name, parameters)
         self.watch_ticks = True       # a stage waiting tick_timeout for an input reports a stall
-        self.report_sub = self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
+        self.report_sub = self.add_control_input(c.REPORT, self._on_report)
 
-    def _on_report(self, msg) -> None:
-        body = json.loads(msg.data)
+    def _on_report(self, body: dict) -> None:
         if body.get("node") == c.PLANT and not self.reported:
             self.stop_watchdog()
             self.report(ticks=self.ticks_done())

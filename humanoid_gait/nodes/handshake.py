@@ -1,9 +1,9 @@
 """The start and end handshake of one node: its links (every publisher matched by its subscribers,
 every subscription by its publisher) are polled until all are matched, then the node announces itself
-on the latched /humanoid_gait/ready; at the end it publishes its report on /humanoid_gait/report."""
+on the latched /humanoid_gait/ready; at the end it publishes its report on /humanoid_gait/report (both
+signed with the run key: node.publish_control)."""
 from __future__ import annotations
 
-import json
 import os
 from typing import Callable
 
@@ -38,8 +38,8 @@ class Handshake:
             return
         self.node.destroy_timer(self._timer)
         self._timer = None
-        self._ready_pub.publish(c.CONTROL_TYPE(data=json.dumps({"node": self.node.get_name(), "pid": os.getpid()})))
+        self.node.publish_control(self._ready_pub, c.READY, {"node": self.node.get_name(), "pid": os.getpid()})
         self.on_ready()
 
     def publish_report(self, body: dict) -> None:
-        self._report_pub.publish(c.CONTROL_TYPE(data=json.dumps(body)))
+        self.node.publish_control(self._report_pub, c.REPORT, body)

@@ -20,7 +20,6 @@ name, a frame at the joint point (its row of /plant/joint_points) with the world
 from __future__ import annotations
 
 import array
-import json
 import os
 import sys
 import time
@@ -83,8 +82,8 @@ class PlantNode(GraphNode):
         for topic, handler in c.wired_inputs(c.PLANT, {T.GAIT_PHASE: self._on_phase, T.TORQUES: self._on_torques}):
             self.add_input(topic, handler, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
-        self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
-        self.create_subscription(c.CONTROL_TYPE, c.STOP, self._on_stop, c.LATCHED_QOS)
+        self.add_control_input(c.READY, self._on_ready)
+        self.add_control_input(c.STOP, self._on_stop)
 
         self.waiting_for = set(c.STAGE_NODES) | ({c.RECORDER} if self.param("expect_recorder") else set()) \
             | ({c.VISUALIZER} if self.expect_visualizer else set())
@@ -103,8 +102,8 @@ class PlantNode(GraphNode):
         self.start_link_check()
 
     # --- start-up ---------------------------------------------------------------------------------
-    def _on_ready(self, msg) -> None:
-        self.waiting_for.discard(json.loads(msg.data).get("node"))
+    def _on_ready(self, body: dict) -> None:
+        self.waiting_for.discard(body.get("node"))
         self._maybe_start()
 
     def on_links_ready(self) -> None:
@@ -127,11 +126,11 @@ class PlantNode(GraphNode):
             self._yield_after_clock = GraphNode.nodes_in_process() > 1
         self._start_tick()
 
-    def _on_stop(self, msg) -> None:
-        if json.loads(msg.data).get("abort"):
+    def _on_stop(self, body: dict) -> None:
+        if body.get("abort"):
             return                      # faults: handled by on_abort (stop now, not at the boundary)
         if not self.stop_reason:
-            self.stop_reason = json.loads(msg.data).get("reason", "stop requested")
+            self.stop_reason = str(body.get("reason", "stop requested"))
         if self.state == IDLE:
             self._finish()
 
@@ -280,15 +279,14 @@ class PlantNode(GraphNode):
     def _publish_wrenches(self, tick: int, topics, wrenches: dict, where: str) -> np.ndarray:
         """A WrenchStamped for each (name, topic, layout) of `topics` that `wrenches` holds; returns
         their `where` points (CoP or joint point) concatenated, NaN for the ones it does not hold."""
-        period_ns, pubs, published = self.tick_clock.period_ns, self._data_pubs, self.published
+        period_ns = self.tick_clock.period_ns
         points = [_NAN3] * len(topics)
         for i, (name, topic, layout) in enumerate(topics):
             wrench = wrenches.get(name)
             if wrench is None:
                 continue
             points[i] = getattr(wrench, where)
-            pubs[topic].publish(layout.encode(tick, period_ns, wrench.force, wrench.moment))
-            published[topic] += 1
+            self.publish_signed(topic, layout.encode(tick, period_ns, wrench.force, wrench.moment))
         return np.concatenate(points)
 
     def _status(self) -> dict:
@@ -296,7 +294,7 @@ class PlantNode(GraphNode):
                 "cycles": self.run_rule.completed, "wall_s": time.perf_counter() - self.wall_start}
 
     def _publish_status(self) -> None:
-        self.status_pub.publish(c.CONTROL_TYPE(data=json.dumps(self._status())))
+        self.publish_control(self.status_pub, c.STATUS, self._status())
 
     # --- the end ------------------------------------------------------------------------------
     def _finish(self) -> None:

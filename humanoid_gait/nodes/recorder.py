@@ -1,6 +1,7 @@
 """recorder node: every data topic of the run, as serialized CDR, into one MCAP file.
 
-Subscriptions are raw (the bytes are stored as they came, no re-encoding). Log and publish time of
+Subscriptions are raw (the bytes are stored as they came, no re-encoding, without the run's MAC
+trailer; a message without a valid one is not recorded, see humanoid_gait.nodes.auth). Log and publish time of
 each message are its sim-time stamp (humanoid_gait.bag.cdr.stamp_reader: the tick in an array's padding, the
 first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time). With record_viz it
 also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
@@ -27,6 +28,7 @@ from .. import topics as T
 from ..bag.cdr import stamp_reader
 from ..bag.writer import METADATA_NAME, RUN_METADATA_NAME, RawMcapWriter
 from . import contract as c
+from .auth import AuthError
 from .base import GraphNode, run_node, wall_clock
 
 DRAIN_POLL_PERIOD = 0.02   # s
@@ -61,7 +63,7 @@ class RecorderNode(GraphNode):
         self.expected: Counter | None = None
         self._drain_timer = None
         self._drain_deadline = 0.0
-        self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
+        self.add_control_input(c.REPORT, self._on_report)
         self.start_link_check()
 
     def _write_config_metadata(self) -> None:
@@ -91,18 +93,25 @@ class RecorderNode(GraphNode):
         write = self.bag.writer_for(topic.name)
         stamp_of = stamp_reader(topic.type_name, self.tick_clock.period_ns)
         last = [0]
+        next_stamp = [0]
 
         def on_message(data: bytes) -> None:
             stamp = stamp_of(data)
+            if not topic.signed:
+                # /clock carries no MAC (its bytes are the stamp alone): only the next tick's is
+                # recorded, so a foreign one can at most be a copy of the plant's
+                if stamp != next_stamp[0]:
+                    self.ignored.add(topic.name, AuthError(f"stamp {stamp} ns out of sequence"))
+                    return
+                next_stamp[0] += self.tick_clock.period_ns
             if stamp is None or not 0 <= stamp < 1 << 63:     # no stamp, or one MCAP cannot hold
                 stamp = last[0]
             last[0] = stamp
             write(data, stamp)
         return on_message
 
-    def _on_report(self, msg) -> None:
-        body = json.loads(msg.data)
-        if body.get("node") in self.reporters:
+    def _on_report(self, body: dict) -> None:
+        if body.get("node") in self.reporters and isinstance(body.get("published"), dict):
             self.reports[body["node"]] = body
         self._maybe_drain()
 

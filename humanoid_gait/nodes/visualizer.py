@@ -18,7 +18,6 @@ the publishers report, draws what is left and reports what it published.
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 
@@ -64,7 +63,7 @@ class VisualizerNode(GraphNode):
         self.expected: dict[str, int] | None = None
         self._drain_timer = None
         self._drain_deadline = 0.0
-        self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
+        self.add_control_input(c.REPORT, self._on_report)
         self.start_link_check()
 
     # --- inputs ---------------------------------------------------------------------------------------
@@ -117,8 +116,7 @@ class VisualizerNode(GraphNode):
             self.publish_data(T.VIZ_TRACKING.name, self.tracking_out.encode(scene.tick, scene.t, scene.tracking))
 
     # --- the end -------------------------------------------------------------------------------------
-    def _on_report(self, msg) -> None:
-        body = json.loads(msg.data)
+    def _on_report(self, body: dict) -> None:
         node = body.get("node")
         if node in c.STAGE_NODES:
             self.reports[node] = body

@@ -1,0 +1,157 @@
+"""The run key and the signatures of control and data messages (humanoid_gait.nodes.auth, ROS-free):
+what the run's own senders sign is accepted once; anything else (unsigned, forged, another run's,
+replayed, malformed, huge) is refused with a reason and the sender it claims, never an exception of
+another kind."""
+import json
+import stat
+
+import pytest
+
+from humanoid_gait.nodes import auth
+
+STOP, REPORT = "/humanoid_gait/stop", "/humanoid_gait/report"
+
+
+@pytest.fixture
+def key():
+    return auth.new_key()
+
+
+def test_a_signed_control_message_is_accepted_once(key):
+    signer, inbox = auth.ControlSigner(key, "plant"), auth.ControlInbox(key, REPORT)
+    text = signer.sign(REPORT, {"published": {"/clock": 3}, "ticks": 3, "t": 0.03, "runs": (1, 2)})
+    assert inbox.open(text) == {"node": "plant", "published": {"/clock": 3}, "ticks": 3, "t": 0.03, "runs": [1, 2]}
+    with pytest.raises(auth.AuthError, match="replayed") as error:
+        inbox.open(text)
+    assert error.value.claim == "plant"
+    assert inbox.open(signer.sign(REPORT, {"ticks": 4}))["ticks"] == 4     # the next one is fresh
+
+
+def test_each_subscription_keeps_its_own_replay_window(key):
+    """Two subscriptions of one node to a topic (the plant's two on stop) both get the message."""
+    text = auth.ControlSigner(key, "bringup").sign(STOP, {"abort": True})
+    assert auth.ControlInbox(key, STOP).open(text) == auth.ControlInbox(key, STOP).open(text)
+
+
+@pytest.mark.fault(group="intrusion", attack="forged control message (tampered, other key, other topic)")
+def test_a_tampered_or_foreign_control_message_is_refused(key):
+    text = auth.ControlSigner(key, "bringup").sign(STOP, {"reason": "SIGINT"})
+    body = json.loads(text)
+    tampered = json.dumps({**body, "abort": True})
+    cases = {"tampered": tampered,
+             "another run's key": auth.ControlSigner(auth.new_key(), "bringup").sign(STOP, {"abort": True}),
+             "signed for another topic": auth.ControlSigner(key, "bringup").sign(REPORT, {"abort": True})}
+    for what, forged in cases.items():
+        with pytest.raises(auth.AuthError, match="bad signature") as error:
+            auth.ControlInbox(key, STOP).open(forged)
+        assert error.value.claim == "bringup", what
+
+
+MALFORMED = {
+    "not JSON": ("not json", "not JSON", "?"),
+    "a JSON list": ("[1, 2, 3]", "a JSON list", "?"),
+    "a JSON string": ('"abort"', "a JSON str", "?"),
+    "a JSON number": ("1e400", "a JSON float", "?"),
+    "empty": ("", "not JSON", "?"),
+    "unsigned": ('{"abort": true}', "unsigned", "?"),
+    "unsigned, claims a node": ('{"node": "plant", "published": {}}', "unsigned", "plant"),
+    "no node": ('{"nonode": 1, "seq": 1, "mac": "00"}', "no sender", "?"),
+    "node not a string": ('{"node": 5, "seq": 1, "mac": "00"}', "no sender", "?"),
+    "seq a string": ('{"node": "plant", "seq": "1", "mac": "00"}', "no sender or sequence", "plant"),
+    "seq a bool": ('{"node": "plant", "seq": true, "mac": "00"}', "no sender or sequence", "plant"),
+    "mac not a string": ('{"node": "plant", "seq": 1, "mac": 7}', "unsigned", "plant"),
+    "wrong mac": ('{"node": "plant", "seq": 1, "mac": "00"}', "bad signature", "plant"),
+    "NaN inside": ('{"node": "plant", "seq": 1, "mac": "00", "t": NaN}', "bad signature", "plant"),
+    "nested 100000 deep": ("[" * 100000 + "]" * 100000, "not JSON|characters", "?"),
+    "huge": ('{"node": "plant", "pad": "' + "x" * (2 * auth.MAX_CONTROL_CHARS) + '"}', "characters", "?"),
+    "invalid UTF-16 surrogate": ('{"node": "\\ud800", "seq": 1, "mac": "00"}', "bad signature|not canonical", "\ud800"),
+}
+
+
+@pytest.mark.fault(group="intrusion", attack="malformed control message (not JSON, list, ill-typed, huge)")
+@pytest.mark.parametrize("what", list(MALFORMED))
+def test_a_malformed_control_message_is_refused_with_its_claim(key, what):
+    text, reason, claim = MALFORMED[what]
+    with pytest.raises(auth.AuthError, match=reason) as error:
+        auth.ControlInbox(key, STOP).open(text)
+    assert error.value.claim == claim
+
+
+def test_a_control_message_that_is_not_a_string_is_refused(key):
+    with pytest.raises(auth.AuthError, match="not a string"):
+        auth.ControlInbox(key, STOP).open(b'{"abort": true}')
+
+
+def test_a_signed_data_message_is_accepted_once_and_stripped(key):
+    signer, inbox = auth.DataSigner(key, "/control/torques"), auth.DataInbox(key, "/control/torques")
+    cdr = bytes(range(200))
+    signed = signer.sign(cdr)
+    assert len(signed) == len(cdr) + auth.TRAILER_BYTES and signed.startswith(cdr)
+    assert auth.strip_trailer(signed) == cdr and auth.strip_trailer(cdr) == cdr
+    assert inbox.open(signed) == cdr
+    with pytest.raises(auth.AuthError, match="replayed"):
+        inbox.open(signed)
+    assert inbox.open(signer.sign(cdr)) == cdr
+
+
+@pytest.mark.fault(group="intrusion", attack="forged data message (unsigned, tampered, other key, other topic)")
+def test_a_forged_data_message_is_refused(key):
+    cdr = bytes(range(100))
+    signed = auth.DataSigner(key, "/control/torques").sign(cdr)
+    flipped = bytearray(signed)
+    flipped[50] ^= 1
+    cases = {"unsigned": (cdr, "unsigned"), "empty": (b"", "unsigned"), "trailer only": (signed[-28:], "unsigned"),
+             "a byte flipped": (bytes(flipped), "bad signature"),
+             "another run's key": (auth.DataSigner(auth.new_key(), "/control/torques").sign(cdr), "bad signature"),
+             "another topic's": (auth.DataSigner(key, "/joint_states").sign(cdr), "bad signature"),
+             "truncated": (signed[:-1], "unsigned")}
+    for what, (data, reason) in cases.items():
+        with pytest.raises(auth.AuthError, match=reason):
+            auth.DataInbox(key, "/control/torques").open(data)
+
+
+def test_the_key_file_is_private_and_removed(key, monkeypatch):
+    path = auth.write_key_file(key)
+    try:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
+        assert stat.S_IMODE(path.parent.stat().st_mode) == 0o700
+        monkeypatch.setattr(auth, "_process_key", None)
+        monkeypatch.delenv(auth.ENV_KEY, raising=False)
+        monkeypatch.setenv(auth.ENV_KEY_FILE, str(path))
+        assert auth.run_key() == key and auth.key_source() == auth.ENV_KEY_FILE
+    finally:
+        auth.remove_key_file(path)
+    assert not path.parent.exists()
+
+
+@pytest.mark.parametrize("env, reason", [({auth.ENV_KEY: "zz"}, "expected the run key as hex"),
+                                         ({auth.ENV_KEY: "00ff"}, "shorter than 16 bytes"),
+                                         ({auth.ENV_KEY_FILE: "/nonexistent/run.key"}, "cannot read the run key")])
+def test_an_unusable_key_is_a_one_line_error(monkeypatch, env, reason):
+    monkeypatch.setattr(auth, "_process_key", None)
+    for var in (auth.ENV_KEY, auth.ENV_KEY_FILE):
+        monkeypatch.delenv(var, raising=False)
+    for var, value in env.items():
+        monkeypatch.setenv(var, value)
+    with pytest.raises(ValueError, match=reason):
+        auth.run_key()
+
+
+def test_without_a_key_a_process_draws_one_its_nodes_share(monkeypatch):
+    monkeypatch.setattr(auth, "_process_key", None)
+    for var in (auth.ENV_KEY, auth.ENV_KEY_FILE):
+        monkeypatch.delenv(var, raising=False)
+    first = auth.run_key()
+    assert len(first) == auth.KEY_BYTES and auth.run_key() == first and auth.key_source() == "drawn in this process"
+
+
+def test_ignored_messages_are_counted_per_kind_and_claim_and_logged_rate_limited():
+    lines = []
+    ignored = auth.Ignored(lines.append)
+    for _ in range(250):
+        ignored.add("/control/torques", auth.AuthError("unsigned"))
+    ignored.add(STOP, auth.AuthError("bad signature", "bringup"))
+    assert ignored.as_dict() == {"/control/torques from ?": 250, f"{STOP} from bringup": 1}
+    assert len(lines) == auth.MAX_LOGGED + 2          # the first 20, then #100 and #200
+    assert "claims ?" in lines[0] and "unsigned" in lines[0]
+
