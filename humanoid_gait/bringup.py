@@ -136,7 +136,8 @@ class Supervisor:
         self.say(f"run key for nodes joining from outside: {auth.ENV_KEY_FILE}={self.key_file}")
         if not self.plan.composed:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
-        rclpy.init(domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=["bringup", "--ros-args", *enclave_args("bringup")] if enclave_args("bringup") else None,
+                   domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("bringup", start_parameter_services=False, enable_rosout=False,
                                       parameter_overrides=[Parameter("start_type_description_service", value=False)])
         self.stop_pub = self.node.create_publisher(c.CONTROL_TYPE, c.STOP, c.LATCHED_QOS)
@@ -211,7 +212,8 @@ class Supervisor:
         for name in reversed(self.plan.node_names):
             params = self.plan.write_parameter_file(name)
             log = open(self.plan.log_dir / f"{name}.log", "wb")
-            cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params)]
+            cmd = [sys.executable, "-m", f"humanoid_gait.nodes.{name}", "--ros-args", "--params-file", str(params),
+                   *enclave_args(name)]
             # the loop's processes take SCHED_FIFO themselves, once set up (nodes.base.run_node)
             child_env = dict(env, **{realtime.ENV_PRIORITY: str(fifo)}) if fifo and name in c.STAGE_NODES else env
             proc = subprocess.Popen(cmd, env=child_env, stdin=subprocess.DEVNULL, stdout=log,
@@ -312,6 +314,17 @@ class Supervisor:
         self.node.destroy_node()
         rclpy.try_shutdown()
         auth.remove_key_file(self.key_file)
+
+
+ENCLAVE_ROOT = "/humanoid_gait"      # SROS2: the enclave of each process is ENCLAVE_ROOT/<node name>
+
+
+def enclave_args(process: str) -> list[str]:
+    """`--enclave /humanoid_gait/<process>` when ROS_SECURITY_ENABLE=true (SROS2, docs/security.md);
+    composed, every node lives in bringup's process and enclave."""
+    if os.environ.get("ROS_SECURITY_ENABLE", "").lower() != "true":
+        return []
+    return ["--enclave", f"{ENCLAVE_ROOT}/{process}"]
 
 
 try:

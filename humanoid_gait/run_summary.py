@@ -82,6 +82,13 @@ def report_order(plan, sup) -> list[str]:
     return names + [n for n in sup.reports if n not in names]
 
 
+def _largest(counts: dict[str, int], shown: int = 3) -> str:
+    """The `shown` largest counts, "+k more" for the rest."""
+    top = sorted(counts.items(), key=lambda kv: -kv[1])
+    rest = len(top) - shown
+    return ", ".join(f"{k} {n}" for k, n in top[:shown]) + (f", +{rest} more" if rest > 0 else "")
+
+
 def print_summary(s: dict) -> None:
     a = s.get("analysis") or {}
     lines = [
@@ -118,8 +125,7 @@ def print_summary(s: dict) -> None:
                      f"{found['topic']}")
     if s.get("ignored"):
         lines.append("  ignored messages (not of the run): " + "; ".join(
-            f"{node} {sum(counts.values())} ({', '.join(f'{k} {n}' for k, n in counts.items())})"
-            for node, counts in s["ignored"].items()))
+            f"{node} {sum(counts.values())} ({_largest(counts)})" for node, counts in s["ignored"].items()))
     if s.get("lost"):
         lines.append(f"  ended (dead or hung): {', '.join(s['lost'])}")
     if s.get("bag_part"):

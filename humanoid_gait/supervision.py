@@ -372,21 +372,40 @@ class IntrusionWatch:
     """Part of bringup's Supervisor: polls the ROS graph for publishers and subscriptions on the run's
     topics (the topic table's data, visualizer and handshake topics) of nodes that are not the run's
     own (by node name and namespace). Each is named once (say, summary); under `mode` "fail" the first
-    one aborts the run."""
+    one aborts the run.
+
+    An endpoint is seen before the name of its node arrives (rmw's _NODE_NAME_UNKNOWN_): it is the
+    run's if its participant (the first 12 bytes of its GID) holds one of the run's named endpoints,
+    else it is foreign once it has stayed nameless for UNNAMED_GRACE s (a bare DDS participant)."""
+
+    UNNAMED = "_NODE_NAME_UNKNOWN_"
+    UNNAMED_GRACE = 20.0         # wall s
 
     def __init__(self, sup: SupervisorView, node, own_nodes, mode: str):
         self.sup, self.node, self.mode = sup, node, mode
         self.own = {(name, "/") for name in (*own_nodes, BRINGUP, LIVE)}
         self.intruders: list[dict] = []
         self._seen: set[tuple] = set()
+        self._unnamed_since: dict[bytes, float] = {}
 
     def check(self) -> None:
-        for name in TOPIC:
-            for kind, infos in (("publisher", self.node.get_publishers_info_by_topic(name)),
-                                ("subscriber", self.node.get_subscriptions_info_by_topic(name))):
-                for info in infos:
-                    if (info.node_name, info.node_namespace) not in self.own:
-                        self._found(info, name, kind)
+        endpoints = [(name, kind, info) for name in TOPIC
+                     for kind, infos in (("publisher", self.node.get_publishers_info_by_topic(name)),
+                                         ("subscriber", self.node.get_subscriptions_info_by_topic(name)))
+                     for info in infos]
+        own_participants = {bytes(info.endpoint_gid[:12]) for _, _, info in endpoints
+                            if (info.node_name, info.node_namespace) in self.own}
+        now = time.monotonic()
+        for topic, kind, info in endpoints:
+            if (info.node_name, info.node_namespace) in self.own:
+                continue
+            if info.node_name == self.UNNAMED:
+                if bytes(info.endpoint_gid[:12]) in own_participants:
+                    continue
+                first = self._unnamed_since.setdefault(bytes(info.endpoint_gid), now)
+                if now - first < self.UNNAMED_GRACE:
+                    continue
+            self._found(info, topic, kind)
 
     def _found(self, info, topic: str, kind: str) -> None:
         key = (info.node_name, info.node_namespace, topic, kind)

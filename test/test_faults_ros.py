@@ -7,12 +7,14 @@ import json
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
@@ -23,7 +25,7 @@ from humanoid_gait.bag.reader import joint_positions, read_bag
 from humanoid_gait import topics as T
 from humanoid_gait.config import load_config
 from humanoid_gait.model.names import JOINT_NAMES
-from humanoid_gait.nodes import codec
+from humanoid_gait.nodes import auth, codec
 from humanoid_gait.nodes import contract as c
 from humanoid_gait.sim import Simulation
 
@@ -185,18 +187,22 @@ def test_a_hung_node_is_named_within_the_tick_timeout(tmp_path):
 
 
 def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp_path, monkeypatch):
-    """A foreign publisher sends, at the current tick, torques with a NaN and of the wrong size, an unknown
+    """A foreign publisher holding the run key (so its messages are authentic: what a buggy node of the
+    run could send) sends, at the current tick, torques with a NaN and of the wrong size, an unknown
     phase, and a well-formed phase of the previous tick. Every receiving stage rejects and counts each one;
     the run goes on exactly as the in-process runner (the plant waits for the valid torques)."""
 
 
     domain = private_domain_id()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    proc = start_bringup(tmp_path, "inject", "--no-viz", "--cycles", "0", "--seconds", "600", domain_id=domain)
+    proc = start_bringup(tmp_path, "inject", "--no-viz", "--cycles", "0", "--seconds", "600", "--on-intrusion", "warn",
+                         domain_id=domain)
     out = OutputReader(proc)
     batches, injected_at = 4, []
     ctx = Context()
     try:
+        line = out.wait_for(rf"{auth.ENV_KEY_FILE}=\S+", 180)
+        key = bytes.fromhex(Path(line.split("=", 1)[1].strip()).read_text())
         out.wait_for(r"all \d+ nodes ready", 180)
         rclpy.init(context=ctx, domain_id=domain)
         node = rclpy.create_node("injector", context=ctx, start_parameter_services=False, enable_rosout=False)
@@ -209,6 +215,10 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
         node.create_subscription(Clock, "/clock", on_clock, c.DATA_QOS)
         torques = node.create_publisher(Float64MultiArray, "/control/torques", c.DATA_QOS)
         phase = node.create_publisher(Float64MultiArray, "/gait/phase", c.DATA_QOS)
+        signers = {torques: auth.DataSigner(key, "/control/torques"), phase: auth.DataSigner(key, "/gait/phase")}
+
+        def publish(pub, msg):
+            pub.publish(signers[pub].sign(serialize_message(msg)))
 
         def spin_until(condition, what, deadline_s=60.0):
             deadline = time.monotonic() + deadline_s
@@ -222,10 +232,10 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
         joints = JOINT_NAMES
         for _ in range(batches):
             k = clock["tick"]
-            torques.publish(codec.ArrayCodec(T.ArrayLayout((joints,))).encode(k, k * 0.01, [0.0] * 5 + [float("nan")] + [0.0] * 6))
-            torques.publish(codec.ArrayCodec(T.ArrayLayout((joints[:11],))).encode(k, k * 0.01, np.zeros(11)))
-            phase.publish(codec.ArrayCodec(T.PHASE_LAYOUT).encode(k, k * 0.01, [7]))
-            phase.publish(codec.ArrayCodec(T.PHASE_LAYOUT).encode(k - 1, (k - 1) * 0.01, [0]))
+            publish(torques, codec.ArrayCodec(T.ArrayLayout((joints,))).encode(k, k * 0.01, [0.0] * 5 + [float("nan")] + [0.0] * 6))
+            publish(torques, codec.ArrayCodec(T.ArrayLayout((joints[:11],))).encode(k, k * 0.01, np.zeros(11)))
+            publish(phase, codec.ArrayCodec(T.PHASE_LAYOUT).encode(k, k * 0.01, [7]))
+            publish(phase, codec.ArrayCodec(T.PHASE_LAYOUT).encode(k - 1, (k - 1) * 0.01, [0]))
             injected_at.append(k)
             spin_until(lambda: clock["tick"] >= k + 5, "ticks go on")
         spin_until(lambda: clock["tick"] >= injected_at[-1] + 30, "ticks go on after the injection")
@@ -238,6 +248,8 @@ def test_bad_messages_injected_into_a_running_graph_are_rejected_and_counted(tmp
     assert proc.returncode == 0, output
     summary = summary_of(tmp_path, "inject")
     assert summary["ok"] and summary["stop_reason"] == "SIGTERM", output
+    assert {(i["node"], i["topic"]) for i in summary["intruders"]} >= {("injector", "/control/torques"),
+                                                                         ("injector", "/gait/phase")}
     n = 2 * batches
     assert summary["rejected"] == {"plant": {"/control/torques": n, "/gait/phase": n},
                                    "reference_generator": {"/gait/phase": n},
