@@ -301,7 +301,7 @@ def markdown() -> str:
         "visualizer's); subscribers are the stages that wait for a topic in lockstep, observers read it outside",
         "the loop. Every array carries `(tick, t)` in its leading padding (`data_offset` = "
         f"{HEADER_LEN} + extra header values); a layout lists the labels of each dimension. Every data",
-        "message but `/clock` ends with the run's 28-byte MAC trailer after its CDR (other readers ignore it;",
+        "message but `/clock` ends with the run's 36-byte MAC trailer after its CDR (other readers ignore it;",
         "the bag holds the messages without it) and every handshake message carries `seq` and `mac`: see",
         "docs/security.md.",
         "",

@@ -155,3 +155,15 @@ def test_ignored_messages_are_counted_per_kind_and_claim_and_logged_rate_limited
     assert len(lines) == auth.MAX_LOGGED + 2          # the first 20, then #100 and #200
     assert "claims ?" in lines[0] and "unsigned" in lines[0]
 
+
+
+def test_two_signers_on_one_topic_keep_their_own_sequence(key):
+    """A second holder of the key on a topic (an external node) neither blocks nor is blocked by the first."""
+    first, second = auth.DataSigner(key, "/gait/phase"), auth.DataSigner(key, "/gait/phase")
+    inbox = auth.DataInbox(key, "/gait/phase")
+    a = [first.sign(b"a%d" % i) for i in range(3)]
+    b = second.sign(b"b0")
+    assert [inbox.open(m) for m in a] == [b"a0", b"a1", b"a2"] and inbox.open(b) == b"b0"
+    for old in (a[1], b):
+        with pytest.raises(auth.AuthError, match="replayed"):
+            inbox.open(old)

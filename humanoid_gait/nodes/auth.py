@@ -8,11 +8,11 @@ given neither draws a key of its own, so nodes composed in it still agree with o
 
 Control messages (std_msgs/String JSON on /humanoid_gait/*): the body gains "node" (the sender),
 "seq" (the sender's message counter) and "mac" = HMAC-SHA256(key, topic, canonical JSON of the rest).
-Data messages: the serialized CDR gets a 28-byte trailer MAGIC | seq (uint64 LE) | MAC, the MAC a
-keyed BLAKE2b-128 of topic, seq and the CDR. CDR readers stop at the last field, so other tools read
+Data messages: the serialized CDR gets a 36-byte trailer MAGIC | signer id (8 random bytes) | seq
+(uint64 LE) | MAC, the MAC a keyed BLAKE2b-128 of topic, signer id, seq and the CDR. CDR readers stop at the last field, so other tools read
 the messages as before; the recorder and the stages verify and strip it (the bag holds the bytes
-without trailer). A seq not above the last one seen on that topic (per sender for control) is a
-replay and refused like a bad MAC.
+without trailer). A seq not above the last one seen from that sender (control: the node, data: the
+signer id) on that topic is a replay and refused like a bad MAC.
 """
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ KEY_BYTES = 32
 MAX_CONTROL_CHARS = 256 * 1024        # a larger control message is refused before it is parsed
 MAX_LOGGED = 20                      # the first ignored messages are logged, then every 100th
 DATA_MAGIC = b"HGA1"
-_TRAILER = struct.Struct("<4sQ16s")
-TRAILER_BYTES = _TRAILER.size          # 28
+SIGNER_ID_BYTES = 8
+TRAILER_BYTES = 4 + SIGNER_ID_BYTES + 8 + 16          # 36
 _SEQ = struct.Struct("<Q")
 
 _process_key: bytes | None = None
@@ -211,52 +211,59 @@ class ControlInbox:
 
 
 # --- data messages ------------------------------------------------------------------------------------
-def _data_mac(key: bytes, topic_b: bytes, seq_b: bytes, data) -> bytes:
+MAX_SIGNERS = 64                     # per subscription: the replay windows kept (the run: one per topic)
+
+
+def _data_mac(key: bytes, topic_b: bytes, id_seq: bytes, data) -> bytes:
     h = hashlib.blake2b(topic_b, key=key, digest_size=16)
-    h.update(seq_b)
+    h.update(id_seq)
     h.update(data)
     return h.digest()
 
 
 class DataSigner:
-    """Appends the trailer to the serialized messages of one topic."""
+    """Appends the trailer to the serialized messages of one topic (one publisher)."""
 
     def __init__(self, key: bytes, topic: str):
         self.key, self.topic_b, self.seq = key[:64], topic.encode() + b"\0", 0
+        self.tag = DATA_MAGIC + secrets.token_bytes(SIGNER_ID_BYTES)
 
     def sign(self, data: bytes) -> bytes:
         self.seq += 1
-        seq_b = _SEQ.pack(self.seq)
-        return b"".join((data, DATA_MAGIC, seq_b, _data_mac(self.key, self.topic_b, seq_b, data)))
+        id_seq = self.tag[4:] + _SEQ.pack(self.seq)
+        return b"".join((data, self.tag, id_seq[SIGNER_ID_BYTES:], _data_mac(self.key, self.topic_b, id_seq, data)))
 
 
 class DataInbox:
     """Verifies and strips the trailer of the messages of one subscription."""
 
     def __init__(self, key: bytes, topic: str):
-        self.key, self.topic_b, self.last_seq = key[:64], topic.encode() + b"\0", 0
+        self.key, self.topic_b = key[:64], topic.encode() + b"\0"
+        self.last_seq: dict[bytes, int] = {}        # signer id -> the last seq accepted
 
     def open(self, data) -> bytes:
         """The CDR without the trailer; AuthError unless it carries a valid, fresh one."""
         n = len(data) - TRAILER_BYTES
-        if n < 4 or data[n:n + 4] != DATA_MAGIC:
+        if n < 0 or data[n:n + 4] != DATA_MAGIC:
             raise AuthError("unsigned")
         view = memoryview(data)
-        seq_b, mac = bytes(view[n + 4:n + 12]), bytes(view[n + 12:])
+        id_seq, mac = bytes(view[n + 4:n + 20]), bytes(view[n + 20:])
         body = view[:n]
-        if not hmac.compare_digest(_data_mac(self.key, self.topic_b, seq_b, body), mac):
+        if not hmac.compare_digest(_data_mac(self.key, self.topic_b, id_seq, body), mac):
             raise AuthError("bad signature")
-        seq = _SEQ.unpack(seq_b)[0]
-        if seq <= self.last_seq:
+        signer, seq = id_seq[:SIGNER_ID_BYTES], _SEQ.unpack(id_seq[SIGNER_ID_BYTES:])[0]
+        if seq <= self.last_seq.get(signer, 0):
             raise AuthError(f"replayed (seq {seq})")
-        self.last_seq = seq
+        if signer not in self.last_seq and len(self.last_seq) >= MAX_SIGNERS:
+            raise AuthError(f"more than {MAX_SIGNERS} signers on one topic")
+        self.last_seq[signer] = seq
         return bytes(body)
 
 
 def strip_trailer(data: bytes) -> bytes:
     """The CDR of a signed message without its trailer, unverified (a forwarder's view)."""
     n = len(data) - TRAILER_BYTES
-    if n >= 4 and data[n:n + 4] == DATA_MAGIC:
+    if n >= 0 and data[n:n + 4] == DATA_MAGIC:
         return data[:n]
     return data
 
