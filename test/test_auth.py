@@ -167,3 +167,13 @@ def test_two_signers_on_one_topic_keep_their_own_sequence(key):
     for old in (a[1], b):
         with pytest.raises(auth.AuthError, match="replayed"):
             inbox.open(old)
+
+
+def test_the_trailer_is_found_behind_the_transport_padding(key):
+    """Between processes Fast DDS pads a payload to a multiple of 4 bytes with zeros."""
+    signed = auth.DataSigner(key, "/viz/walker").sign(b"\x00\x01\x00\x00abcde")
+    inbox = auth.DataInbox(key, "/viz/walker")
+    assert auth.strip_trailer(signed + b"\0\0\0") == b"\x00\x01\x00\x00abcde"
+    assert inbox.open(signed + b"\0\0\0") == b"\x00\x01\x00\x00abcde"
+    with pytest.raises(auth.AuthError, match="unsigned"):
+        inbox.open(signed + b"\0\0\0\0")

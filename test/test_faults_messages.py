@@ -157,8 +157,17 @@ def test_node_parameters_are_declared_with_their_rules(ros):
 
 
 def feed(node, topic: str):
-    """The node's (guarded) subscription callback of `topic`."""
-    return next(s.callback for s in node.subscriptions if s.topic_name == topic)
+    """The node's (guarded) subscription callback of `topic`, fed as the run's publisher sends a
+    message: serialized and signed with the run key."""
+    from rclpy.serialization import serialize_message
+
+    from humanoid_gait.nodes import auth
+    callback = next(s.callback for s in node.subscriptions if s.topic_name == topic)
+    signer = auth.DataSigner(node.run_key, topic)
+
+    def send(msg) -> None:
+        callback(signer.sign(bytes(msg) if isinstance(msg, (bytes, bytearray)) else serialize_message(msg)))
+    return send
 
 
 @pytest.mark.ros

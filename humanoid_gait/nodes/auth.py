@@ -243,11 +243,11 @@ class DataInbox:
 
     def open(self, data) -> bytes:
         """The CDR without the trailer; AuthError unless it carries a valid, fresh one."""
-        n = len(data) - TRAILER_BYTES
-        if n < 0 or data[n:n + 4] != DATA_MAGIC:
+        n = trailer_at(data)
+        if n < 0:
             raise AuthError("unsigned")
         view = memoryview(data)
-        id_seq, mac = bytes(view[n + 4:n + 20]), bytes(view[n + 20:])
+        id_seq, mac = bytes(view[n + 4:n + 20]), bytes(view[n + 20:n + TRAILER_BYTES])
         body = view[:n]
         if not hmac.compare_digest(_data_mac(self.key, self.topic_b, id_seq, body), mac):
             raise AuthError("bad signature")
@@ -260,12 +260,26 @@ class DataInbox:
         return bytes(body)
 
 
+def trailer_at(data) -> int:
+    """Where the trailer starts, -1 if there is none. Between processes Fast DDS pads a payload to a
+    multiple of 4 bytes with up to 3 zeros after it."""
+    end = len(data)
+    for _ in range(4):
+        n = end - TRAILER_BYTES
+        if n < 0:
+            return -1
+        if data[n:n + 4] == DATA_MAGIC:
+            return n
+        if data[end - 1] != 0:
+            return -1
+        end -= 1
+    return -1
+
+
 def strip_trailer(data: bytes) -> bytes:
     """The CDR of a signed message without its trailer, unverified (a forwarder's view)."""
-    n = len(data) - TRAILER_BYTES
-    if n >= 0 and data[n:n + 4] == DATA_MAGIC:
-        return data[:n]
-    return data
+    n = trailer_at(data)
+    return data[:n] if n >= 0 else data
 
 
 # --- what was ignored ---------------------------------------------------------------------------------
