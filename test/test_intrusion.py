@@ -6,6 +6,7 @@ receiver ignored; the run key shows up in no command line, environment, log, bag
 --on-intrusion fail (the default) the run ends at once with exit 1 naming the rogue."""
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import sys
@@ -32,14 +33,21 @@ def summary_of(out_dir: Path, run: str) -> dict:
     return json.loads((out_dir / f"{run}.summary.json").read_text())
 
 
+@contextlib.contextmanager
 def rogue_run(tmp_path, monkeypatch, run: str, *args: str):
-    """Start the rogue, then bringup in its domain; (rogue, process, output reader)."""
+    """Start the rogue, then bringup in its domain: (rogue, process, output reader); both ended after."""
     domain = private_domain_id()
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rogue = Rogue()
     rogue.start(domain)
     proc = start_bringup(tmp_path, run, *RUN, *args, domain_id=domain)
-    return rogue, proc, OutputReader(proc)
+    out = OutputReader(proc)
+    try:
+        yield rogue, proc, out
+    finally:
+        end_process(proc)
+        kill_leftovers(out.pids().values())
+        rogue.stop()
 
 
 def intruders_named(summary: dict) -> set[tuple[str, str]]:
@@ -49,9 +57,8 @@ def intruders_named(summary: dict) -> set[tuple[str, str]]:
 @pytest.mark.fault(group="intrusion", attack="rogue node forging torques, joint states, stop, fault, report, "
                                              "malformed JSON, replays (--on-intrusion warn)")
 def test_a_rogue_node_is_named_and_ignored_and_the_bag_equals_a_clean_run(tmp_path, monkeypatch, record_property):
-    rogue, proc, out = rogue_run(tmp_path, monkeypatch, "rogue", "--on-intrusion", "warn")
-    key_hex, environ = None, {}
-    try:
+    environ = {}
+    with rogue_run(tmp_path, monkeypatch, "rogue", "--on-intrusion", "warn") as (rogue, proc, out):
         line = out.wait_for(rf"{auth.ENV_KEY_FILE}=\S+", 180)
         key_file = Path(re.search(rf"{auth.ENV_KEY_FILE}=(\S+)", line).group(1))
         out.wait_for(r"all \d+ nodes ready", 180)
@@ -63,10 +70,6 @@ def test_a_rogue_node_is_named_and_ignored_and_the_bag_equals_a_clean_run(tmp_pa
                 pass                                   # already gone: nothing to look at
         rogue.wait(lambda: rogue.ticks_forged > 0, "forging at the run's ticks", 180)
         output = out.finish(300)
-    finally:
-        end_process(proc)
-        kill_leftovers(out.pids().values())
-        rogue.stop()
     assert proc.returncode == 0, output
     summary = summary_of(tmp_path, "rogue")
     assert summary["ok"], output
@@ -108,18 +111,13 @@ def test_a_rogue_node_is_named_and_ignored_and_the_bag_equals_a_clean_run(tmp_pa
 @pytest.mark.fault(group="intrusion", attack="rogue node forging torques, joint states, stop, fault, report, "
                                              "malformed JSON, replays (--on-intrusion fail)")
 def test_a_rogue_node_ends_the_run_at_once_naming_it(tmp_path, monkeypatch, record_property):
-    rogue, proc, out = rogue_run(tmp_path, monkeypatch, "caught")
-    try:
+    with rogue_run(tmp_path, monkeypatch, "caught") as (_, proc, out):
         output = out.finish(300)
-    finally:
-        end_process(proc)
-        kill_leftovers(out.pids().values())
-        rogue.stop()
     assert proc.returncode == 1, output
     summary = summary_of(tmp_path, "caught")
     assert not summary["ok"] and summary["failure"].startswith("intrusion: foreign "), summary["failure"]
     assert f"/{NAME} on /" in summary["failure"] and summary["on_intrusion"] == "fail"
     assert intruders_named(summary)
-    assert f"FAILED: intrusion: foreign" in output and f"/{NAME} on " in output
+    assert "FAILED: intrusion: foreign" in output and f"/{NAME} on " in output
     assert summary["ticks"] < 100 * int(SECONDS)                 # it did not run to its end
     record_property("lost", 0)
