@@ -9,7 +9,9 @@ sensor_msgs/msg/JointState), reliable, volatile, keep-last 1000 (the graph's dat
 out as the raw CDR bytes of the bag (no re-encoding), in log-time order, paced by log time: message
 i is sent at wall0 + (log_i - log_0) / rate (rate 0: as fast as possible). The bag's /clock is
 republished too (whatever --topics selects; `--no-clock` leaves it out), so nodes with use_sim_time
-follow the replayed time. `--loop` starts again at the end (the clock jumps back). `--live` also
+follow the replayed time. The run's topics go out with a MAC trailer (humanoid_gait.nodes.auth) under
+the key of $HUMANOID_GAIT_RUN_KEY / $HUMANOID_GAIT_RUN_KEY_FILE (else one drawn here): a graph node
+(the visualizer) started with the same key reads the replay; other tools ignore the trailer. `--loop` starts again at the end (the clock jumps back). `--live` also
 serves the bag over the Foxglove WebSocket protocol (humanoid_gait.live.foxglove_server).
 `--wait-subscribers N` holds the first message until every publisher has N matched subscriptions
 (polled, bounded by --wait-timeout). A progress line goes to stderr. Ctrl-C / SIGTERM stop at the
@@ -43,7 +45,8 @@ from humanoid_gait.bag.reader import BagError, partial_read, raw_messages
 from humanoid_gait.bag.schema import schema_text
 from humanoid_gait.config import ConfigError
 from humanoid_gait.live.foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
-from humanoid_gait.nodes.contract import DATA_QOS
+from humanoid_gait.nodes import auth
+from humanoid_gait.nodes.contract import DATA_QOS, TOPIC
 from humanoid_gait.supervision import default_domain_id
 
 ACK_TIMEOUT = 5.0           # s for the subscribers to acknowledge the last messages
@@ -157,6 +160,11 @@ class Replayer:
         node = rclpy.create_node("replay", start_parameter_services=False, enable_rosout=False,
                                  parameter_overrides=[Parameter("start_type_description_service", value=False)])
         self.publishers = {}
+        # signed with the key of $HUMANOID_GAIT_RUN_KEY(_FILE), else one of this process, so graph nodes
+        # given the same key (the visualizer) take the replay as a run's (docs/security.md)
+        key = auth.run_key()
+        self.signers = {topic: auth.DataSigner(key, topic) for topic in self.types
+                        if topic in TOPIC and TOPIC[topic].signed}
         try:
             for topic, type_name in self.types.items():
                 self.publishers[topic] = node.create_publisher(message_class(type_name), topic, DATA_QOS)
@@ -243,7 +251,8 @@ class Replayer:
                 if delay > 0:
                     time.sleep(delay)          # pacing to the recorded timeline (not synchronisation)
             topic = message.topic
-            self.publishers[topic].publish(bytes(message.data))
+            signer = self.signers.get(topic)
+            self.publishers[topic].publish(signer.sign(message.data) if signer else bytes(message.data))
             if self.live is not None:
                 self.live.forward(topic, self.types[topic], self.schema_of(topic), message.data, message.log_time)
             self.sent[topic] += 1
@@ -312,9 +321,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.domain_id is None:
             args.domain_id = default_domain_id()
+        auth.run_key()                     # an unusable $HUMANOID_GAIT_RUN_KEY(_FILE): one line, exit 2
         replayer = Replayer(args)
     except (BagError, ConfigError) as error:   # no bag, nothing readable in it, a bad option: one line
         print(f"replay: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    except auth.RunKeyError as error:
+        print(f"replay: {error}", file=sys.stderr)
         return 2
     except (OSError, ValueError) as error:
         print(f"replay: {' '.join(str(error).split())}", file=sys.stderr)

@@ -71,13 +71,17 @@ def remove_key_file(path: Path | None) -> None:
         shutil.rmtree(Path(path).parent, ignore_errors=True)
 
 
+class RunKeyError(ValueError):
+    """The run key given by the environment cannot be used."""
+
+
 def _parse_key(text: str, where: str) -> bytes:
     try:
         key = bytes.fromhex(text.strip())
     except ValueError:
-        raise ValueError(f"{where}: expected the run key as hex") from None
+        raise RunKeyError(f"{where}: expected the run key as hex") from None
     if len(key) < 16:
-        raise ValueError(f"{where}: the run key is shorter than 16 bytes")
+        raise RunKeyError(f"{where}: the run key is shorter than 16 bytes")
     return key
 
 
@@ -89,8 +93,8 @@ def set_run_key(key: bytes, source: str = "bringup") -> None:
 
 def run_key() -> bytes:
     """This process's run key: set_run_key(), else $HUMANOID_GAIT_RUN_KEY, else the file named by
-    $HUMANOID_GAIT_RUN_KEY_FILE, else one drawn here (key_source() says which). ValueError if the
-    variable or file is there but unusable."""
+    $HUMANOID_GAIT_RUN_KEY_FILE, else one drawn here (key_source() says which). RunKeyError (a
+    ValueError) if the variable or file is there but unusable."""
     global _process_key, _key_source
     if _process_key is None:
         if os.environ.get(ENV_KEY):
@@ -100,7 +104,7 @@ def run_key() -> bytes:
             try:
                 text = Path(path).read_text()
             except (OSError, UnicodeDecodeError) as error:
-                raise ValueError(f"{ENV_KEY_FILE} = {path}: cannot read the run key ({error})") from None
+                raise RunKeyError(f"{ENV_KEY_FILE} = {path}: cannot read the run key ({error})") from None
             set_run_key(_parse_key(text, f"{ENV_KEY_FILE} = {path}"), ENV_KEY_FILE)
         else:
             set_run_key(new_key(), "drawn in this process")
