@@ -177,3 +177,65 @@ def test_the_trailer_is_found_behind_the_transport_padding(key):
     assert inbox.open(signed + b"\0\0\0") == b"\x00\x01\x00\x00abcde"
     with pytest.raises(auth.AuthError, match="unsigned"):
         inbox.open(signed + b"\0\0\0\0")
+
+
+class _Endpoint:
+    def __init__(self, node, gid, namespace="/"):
+        self.node_name, self.node_namespace, self.endpoint_gid = node, namespace, list(gid)
+
+
+class _Graph:
+    """A fake rclpy node: the endpoints of each topic, as the graph API gives them."""
+
+    def __init__(self):
+        self.publishers, self.subscribers = {}, {}
+
+    def get_publishers_info_by_topic(self, topic):
+        return self.publishers.get(topic, [])
+
+    def get_subscriptions_info_by_topic(self, topic):
+        return self.subscribers.get(topic, [])
+
+
+class _Sup:
+    def __init__(self):
+        self.lines, self.failure, self.aborted = [], "", []
+        self.faults = self
+
+    def say(self, text):
+        self.lines.append(text)
+
+    def record_failure(self, text):
+        self.failure = self.failure or text
+
+    def abort(self, reason):
+        self.aborted.append(reason)
+
+
+@pytest.mark.parametrize("mode", ["fail", "warn"])
+def test_the_intrusion_watch_names_foreign_endpoints_only(monkeypatch, mode):
+    from humanoid_gait import supervision
+    graph, sup = _Graph(), _Sup()
+    run_gid, foreign_gid = bytes(range(12)) + b"\0\0\1\3", bytes(range(100, 112)) + b"\0\0\1\3"
+    graph.publishers["/control/torques"] = [_Endpoint("computed_torque", run_gid)]
+    # a run process's endpoint before its node's name is known; a bare DDS writer elsewhere
+    graph.publishers["/joint_states"] = [_Endpoint("_NODE_NAME_UNKNOWN_", run_gid[:12] + b"\0\0\2\3",
+                                                   "_NODE_NAMESPACE_UNKNOWN_"),
+                                         _Endpoint("_NODE_NAME_UNKNOWN_", foreign_gid, "_NODE_NAMESPACE_UNKNOWN_")]
+    graph.subscribers["/humanoid_gait/stop"] = [_Endpoint("plant", run_gid), _Endpoint("plant", foreign_gid, "/other")]
+    watch = supervision.IntrusionWatch(sup, graph, ["plant", "computed_torque"], mode)
+    now = [1000.0]
+    monkeypatch.setattr(supervision.time, "monotonic", lambda: now[0])
+    watch.check()
+    assert [(i["node"], i["namespace"], i["topic"], i["kind"]) for i in watch.intruders] == [
+        ("plant", "/other", "/humanoid_gait/stop", "subscriber")]
+    now[0] += watch.UNNAMED_GRACE
+    watch.check()
+    watch.check()                                       # each one named once
+    assert [(i["node"], i["topic"]) for i in watch.intruders] == [
+        ("plant", "/humanoid_gait/stop"), ("_NODE_NAME_UNKNOWN_", "/joint_states")]
+    assert sup.lines[0].startswith("INTRUSION: foreign subscriber /other/plant on /humanoid_gait/stop")
+    if mode == "fail":
+        assert sup.failure == "intrusion: foreign subscriber /other/plant on /humanoid_gait/stop" and sup.aborted
+    else:
+        assert not sup.failure and not sup.aborted and "going on" in sup.lines[0]
