@@ -225,6 +225,7 @@ class SupervisorView(Protocol):
     plan: Any                                  # the RunPlan: node names, parameters, log directory
     children: dict[str, subprocess.Popen]      # node name -> its process (none composed)
     reports: dict[str, dict]                   # node name -> its end report
+    faults: "FaultMonitor"                     # (IntrusionWatch aborts through it)
 
     def say(self, text: str) -> None: ...              # one progress line
     def record_failure(self, text: str) -> None: ...   # the run's failure, if it has none yet
