@@ -122,6 +122,11 @@ def summarise(plan, sup, wall: float) -> dict:
         "rejections": {n: sup.reports[n]["rejections"] for n in report_order(plan, sup)
                        if sup.reports[n].get("rejections")},
         **sup.faults.summary(),
+        # messages not of the run (unsigned, forged, replayed, malformed) each receiver ignored, per
+        # kind and sender claim; foreign nodes seen on the run's topics (docs/security.md)
+        "ignored": ignored_messages(plan, sup),
+        **(sup.intrusions.summary() if getattr(sup, "intrusions", None) is not None
+           else {"intruders": [], "on_intrusion": getattr(plan.args, "on_intrusion", "fail")}),
         "bag_part": str(part) if part.exists() else None,
     }
     if summary["bag"] and Path(summary["bag"]).exists():
@@ -133,10 +138,27 @@ def summarise(plan, sup, wall: float) -> dict:
     return summary
 
 
+def ignored_messages(plan, sup) -> dict[str, dict[str, int]]:
+    """receiver -> {"<topic> from <claimed sender>": n}: bringup's own, then each node's report."""
+    out = {"bringup": sup.ignored.as_dict()} if getattr(sup, "ignored", None) is not None else {}
+    for name in report_order(plan, sup):
+        counts = sup.reports[name].get("ignored")
+        if isinstance(counts, dict):
+            out[name] = counts
+    return {name: counts for name, counts in out.items() if counts}
+
+
 def report_order(plan, sup) -> list[str]:
     """The nodes that reported, in the plan's order (then any other reporter)."""
     names = [n for n in plan.node_names if n in sup.reports]
     return names + [n for n in sup.reports if n not in names]
+
+
+def _largest(counts: dict[str, int], shown: int = 3) -> str:
+    """The `shown` largest counts, "+k more" for the rest."""
+    top = sorted(counts.items(), key=lambda kv: -kv[1])
+    rest = len(top) - shown
+    return ", ".join(f"{k} {n}" for k, n in top[:shown]) + (f", +{rest} more" if rest > 0 else "")
 
 
 def print_summary(s: dict) -> None:
@@ -179,6 +201,12 @@ def print_summary(s: dict) -> None:
         lines.append("  rejected input messages: " + "; ".join(
             f"{node} {sum(by_topic.values())} ({', '.join(f'{t} {n}' for t, n in by_topic.items())})"
             for node, by_topic in s["rejected"].items()))
+    for found in s.get("intruders") or []:
+        lines.append(f"  INTRUDER: {found['kind']} {found['namespace'].rstrip('/')}/{found['node']} on "
+                     f"{found['topic']}")
+    if s.get("ignored"):
+        lines.append("  ignored messages (not of the run): " + "; ".join(
+            f"{node} {sum(counts.values())} ({_largest(counts)})" for node, counts in s["ignored"].items()))
     if s.get("lost"):
         lines.append(f"  ended (dead or hung): {', '.join(s['lost'])}")
     for node, text in (s.get("observer_faults") or {}).items():

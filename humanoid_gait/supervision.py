@@ -18,6 +18,9 @@ What happens (see README, "Faults and shutdown"):
 - an observer (the visualizer) that dies or stalls is named and the run goes on;
 - the recorder's "resource" fault (a full disk) stops the plant at the next tick boundary;
 - where the run writes (bag directory, bag, summary) is checked before anything starts.
+- a foreign node publishing or subscribing on one of the run's topics (IntrusionWatch, from the ROS
+  graph) is named in the summary; with --on-intrusion fail (the default) the run is aborted at once.
+  Whatever it sends is ignored anyway: every message of the run is signed (humanoid_gait.nodes.auth).
 """
 from __future__ import annotations
 
@@ -38,7 +41,8 @@ from typing import Any, Protocol
 import yaml
 
 from humanoid_gait.config import ConfigError, load_config
-from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, TOPIC, VISUALIZER
+from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, TOPIC, VISUALIZER, ros_name
+from humanoid_gait.topics import BRINGUP, LIVE
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
 from humanoid_gait.sim import build_model, build_stages, build_switcher
 
@@ -310,6 +314,7 @@ class SupervisorView(Protocol):
     plan: Any                                  # the RunPlan: node names, parameters, log directory
     children: dict[str, subprocess.Popen]      # node name -> its process (none composed)
     reports: dict[str, dict]                   # node name -> its end report
+    faults: "FaultMonitor"                     # (IntrusionWatch aborts through it)
 
     def say(self, text: str) -> None: ...              # one progress line
     def record_failure(self, text: str) -> None: ...   # the run's failure, if it has none yet
@@ -334,9 +339,11 @@ class FaultMonitor:
         self.plant_report_at = None
 
     # inputs
-    def on_fault(self, msg) -> None:
-        body = json.loads(msg.data)
-        node, kind = body.get("node", "?"), body.get("kind")
+    def on_fault(self, body: dict) -> None:
+        """A verified fault message (bringup's control_callback drops anything else)."""
+        node, kind = str(body.get("node", "?")), body.get("kind")
+        if kind == "stalled" and not {"waiting_for", "publishers", "tick"} <= set(body):
+            raise ValueError("a stall without its tick, topics and publishers")
         if len(self.faults) < 100:
             self.faults.append(body)
         if kind == "stalled":
@@ -344,14 +351,14 @@ class FaultMonitor:
             # the decision waits until no new claim has come in for STALL_GRACE: a waiting node whose
             # watchdog fires late must not look like the one that holds up the loop
             self.last_claim = time.monotonic()
-            self.sup.say(f"{node} waits for {', '.join(body.get('waiting_for', []))} of tick {body.get('tick')} "
-                          f"(from {', '.join(body.get('publishers', []))}) for {body.get('waited_s')} s")
+            self.sup.say(f"{node} waits for {', '.join(body['waiting_for'])} of tick {body['tick']} "
+                          f"(from {', '.join(body['publishers'])}) for {body.get('waited_s')} s")
         elif kind == "resumed":
             self.stalls.pop(node, None)
             if not self.stalls:
                 self.last_claim = None
         elif kind == "failed":
-            self.fail(node, body.get("message", "failed"))
+            self.fail(node, str(body.get("message", "failed")))
             self.abort(f"{node} failed")
         elif kind == "resource":             # e.g. the recorder's disk is full: end at a tick boundary
             self.fail(node, body.get("message", "out of a resource"))
@@ -477,6 +484,69 @@ class FaultMonitor:
     def summary(self) -> dict[str, Any]:
         return {"faults": self.faults, "lost": sorted(self.lost), "node_failures": self.failures,
                 "observer_faults": self.observers}
+
+
+# --- foreign nodes on the run's topics -----------------------------------------------------------------
+class IntrusionWatch:
+    """Part of bringup's Supervisor: polls the ROS graph for publishers and subscriptions on the run's
+    topics (the topic table's data, visualizer and handshake topics) of nodes that are not the run's
+    own (by node name and namespace). Each is named once (say, summary); under `mode` "fail" the first
+    one aborts the run.
+
+    An endpoint is seen before the name of its node arrives (rmw's _NODE_NAME_UNKNOWN_): it is the
+    run's if its participant (the first 12 bytes of its GID) holds one of the run's named endpoints,
+    else it is foreign once it has stayed nameless for UNNAMED_GRACE s (a bare DDS participant)."""
+
+    UNNAMED = "_NODE_NAME_UNKNOWN_"
+    UNNAMED_GRACE = 20.0         # wall s
+
+    def __init__(self, sup: SupervisorView, node, own_nodes, mode: str):
+        self.sup, self.node, self.mode = sup, node, mode
+        # the run's nodes live in bringup's namespace; its topics under their resolved names (remaps)
+        namespace = node.get_namespace()
+        self.own = {(name, namespace) for name in (*own_nodes, BRINGUP, LIVE)}
+        self.topics = {name: node.resolve_topic_name(ros_name(name)) for name in TOPIC}
+        self.intruders: list[dict] = []
+        self._seen: set[tuple] = set()
+        self._unnamed_since: dict[bytes, float] = {}
+
+    def check(self) -> None:
+        endpoints = [(name, kind, info) for name in self.topics.values()
+                     for kind, infos in (("publisher", self.node.get_publishers_info_by_topic(name)),
+                                         ("subscriber", self.node.get_subscriptions_info_by_topic(name)))
+                     for info in infos]
+        own_participants = {bytes(info.endpoint_gid[:12]) for _, _, info in endpoints
+                            if (info.node_name, info.node_namespace) in self.own}
+        now = time.monotonic()
+        for topic, kind, info in endpoints:
+            if (info.node_name, info.node_namespace) in self.own:
+                continue
+            if info.node_name == self.UNNAMED:
+                if bytes(info.endpoint_gid[:12]) in own_participants:
+                    continue
+                first = self._unnamed_since.setdefault(bytes(info.endpoint_gid), now)
+                if now - first < self.UNNAMED_GRACE:
+                    continue
+            self._found(info, topic, kind)
+
+    def _found(self, info, topic: str, kind: str) -> None:
+        key = (info.node_name, info.node_namespace, topic, kind)
+        if key in self._seen:
+            return
+        self._seen.add(key)
+        namespace = info.node_namespace.rstrip("/")
+        found = {"node": info.node_name, "namespace": info.node_namespace, "topic": topic, "kind": kind,
+                 "gid": ".".join(f"{b:02x}" for b in info.endpoint_gid)}
+        self.intruders.append(found)
+        text = f"foreign {kind} {namespace}/{info.node_name} on {topic}"
+        self.sup.say(f"INTRUSION: {text}" + ("" if self.mode == "fail" else " (--on-intrusion warn: going on; "
+                                                                          "its messages are ignored)"))
+        if self.mode == "fail":
+            self.sup.record_failure(f"intrusion: {text}")
+            self.sup.faults.abort(f"intruder {namespace}/{info.node_name}")
+
+    def summary(self) -> dict:
+        return {"intruders": self.intruders, "on_intrusion": self.mode}
 
 
 # --- ending child processes -------------------------------------------------------------------------

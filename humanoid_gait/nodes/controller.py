@@ -27,7 +27,6 @@ An external controller node (docs/external_node.md) can be this class with a law
 """
 from __future__ import annotations
 
-import json
 import sys
 
 import numpy as np
@@ -72,26 +71,25 @@ class ControllerNode(StageNode):
         for topic, handler in c.wired_inputs(c.CONTROLLER, handlers):
             self.add_input(topic, handler, serialized=True)
         self.requests_received = 0
-        self.create_subscription(c.CONTROL_TYPE, c.SWITCH, self._on_switch_request, c.REQUEST_QOS)
+        self.add_control_input(c.SWITCH, self._on_switch_request, c.REQUEST_QOS)
         wanted = int(self.param("switch_requests"))
         if wanted:
             self.add_link_check(f"{T.SWITCH_CONTROLLER.name}: {wanted} switch requests",
                                 lambda: self.requests_received >= wanted)
         self.start_link_check()
 
-    def _on_switch_request(self, msg) -> None:
+    def _on_switch_request(self, body: dict) -> None:
         """A switch request (JSON {"tick": k, "controller": spec}; without a tick: the next tick boundary,
         the tick whose inputs are being collected)."""
         self.requests_received += 1
         try:
-            body = json.loads(msg.data)
             law = str(body.get("controller", ""))
             tick = body.get("tick")
             tick = max(self.inputs.next_tick, self.switcher.next_tick) if tick is None else int(tick)
             request = SwitchRequest(tick, law)
             self.switcher.request(request)
         except (ValueError, TypeError, AttributeError, SwitchError) as error:
-            text = f"switch request {msg.data!r} refused: {error}"
+            text = f"switch request {body!r} refused: {error}"
             self.refused.append(text)
             self.get_logger().warning(text)
             return

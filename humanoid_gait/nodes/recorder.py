@@ -1,6 +1,7 @@
 """recorder node: every data topic of the run, as serialized CDR, into one MCAP file.
 
-Subscriptions are raw (the bytes are stored as they came, no re-encoding). Log and publish time of
+Subscriptions are raw (the bytes are stored as they came, no re-encoding, without the run's MAC
+trailer; a message without a valid one is not recorded, see humanoid_gait.nodes.auth). Log and publish time of
 each message are its sim-time stamp (humanoid_gait.bag.cdr.stamp_reader: the tick in an array's padding, the
 first marker's stamp of a MarkerArray, else the leading builtin_interfaces/Time). With record_viz it
 also records the visualizer's /viz/walker and /viz/tracking. When the run ends (every stage node, and
@@ -30,6 +31,7 @@ from .. import topics as T
 from ..bag.cdr import stamp_reader
 from ..bag.writer import METADATA_NAME, RUN_METADATA_NAME, RawMcapWriter
 from . import contract as c
+from .auth import AuthError
 from .base import GraphNode, run_node, wall_clock
 
 DRAIN_POLL_PERIOD = 0.02   # s
@@ -77,7 +79,7 @@ class RecorderNode(GraphNode):
         self.pauses: list[float] = []      # wall s this process did not run, the longer ones
         self._last_probe = time.monotonic()
         self.create_timer(PAUSE_PROBE_PERIOD, self._probe_pause, clock=wall_clock())
-        self.create_subscription(c.CONTROL_TYPE, c.REPORT, self._on_report, c.LATCHED_QOS)
+        self.add_control_input(c.REPORT, self._on_report)
         self.start_link_check()
 
     def _probe_pause(self) -> None:
@@ -121,11 +123,19 @@ class RecorderNode(GraphNode):
         write = self.bag.writer_for(self.resolved[topic.name])
         stamp_of = stamp_reader(topic.type_name, self.tick_clock.period_ns)
         last = [0]
+        next_stamp = [0]
 
         def on_message(data: bytes) -> None:
             if self.bag.closed:
                 return                  # the disk is full (or the bag finalised): nothing more goes in
             stamp = stamp_of(data)
+            if not topic.signed:
+                # /clock carries no MAC (its bytes are the stamp alone): only the next tick's is
+                # recorded, so a foreign one can at most be a copy of the plant's
+                if stamp != next_stamp[0]:
+                    self.ignored.add(topic.name, AuthError(f"stamp {stamp} ns out of sequence"))
+                    return
+                next_stamp[0] += self.tick_clock.period_ns
             if stamp is None or not 0 <= stamp < 1 << 63:     # no stamp, or one MCAP cannot hold
                 stamp = last[0]
             last[0] = stamp
@@ -146,9 +156,8 @@ class RecorderNode(GraphNode):
         self.get_logger().error(self.write_error)
         self.publish_fault("resource", message=self.write_error)
 
-    def _on_report(self, msg) -> None:
-        body = json.loads(msg.data)
-        if body.get("node") in self.reporters:
+    def _on_report(self, body: dict) -> None:
+        if body.get("node") in self.reporters and isinstance(body.get("published"), dict):
             self.reports[body["node"]] = body
         self._maybe_drain()
 
@@ -164,7 +173,7 @@ class RecorderNode(GraphNode):
         if self._observer_deadline is None:
             self._observer_deadline = now + 2 * self.drain_timeout
             self._drain_timer = self.create_timer(DRAIN_POLL_PERIOD, self._maybe_drain, clock=wall_clock())
-        if any(self.count_publishers(t.name) for t in T.VIZ_TOPICS):
+        if any(self.count_publishers(c.ros_name(t.name)) for t in T.VIZ_TOPICS):
             self._observer_gone_since = None
         elif self._observer_gone_since is None:
             self._observer_gone_since = now
