@@ -156,7 +156,7 @@ class Supervisor:
             params = self.plan.write_parameter_file(c.CONTROLLER)
             self.say(f"controller:=external: waiting up to {self.plan.args.startup_timeout:g} s for a node named "
                      f"{c.CONTROLLER} in namespace {self.plan.namespace} of domain {self.plan.domain_id} "
-                     f"(docs/external_node.md); its parameters: {params}"
+                     f"(docs/external_node.md); its run key: {auth.ENV_KEY_FILE}={self.key_file}; its parameters: {params}"
                      + (f"; its ROS arguments: {' '.join(self.plan.ros_arguments())}" if self.plan.ros_arguments() else ""))
         for topic, callback in self.control_callbacks():
             self.node.create_subscription(c.CONTROL_TYPE, topic, callback, c.LATCHED_QOS)

@@ -64,9 +64,10 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
         line = out.wait_for(r"controller:=external: waiting .* its parameters: \S+", STARTUP)
         params = re.search(r"its parameters: ([^;\s]+)", line).group(1)
         ros_arguments = re.search(r"its ROS arguments: (.*)$", line).group(1).split()
+        key_file = re.search(r"its run key: HUMANOID_GAIT_RUN_KEY_FILE=([^;\s]+)", line).group(1)
         assert ros_arguments == ["-r", "/joint_states:=/x/joint_states"]
-        env = dict(ros_env(domain), PYTHONPATH=os.pathsep.join([str(EXAMPLE), str(REPO),
-                                                                os.environ.get("PYTHONPATH", "")]))
+        env = dict(ros_env(domain), HUMANOID_GAIT_RUN_KEY_FILE=key_file,
+                   PYTHONPATH=os.pathsep.join([str(EXAMPLE), str(REPO), os.environ.get("PYTHONPATH", "")]))
         log = open(tmp_path / "external_node.log", "wb")
         node = subprocess.Popen([sys.executable, "-m", "humanoid_gait_external_node", "--ros-args",
                                  "--params-file", params, *ros_arguments], env=env, stdin=subprocess.DEVNULL, stdout=log,
