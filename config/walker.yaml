@@ -108,6 +108,8 @@
       # W = diag(w) in the order theta2..theta13 (double support, eqs. 3.123-3.135)
       weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       power_weight: 0.0        # W_k = w_k (1 + power_weight * qd_k^2)
+      stage: ""                # '' = this stage; package.module:Class (or an entry point of group
+                               # humanoid_gait.torque_stages) built as Class(model, cfg), compute(phase, q, qd, u)
       # Double support: min_norm = the thesis's 1/2 T'WT (3.123-3.135); contact_qp = among the same
       # torques, those whose ground wrenches lie in both feet's contact cones, the load ramped
       # from the trailing to the leading foot (control/contact_distribution.py, docs/contact.md).
@@ -140,3 +142,7 @@
       rank_tolerance: 1.0e-9   # relative singular-value cut-off of the rank-revealing solves
       max_joint_speed: 100.0   # a joint faster than this [rad/s] stops the run (diverging)
       loop_failure: 1.0e-6     # a loop-closure error above this [m] stops the run
+      # the contract monitor (control/contract.py): a law's command that the loop does not realise
+      # (|qdd - u|) or that violates the loop closure (|Phi u + gamma|) by more than this stops the
+      # run [rad/s^2, m/s^2]; 0 = off
+      contract_tolerance: 1.0e-3

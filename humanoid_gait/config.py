@@ -47,7 +47,7 @@ POSITIVE = {
     "computed_torque.contact_qp.load_priority",
 }
 FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by", "gait.swing_ramp"}      # in (0, 1]
-NON_NEGATIVE = {"resolved_acceleration.damping", "resolved_acceleration.kp_posture",
+NON_NEGATIVE = {"simulation.contract_tolerance", "resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "contact.toe_length", "contact.min_normal_force", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",
                 "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain",
@@ -180,8 +180,14 @@ def _numbers(value):
     return value
 
 
-def load_config(path=None, overrides=None) -> dict:
-    """Validated configuration (nested dict). `overrides` maps dotted keys to values."""
+def load_config(path=None, overrides=None, extension=None) -> dict:
+    """Validated configuration (nested dict). `overrides` maps dotted keys to values.
+
+    `extension(cfg, given) -> {section: {key: value}}`, if given, receives the keys that are not core
+    keys ({dotted key: value}, from the file and the overrides) once the core keys are validated, and
+    returns the sections it validated (raising ConfigError naming a key it does not know); they are
+    added to the config. Without it such a key is an unknown parameter. (The control laws' own
+    parameters come in this way: humanoid_gait.control.parameters.)"""
     default_path = default_config_path()
     with open(default_path) as f:
         defaults = _params(yaml.safe_load(f), str(default_path))
@@ -202,11 +208,13 @@ def load_config(path=None, overrides=None) -> dict:
     # ROS passes node-private parameters such as use_sim_time; accept and drop them.
     for k in [k for k in user if k in ("use_sim_time",) or k.startswith("qos_overrides.")]:
         user.pop(k)
+    foreign = {}
     for key, value in user.items():
+        if key not in flat_defaults and extension is not None:
+            foreign[key] = value
+            continue
         if key not in flat_defaults:
-            near = difflib.get_close_matches(key, list(flat_defaults), n=1, cutoff=0.75)
-            hint = f" (did you mean {near[0]}?)" if near else ""
-            raise ConfigError(f"{key} = {value!r}: unknown parameter{hint}")
+            raise unknown_key(key, value, flat_defaults)
         value = _check_value(key, value, flat_defaults[key])
         node = cfg
         parts = key.split(".")
@@ -217,4 +225,16 @@ def load_config(path=None, overrides=None) -> dict:
         _check_value(key, value, flat_defaults[key])
     cfg["gait"]["start_phase"] = cfg["gait"]["start_phase"].upper()
     cfg["simulation"]["integrator"] = cfg["simulation"]["integrator"].lower()
+    if extension is not None:
+        for section, values in extension(cfg, foreign).items():
+            if section in defaults:
+                raise ConfigError(f"{section}: a core config section, not an extension's")
+            cfg[section] = values
     return cfg
+
+
+def unknown_key(key: str, value, known) -> ConfigError:
+    """The error of a key that is not a parameter, with the nearest known key as a hint."""
+    near = difflib.get_close_matches(key, list(known), n=1, cutoff=0.75)
+    hint = f" (did you mean {near[0]}?)" if near else ""
+    return ConfigError(f"{key} = {value!r}: unknown parameter{hint}")

@@ -43,3 +43,16 @@ def check_vector(name: str, value, size: int = 12):
     if bad.any():
         raise ValueError(f"{name}: non-finite value at index {', '.join(map(str, np.flatnonzero(bad)))}")
     return v
+
+
+class ContractViolation(GaitError):
+    """A control law's command broke the loop's contract (control/contract.py): the realised
+    accelerations differ from the commanded ones, or the command violates the loop closure."""
+
+    def __init__(self, law: str, tick: int, phase: str, residual: float, loop_violation: float, tolerance: float):
+        self.law, self.tick, self.phase = law, tick, phase
+        self.residual, self.loop_violation, self.tolerance = residual, loop_violation, tolerance
+        super().__init__(
+            f"contract violation by law {law!r} at tick {tick} ({phase}): realised joint accelerations differ "
+            f"from the command by {residual:.3g} rad/s^2, loop-closure violation |Phi u + gamma| = "
+            f"{loop_violation:.3g} (> simulation.contract_tolerance = {tolerance:g})")

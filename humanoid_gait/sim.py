@@ -14,7 +14,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .config import load_config, parse_override
+from .config import ConfigError, parse_override
+from .control.api import EFFORT
+from .control.contract import ContractMonitor
+from .control.parameters import load_run_config
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
 from .dynamics.contact import contact_rows
@@ -26,22 +29,29 @@ from .runner.stages import STAGES, build_model, build_stage, build_stages  # noq
 
 def tick_once(st: SimpleNamespace):
     """Tick k up to the torques (the plant then steps). Returns (phase, points, velocities,
-    ref, u, T)."""
+    ref, u, T). An effort-level law's command is T itself (the computed-torque stage is bypassed)
+    and u is NaN."""
     pts = st.plant.key_points()
     phase = st.selector.select(st.plant.phase, pts)
     st.plant.set_phase(phase)
     pts = st.plant.key_points()
     vel = st.plant.key_point_velocities()
     ref = st.reference.update(st.plant.t, phase, pts, vel)
-    u = st.controller.command(phase, st.plant.q, st.plant.qd, ref, pts)
-    T = st.torque.compute(phase, st.plant.q, st.plant.qd, u)
-    return phase, pts, vel, ref, u, T
+    command = st.controller.step(st.plant.tick, st.plant.t, phase, st.plant.q, st.plant.qd, pts, vel, ref)
+    if st.controller.command_interface == EFFORT:
+        return phase, pts, vel, ref, np.full(12, np.nan), command
+    T = st.torque.compute(phase, st.plant.q, st.plant.qd, command)
+    return phase, pts, vel, ref, command, T
 
 
 class Simulation:
     def __init__(self, cfg: dict | None = None, controller=None):
-        self.cfg = cfg if cfg is not None else load_config()
+        self.cfg = cfg if cfg is not None else load_run_config(controller=controller if isinstance(
+            controller, str) else None)
         self.stages = build_stages(self.cfg, controller=controller)
+        law = self.stages.controller
+        self.contract = ContractMonitor(self.cfg["simulation"]["contract_tolerance"], law.name,
+                                        law.command_interface)
 
     def run(self, cycles: int | None = 2, duration: float | None = None,
             progress=None, max_duration: float | None = None) -> Record:
@@ -71,12 +81,16 @@ class Simulation:
                     break
                 q, qd = st.plant.q.copy(), st.plant.qd.copy()
                 ref_p, ref_v = padded_reference(ref)
+                kin = st.plant.kinematics()                  # the state of tick k, for the contract
                 out = st.plant.step(T)
+                residual, loop_violation = self.contract.measure(kin, u, out.qdd)
                 rec.append(t=t, tick=tick, phase=phase, q=q, qd=qd, qdd=out.qdd, u=u,
                            torques=T, reactions=out.reactions, ground=ground_rows(out.ground), points=pts,
                            point_velocities=vel, ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
-                           conditioning=out.conditioning, contact=contact_rows(out.contacts))
+                           conditioning=out.conditioning, contact=contact_rows(out.contacts),
+                           accel_residual=residual, loop_violation=loop_violation)
+                self.contract.check(tick, phase, residual, loop_violation)
                 st.plant.check_contacts(out)
                 if progress is not None:
                     progress(t, phase, rule.completed)
@@ -99,7 +113,14 @@ def summarize(rec: Record) -> dict:
         "o1_z_min": o1_z.min(), "o1_z_max": o1_z.max(),
         "wall_time_s": rec.wall_time, "real_time_factor": dur / rec.wall_time if rec.wall_time else 0.0,
         "max_loop_error_m": float(rec["loop_error"].max()),
+        "max_accel_residual": _nanmax(rec["accel_residual"]),
+        "max_loop_violation": _nanmax(rec["loop_violation"]),
     }
+
+
+def _nanmax(values) -> float:
+    values = np.asarray(values, float)
+    return float(np.nanmax(values)) if values.size and np.isfinite(values).any() else float("nan")
 
 
 def main(argv=None) -> int:
@@ -112,8 +133,14 @@ def main(argv=None) -> int:
                                          "package.module:Class | entry-point name")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
-    cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
-    rec = Simulation(cfg, controller=a.controller).run(cycles=a.cycles)
+    try:
+        cfg = load_run_config(a.params, dict(parse_override(o) for o in a.overrides), controller=a.controller)
+        sim = Simulation(cfg, controller=a.controller)
+    except (ConfigError, ValueError) as error:          # a configuration mistake: nothing ran
+        kind = "configuration error: " if isinstance(error, ConfigError) else ""
+        print(f"sim: {kind}{error}", file=sys.stderr)
+        return 2
+    rec = sim.run(cycles=a.cycles)
     if a.save:
         rec.save(a.save)
     for k, v in summarize(rec).items():

@@ -34,7 +34,8 @@ from typing import Any, Protocol
 
 import yaml
 
-from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.config import ConfigError
+from humanoid_gait.control.parameters import load_run_config
 from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
 from humanoid_gait.sim import build_stages
@@ -110,7 +111,7 @@ def validate_plan(plan) -> None:
             raise config_error(f"walker_config = {walker!r}: expected an existing parameter file")
         key = json.dumps([walker, sorted(core.items()), node_params.get("controller", "")], default=str)
         if key not in checked:
-            cfg = load_config(walker, overrides=core)
+            cfg = load_run_config(walker, overrides=core, controller=node_params.get("controller") or None)
             build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
             checked[key] = cfg
 

@@ -121,6 +121,8 @@ REFERENCE_DS_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(DS_LABELS)), extra_
 REFERENCE_SS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_SS_LABELS)), extra_header=2)
 REFERENCE_DS_PREVIEW_LAYOUT = ArrayLayout((("p_des", "v_des"), tuple(PREVIEW_DS_LABELS)), extra_header=2)
 LOOP_ERROR_LAYOUT = ArrayLayout((("loop_error",),))
+COMMAND_CHECK_LAYOUT = ArrayLayout((JOINT_NAMES,), extra_header=1)           # + 1 acceleration / 0 effort
+CONTRACT_LAYOUT = ArrayLayout((("accel_residual", "loop_violation"),))
 COP_LAYOUT = ArrayLayout((FEET, XYZ))
 CONTACT_LAYOUT = ArrayLayout((FEET, CONTACT_FIELDS))
 JOINT_POINTS_LAYOUT = ArrayLayout((REACTION_JOINTS, XYZ))
@@ -187,12 +189,24 @@ GAIT_REFERENCE = _array("/gait/reference", REFERENCE, (CONTROLLER,),
                         REFERENCE_DS_PREVIEW_LAYOUT, observers=(VISUALIZER,))
 COMMAND_ACCEL = _array("/control/command_accel", CONTROLLER, (TORQUE,), "command accelerations u, rad/s^2",
                        JOINT_VECTOR_LAYOUT)
+COMMAND_EFFORT = _array("/control/command_effort", CONTROLLER, (TORQUE,),
+                        "an effort-level law's command: joint torques T of tick k, N m (the computed-torque node "
+                        "passes them on; an acceleration-level law publishes /control/command_accel instead)",
+                        JOINT_VECTOR_LAYOUT)
 TORQUES = _array("/control/torques", TORQUE, (PLANT,), "joint torques T of tick k, N m", JOINT_VECTOR_LAYOUT)
+COMMAND_CHECK = _array("/control/command_check", TORQUE, (PLANT,),
+                       "the command u the torques of tick k realise, rad/s^2, for the plant's contract monitor; "
+                       "header +1: 1 = acceleration-level (u), 0 = effort-level (u zero: the torques are the command)",
+                       COMMAND_CHECK_LAYOUT)
 APPLIED_EFFORT = Topic("/plant/applied_effort", JOINT_STATE, PLANT, (),
                        "torques applied over [t_k, t_k+1] (effort, N m)")
 JOINT_ACCEL = _array("/plant/joint_accel", PLANT, (), "qdd of tick k, rad/s^2", JOINT_VECTOR_LAYOUT)
 REACTIONS = _array("/plant/reactions", PLANT, (),
                    "full reaction vector of tick k (labels: the plant's reaction layout, model-dependent)")
+PLANT_CONTRACT = _array("/plant/contract", PLANT, (),
+                        "contract monitor of tick k (control/contract.py): max |qdd - u| rad/s^2 and max "
+                        "|Phi u + gamma| of the command (0 in single support); NaN for an effort-level law",
+                        CONTRACT_LAYOUT, nan_allowed=True)
 LOOP_ERROR = _array("/plant/loop_error", PLANT, (), "loop-closure error of tick k, m (0 in single support)",
                     LOOP_ERROR_LAYOUT)
 GROUND_WRENCH = {foot: Topic(f"/plant/ground_wrench/{foot}", WRENCH, PLANT, (),
@@ -221,7 +235,8 @@ JOINT_POINTS = _array("/plant/joint_points", PLANT, (),
 # the graph's own data topics, in the plant's order of publication
 TOPICS: tuple[Topic, ...] = (
     CLOCK, PRE_SWITCH_PHASE, PRE_SWITCH_KEY_POINTS, GAIT_PHASE, JOINT_STATES, KEY_POINT_STATES, GAIT_REFERENCE,
-    COMMAND_ACCEL, TORQUES, APPLIED_EFFORT, JOINT_ACCEL, REACTIONS, LOOP_ERROR, *GROUND_WRENCH.values(),
+    COMMAND_ACCEL, COMMAND_EFFORT, TORQUES, COMMAND_CHECK, APPLIED_EFFORT, JOINT_ACCEL, REACTIONS, LOOP_ERROR,
+    PLANT_CONTRACT, *GROUND_WRENCH.values(),
     GROUND_COP, *JOINT_WRENCH.values(), JOINT_POINTS, CONTACT,
 )
 

@@ -5,15 +5,14 @@ from humanoid_gait.errors import NumericalFailure
 
 class SingularAfter30(OptimalPredictiveController):
     name = "singular_after_30"
-    config_section = "opc"
     FAIL_AT = 30          # the 0-based call (= tick) that fails
 
-    def __init__(self, model, opc, rtol=1e-9):
-        super().__init__(model, opc, rtol)
+    def configure(self, context):
+        super().configure(context)
         self.calls = 0
 
-    def command(self, phase, q, qd, ref, points):
+    def update(self, tick, t, dt, phase, state, reference):
         self.calls += 1
         if self.calls > self.FAIL_AT:
             raise NumericalFailure("the OPC system is singular (rank 11 < 12)")
-        return super().command(phase, q, qd, ref, points)
+        return super().update(tick, t, dt, phase, state, reference)

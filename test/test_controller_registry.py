@@ -111,7 +111,7 @@ def test_unknown_name_lists_the_available_ones(plugin_dir, model, cfg):
 @pytest.mark.parametrize("spec,expected", [
     ("no_such_pkg_4711.mod:Thing", "cannot import module 'no_such_pkg_4711.mod'"),
     ("humanoid_gait.control.opc:NoSuchClass", "has no attribute 'NoSuchClass'"),
-    ("tiny_ctl:NoCommand", "has no command(phase, q, qd, ref, points)"),
+    ("tiny_ctl:NoCommand", "has no update(tick, t, dt, phase, state, reference) method"),
     ("tiny_ctl:Exploding", "gain matrix not positive definite"),
     ("broken", "entry point 'tiny_ctl_missing_module:Whatever'"),
     (":Thing", "expected 'package.module:Class'"),

@@ -182,8 +182,11 @@ def test_the_plant_rejects_bad_torques_and_keeps_waiting_for_a_valid_one(ros):
         assert plant.published["/plant/applied_effort"] == 0
         assert plant.rejected == {"/gait/phase": 2, "/control/torques": 4}
         assert any("non-finite value(s) at theta7" in r for r in plant.rejections)
-        on_torques(vector_msg(0, np.zeros(12)))                      # a valid one: the tick goes on
-        assert plant.plant.tick == 1 and plant.published["/plant/applied_effort"] == 1
+        on_torques(vector_msg(0, np.zeros(12)))                      # a valid one
+        assert plant.plant.tick == 0 and plant.missing_inputs() == ["/control/command_check"]
+        on_check = feed(plant, "/control/command_check")
+        on_check(codec.ArrayCodec(T.COMMAND_CHECK.layout).encode(0, 0.0, np.zeros(12), [0.0]))
+        assert plant.plant.tick == 1 and plant.published["/plant/applied_effort"] == 1   # the tick went on
         on_torques(vector_msg(0, np.zeros(12)))                      # a duplicate of tick 0
         assert plant.rejected["/control/torques"] == 5 and plant.plant.tick == 1
         report = plant.report()

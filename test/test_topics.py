@@ -36,7 +36,8 @@ def test_names_are_unique_and_every_end_is_a_node():
 def test_the_wrench_joints_are_the_cores():
     assert tuple(T.JOINT_WRENCH) == REACTION_JOINTS
     assert T.JOINT_POINTS.layout.dims[0] == REACTION_JOINTS
-    assert T.NAN_ALLOWED == {T.GROUND_COP.name, T.JOINT_POINTS.name, T.CONTACT.name, T.VIZ_TRACKING.name}
+    assert T.NAN_ALLOWED == {T.GROUND_COP.name, T.JOINT_POINTS.name, T.CONTACT.name, T.VIZ_TRACKING.name,
+                             T.PLANT_CONTRACT.name}
 
 
 def test_the_bag_layer_reads_the_table_without_ros():
@@ -59,4 +60,5 @@ def test_a_stage_handles_exactly_the_inputs_the_table_gives_it():
     from humanoid_gait.nodes import contract as c
     with pytest.raises(ValueError, match="topic table"):
         c.wired_inputs(c.SELECTOR, {T.PRE_SWITCH_PHASE: print})
-    assert [t for t, _ in c.wired_inputs(c.PLANT, {T.TORQUES: 1, T.GAIT_PHASE: 2})] == [T.GAIT_PHASE, T.TORQUES]
+    assert [t for t, _ in c.wired_inputs(c.PLANT, {T.TORQUES: 1, T.GAIT_PHASE: 2, T.COMMAND_CHECK: 3})] == [
+        T.GAIT_PHASE, T.TORQUES, T.COMMAND_CHECK]

@@ -36,6 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from .. import topics as T
 from ..config import flatten, load_config
+from ..control.parameters import load_run_config
 from ..sim import build_model
 from .reader import partial_read, raw_messages, summary_counts
 from .reader import read_metadata as read_metadata_records
@@ -126,7 +127,7 @@ def bag_config(path: str | Path) -> tuple[dict, dict, dict, list[str]]:
         try:
             stored = yaml.safe_load(info["config"])
             try:
-                cfg = load_config(overrides=flatten(stored))
+                cfg = load_run_config(overrides=flatten(stored), controller=info.get("controller") or None)
             except Exception as error:    # written by another version: use it as it is
                 notes.append(f"bag config does not validate against this version ({error}); used as stored")
                 cfg = stored

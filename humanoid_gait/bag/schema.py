@@ -20,9 +20,13 @@ _FIELD = re.compile(r"^\s*([A-Za-z_][\w/]*)(?:<=\d+)?(?:\[[^\]]*\])?\s+([A-Za-z_
 
 
 def _share_dirs() -> list[Path]:
-    """Where `share/<pkg>/msg/*.msg` may live: ament prefixes, then this interpreter's prefixes."""
+    """Where `share/<pkg>/msg/*.msg` may live: ament prefixes, then this interpreter's prefixes, then
+    the prefixes of the other environments on sys.path (a venv layered on another one: <prefix>/lib/
+    pythonX.Y/site-packages)."""
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes += [sys.prefix, sys.base_prefix, "/opt/ros/jazzy"]
+    prefixes += [str(Path(p).parents[2]) for p in sys.path
+                 if Path(p).name == "site-packages" and Path(p).parent.name.startswith("python")]
     seen, dirs = set(), []
     for prefix in prefixes:
         share = Path(prefix) / "share"

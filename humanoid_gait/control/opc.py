@@ -30,6 +30,7 @@ from ..gait.reference import Reference
 from ..model.phases import Phase, is_double_support, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
+from .api import ACCELERATION, ControlLaw
 
 
 def root_origin_from_points(model: WalkerModel, phase, points: np.ndarray) -> np.ndarray:
@@ -121,12 +122,29 @@ def _build_combined_spec(model: WalkerModel, chain, ds: bool) -> tuple:
             np.array(local, dtype=float), np.array(rows))
 
 
-class OptimalPredictiveController:
-    """Command accelerations u (12-vector) from the joint state and the references."""
+class OptimalPredictiveController(ControlLaw):
+    """Command accelerations u (12-vector) from the joint state and the references.
+
+    A law of control/api.py whose parameters are the core config's `opc:` section. It evaluates the
+    controlled points with compiled kernels over the model (the context's terms, in one call).
+    `OptimalPredictiveController(model, opc, rtol)` builds one outside the loop."""
 
     name = "opc"
+    config_section = "opc"
+    command_interface = ACCELERATION
 
-    def __init__(self, model: WalkerModel, opc: dict, rtol: float = 1e-9):
+    def __init__(self, model: WalkerModel | None = None, opc: dict | None = None, rtol: float = 1e-9):
+        if model is not None:
+            self._set_up(model, opc, rtol)
+
+    def configure(self, context) -> None:
+        self.context = context
+        self._set_up(context.model, context.parameters, context.rank_tolerance)
+
+    def update(self, tick, t, dt, phase, state, reference) -> np.ndarray:
+        return self.command(phase, state.q, state.qd, reference, state.points)
+
+    def _set_up(self, model: WalkerModel, opc: dict, rtol: float) -> None:
         self.model = model
         self.rtol = rtol
         self.weights = {}

@@ -27,7 +27,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import GaitError
+
 ENTRY_POINT_GROUP = "humanoid_gait.controllers"
+TORQUE_STAGE_GROUP = "humanoid_gait.torque_stages"
 BUILTIN = {
     "opc": "humanoid_gait.control.opc:OptimalPredictiveController",
     "resolved_acceleration": "humanoid_gait.control.resolved_acceleration:ResolvedAccelerationController",
@@ -110,20 +113,92 @@ def _section_name(target) -> str | None:
     return getattr(target, "config_section", None) or getattr(target, "name", None)
 
 
+def is_law(target) -> bool:
+    """A law of the API of control/api.py (update/configure), as opposed to the earlier command()."""
+    return callable(getattr(target, "update", None)) and callable(getattr(target, "configure", None))
+
+
+def build_law(spec, model, cfg: dict):
+    """The control stage (control/law_stage.py LawStage) of `spec`: a registry spec (None or "": cfg's
+    simulation.controller), a law object or an object of the earlier interface; the law configured
+    with its ControlContext."""
+    from .context import ControlContext
+    from .law_stage import LawStage, LegacyLaw
+    context = None
+    if spec is None or isinstance(spec, str):
+        law, context = _load(spec, model, cfg)
+        label = spec or cfg["simulation"]["controller"]
+    else:
+        law = spec
+        label = getattr(law, "name", type(law).__name__)
+    if not is_law(law):
+        law = LegacyLaw(law)
+    if context is None:
+        context = getattr(law, "context", None)        # a law object configured by its maker
+    if not isinstance(context, ControlContext):
+        context = ControlContext.from_config(model, cfg, _parameters(law, cfg), law.name)
+        _configure(law, context, label)
+    interface = getattr(law, "command_interface", "acceleration")
+    if interface not in ("acceleration", "effort"):
+        raise ControllerLoadError(f"controller {label!r}: command_interface = {interface!r}; expected "
+                                  f"'acceleration' or 'effort'")
+    return LawStage(law, context, str(label))
+
+
+def _parameters(law, cfg) -> dict:
+    from .parameters import declared, law_values
+    section = getattr(law, "config_section", None)
+    if section:                                  # the built-in laws: a core config section
+        return dict(cfg.get(section, {}))
+    if declared(law):
+        return law_values(law, cfg.get(law.name), law.name)
+    return {}
+
+
+def _configure(law, context, label) -> None:
+    try:
+        law.configure(context)
+    except (ControllerLoadError, GaitError):
+        raise
+    except Exception as exc:
+        raise ControllerLoadError(f"controller {label!r}: configure failed: {type(exc).__name__}: {exc}") from exc
+
+
 def load_controller(spec: str | None, model, cfg: dict) -> Controller:
     """Build the controller `spec` names (None or "": cfg's simulation.controller) for `model` from
-    the full config `cfg`."""
+    the full config `cfg`: a law of control/api.py is built as Class() and configured; a class of the
+    earlier interface as described in the module docstring."""
+    return _load(spec, model, cfg)[0]
+
+
+def _load(spec, model, cfg: dict) -> tuple:
+    """(law or earlier-interface object, its configured ControlContext or None)."""
     if spec is None or str(spec).strip() == "":
         spec = cfg["simulation"]["controller"]
     label = spec
     target = resolve(spec)
     if not callable(target) and not inspect.isclass(target):
         controller = target                                   # a ready-made object
+        if is_law(controller):
+            return controller, None
+    elif inspect.isclass(target) and is_law(target):
+        from .context import ControlContext
+        try:
+            controller = target()
+        except Exception as exc:
+            raise ControllerLoadError(f"controller {label!r}: constructing {target.__qualname__}() failed: "
+                                      f"{type(exc).__name__}: {exc}") from exc
+        if not getattr(controller, "name", None):
+            raise ControllerLoadError(f"controller {label!r}: {target.__qualname__} has no name")
+        context = ControlContext.from_config(model, cfg, _parameters(controller, cfg), controller.name)
+        _configure(controller, context, label)
+        return controller, context
     else:
         if inspect.isclass(target) and not callable(getattr(target, "command", None)):
             raise ControllerLoadError(
                 f"controller {label!r}: {target.__module__}.{target.__qualname__} has no "
-                f"command(phase, q, qd, ref, points) method")
+                f"update(tick, t, dt, phase, state, reference) method (control/api.py; nor the earlier "
+                f"command(phase, q, qd, ref, points))")
         sim = cfg.get("simulation", {}) if isinstance(cfg, dict) else {}
         rtol = float(sim.get("rank_tolerance", 1e-9))
         section_name = _section_name(target)
@@ -143,10 +218,47 @@ def load_controller(spec: str | None, model, cfg: dict) -> Controller:
             raise ControllerLoadError(
                 f"controller {label!r}: constructing {getattr(target, '__qualname__', target)!r}"
                 f"(model, cfg[{section_name!r}], rtol) failed: {type(exc).__name__}: {exc}") from exc
-    if not callable(getattr(controller, "command", None)):
+    if not callable(getattr(controller, "command", None)) and not is_law(controller):
         raise ControllerLoadError(
             f"controller {label!r}: {type(controller).__qualname__} has no "
             f"command(phase, q, qd, ref, points) method")
     if not getattr(controller, "name", None):
         raise ControllerLoadError(f"controller {label!r}: {type(controller).__qualname__} has no name")
-    return controller
+    return controller, None
+
+
+def load_torque_stage(spec: str, model, cfg: dict):
+    """The computed-torque stage `computed_torque.stage` names ('package.module:Class' or an entry point
+    of group humanoid_gait.torque_stages), built as Class(model, cfg) (the full config); it must have
+    compute(phase, q, qd, u) -> torques (12,) [N m] (the built-in: control/computed_torque.py)."""
+    spec = str(spec).strip()
+    eps = {ep.name: ep for ep in importlib.metadata.entry_points(group=TORQUE_STAGE_GROUP)}
+    try:
+        target = eps[spec].load() if spec in eps else _import_target(spec, spec)
+    except ControllerLoadError as exc:
+        raise ControllerLoadError(f"computed_torque.stage: {exc}") from exc
+    except Exception as exc:
+        raise ControllerLoadError(f"computed_torque.stage {spec!r}: entry point failed to load: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+    try:
+        stage = target(model, cfg)
+    except Exception as exc:
+        raise ControllerLoadError(f"computed_torque.stage {spec!r}: constructing it (model, cfg) failed: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+    if not callable(getattr(stage, "compute", None)):
+        raise ControllerLoadError(f"computed_torque.stage {spec!r}: {type(stage).__qualname__} has no "
+                                  f"compute(phase, q, qd, u) method")
+    return stage
+
+
+def command_interface_of(spec: str | None, cfg: dict) -> str:
+    """The command interface ("acceleration" or "effort") of the law `spec` names, without building it."""
+    return law_identity(spec, cfg)[1]
+
+
+def law_identity(spec: str | None, cfg: dict) -> tuple[str, str]:
+    """(name, command interface) of the law `spec` names (None: simulation.controller), without building it."""
+    spec = spec or cfg["simulation"]["controller"]
+    target = resolve(spec)
+    interface = getattr(target, "command_interface", "acceleration") if is_law(target) else "acceleration"
+    return str(getattr(target, "name", "") or spec), interface

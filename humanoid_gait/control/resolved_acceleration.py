@@ -42,11 +42,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics.kinematics import ChainKinematics
 from ..gait.reference import Reference
-from ..model.phases import Phase, is_double_support, phase_id
+from ..model.phases import is_double_support, phase_id
 from ..model.tree import WalkerModel
-from .opc import combined_spec, loop_acceleration_terms, root_origin_from_points
+from .api import ACCELERATION, ControlLaw, ControlState
+from .outputs import combined_point_terms, controlled_point_terms  # noqa: F401  (their owner is outputs.py)
 
 SECTION = "resolved_acceleration"
 
@@ -65,39 +65,6 @@ DEFAULTS = {
 }
 KEYS = tuple(DEFAULTS)
 LIST_LENGTHS = {"kp_ss": 9, "kd_ss": 9, "w_ss": 9, "kp_ds": 7, "kd_ds": 7, "w_ds": 7}
-
-
-def controlled_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
-    """(positions, velocities, Jacobian, bias Jdot qd) of the controlled points in the
-    Reference's label order: SS O1, swing heel, G1 (9); DS O1, G1, pivot heel z (7)."""
-    p = model.params
-    o1 = kin.origin(1)
-    g1 = kin.com(1)
-    foot = Phase.of(kin.chain.phase).swing_foot
-    heel = kin.point(foot, (0.0, 0.0, -p.a_ankle))
-    rows = [(1, o1), (foot, heel), (1, g1)] if not ds else [(1, o1), (1, g1), (foot, heel)]
-    pos = np.concatenate([x for _, x in rows])
-    vel = np.concatenate([kin.point_velocity(b, x) for b, x in rows])
-    jac = np.vstack([kin.point_jacobian(b, x) for b, x in rows])
-    bias = np.concatenate([kin.point_bias(b, x) for b, x in rows])
-    if ds:                                   # only the pivot heel's height is a task
-        keep = np.r_[0:6, 8]
-        pos, vel, jac, bias = pos[keep], vel[keep], jac[keep], bias[keep]
-    return pos, vel, jac, bias
-
-
-def combined_point_terms(model: WalkerModel, kin: ChainKinematics, ds: bool):
-    """The same four for the feasible gait's outputs (gait/zmp_reference.py: whole-body CoM, O1
-    height, HAT tilt, swing heel and foot pitch/roll; DS: the first five and the pivot heel's height),
-    each a linear combination C x of body points (control/opc.py _combined_spec)."""
-    m, local, C = combined_spec(model, kin.chain)
-    bodies = [kin.chain.bodies[i] for i in m]
-    X = [kin.point(b, x) for b, x in zip(bodies, local)]
-    pos = C @ np.concatenate(X)
-    vel = C @ np.concatenate([kin.point_velocity(b, x) for b, x in zip(bodies, X)])
-    jac = C @ np.vstack([kin.point_jacobian(b, x) for b, x in zip(bodies, X)])
-    bias = C @ np.concatenate([kin.point_bias(b, x) for b, x in zip(bodies, X)])
-    return pos, vel, jac, bias
 
 
 def combined_gains(kp, kd, w, labels) -> tuple:
@@ -135,21 +102,32 @@ def _section(cfg_section: dict | None) -> dict:
     return cfg
 
 
-class ResolvedAccelerationController:
+class ResolvedAccelerationController(ControlLaw):
     """Command accelerations u (12,) by task-space PD and a damped pseudo-inverse.
 
-    `cfg_section` is the `resolved_acceleration:` parameter section (missing keys take
-    DEFAULTS); `tick_period` is the loop's tick (simulation.dt) used to differentiate the
-    reference stream for a_ff.
+    A law of control/api.py on the context's terms (its outputs, loop closure and chain); its
+    parameters are the core config's `resolved_acceleration:` section (missing keys take DEFAULTS);
+    the context's dt (simulation.dt) differentiates the reference stream for a_ff.
+    `ResolvedAccelerationController(model, cfg_section, rtol, tick_period)` builds one outside the loop.
     """
 
     name = "resolved_acceleration"
+    config_section = SECTION
+    command_interface = ACCELERATION
 
-    def __init__(self, model: WalkerModel, cfg_section: dict | None = None, rtol: float = 1e-9,
+    def __init__(self, model: WalkerModel | None = None, cfg_section: dict | None = None, rtol: float = 1e-9,
                  tick_period: float | None = None):
-        self.model = model
-        self.rtol = float(rtol)
-        c = _section(cfg_section)
+        if model is not None:
+            if tick_period is None:
+                raise ValueError("tick_period: the loop's tick simulation.dt is required")
+            from .context import ControlContext
+            self.configure(ControlContext(model, tick_period, rtol, cfg_section, law=self.name))
+
+    def configure(self, context) -> None:
+        self.context = context
+        self.model = context.model
+        self.rtol = float(context.rank_tolerance)
+        c = _section(context.parameters)
         self.gains = {
             "ss": tuple(np.asarray(c[k], float) for k in ("kp_ss", "kd_ss", "w_ss")),
             "ds": tuple(np.asarray(c[k], float) for k in ("kp_ds", "kd_ds", "w_ds")),
@@ -158,15 +136,12 @@ class ResolvedAccelerationController:
         self.kp_posture = float(c["kp_posture"])
         self.kd_posture = float(c["kd_posture"])
         self.feedforward = bool(c["feedforward"])
-        if tick_period is None:
-            raise ValueError("tick_period: the loop's tick simulation.dt is required "
-                             "(control.registry.load_controller passes it)")
-        self.tick_period = float(tick_period)
+        self.tick_period = float(context.dt)
         if self.tick_period <= 0.0:
-            raise ValueError(f"tick_period must be > 0, got {tick_period!r}")
+            raise ValueError(f"tick_period must be > 0, got {context.dt!r}")
         self.reset()
 
-    def reset(self):
+    def reset(self, phase=None):
         """Forget the reference history and the phase-start posture."""
         self._prev = None            # (phase, dt, v_des) of the previous tick
         self._posture = None         # (phase, q at the phase's first tick)
@@ -182,18 +157,26 @@ class ResolvedAccelerationController:
         return (v - prev[2]) / self.tick_period
 
     def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
+        """u outside the loop (no tick): the context brought to this state, then update."""
+        ph = phase_id(phase)
+        self.context.at(self.context.tick + 1, ph, ControlState(np.asarray(q, float), np.asarray(qd, float),
+                                                                 np.asarray(points, float)))
+        return self.update(self.context.tick, 0.0, self.context.dt, ph, self.context.state, ref)
+
+    def update(self, tick, t, dt, phase, state, reference) -> np.ndarray:
+        ctx = self.context
+        ref = reference
         ph = phase_id(phase)
         ds = is_double_support(ph)
-        chain = self.model.chain(ph)
-        q = np.asarray(q, float)
-        qd = np.asarray(qd, float)
-        kin = ChainKinematics(self.model, chain, q, qd, root_origin_from_points(self.model, ph, points))
+        chain = ctx.chain
+        q = state.q
+        qd = state.qd
+        idx = chain.active
         kp, kd, w = self.gains["ds" if ds else "ss"]
         if ref.labels[0] == "com.x":                 # the feasible gait's outputs
             kp, kd, w = combined_gains(kp, kd, w, ref.labels)
-            pos, vel, J, bias = combined_point_terms(self.model, kin, ds)
-        else:
-            pos, vel, J, bias = controlled_point_terms(self.model, kin, ds)
+        pos, vel, J, bias = ctx.outputs(ref)
+        J = J[:, idx]
 
         # reference moved from t + dt back to t (module docstring)
         dt = float(ref.dt)
@@ -206,13 +189,13 @@ class ResolvedAccelerationController:
         # null-space posture: hold the phase's starting joint angles, damp the rest
         if self._posture is None or self._posture[0] != ph:
             self._posture = (ph, q.copy())
-        idx = chain.active
         qdd_post = (self.kp_posture * (self._posture[1][idx] - q[idx])
                     - self.kd_posture * qd[idx])
 
         n = chain.n
         if ds:
-            Phi, rhs = loop_acceleration_terms(kin)
+            Phi, gamma = ctx.loop_closure()
+            Phi, rhs = Phi[:, idx], -gamma
             U, sv, Vt = np.linalg.svd(Phi)
             rank = int((sv > self.rtol * sv[0]).sum())
             qdd_p = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / sv[:rank])

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from humanoid_gait.config import ConfigError, flatten, load_config
+from humanoid_gait.control.parameters import load_run_config
 
 INT64_MAX = 2 ** 63 - 1
 POSITIVE_MIN = sys.float_info.min      # the smallest positive double: rclpy's ranges are inclusive
@@ -172,9 +173,11 @@ def core_overrides(node: Node) -> dict[str, Any]:
 def core_config_of(params: dict[str, Any]):
     """The core config a node with parameters `params` runs on (its walker_config and dotted overrides)."""
     node_params, core = split_parameters(dict(params))
-    return load_config(node_params.get("walker_config") or None, overrides=core)
+    return load_run_config(node_params.get("walker_config") or None, overrides=core,
+                           controller=node_params.get("controller") or None)
 
 
 def load_core_config(node: Node, overrides: dict[str, Any]):
+    """The node's core config with the control law's own parameters (control/parameters.py)."""
     path = node.get_parameter("walker_config").value
-    return load_config(path, overrides=overrides) if path else load_config(overrides=overrides)
+    return load_run_config(path or None, overrides=overrides, controller=node.get_parameter("controller").value or None)

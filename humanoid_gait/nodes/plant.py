@@ -30,7 +30,9 @@ import numpy as np
 from .. import topics as T
 from ..bag import cdr
 from ..dynamics.contact import contact_rows
-from ..errors import ContactViolation
+from ..control.contract import ContractMonitor
+from ..control.registry import law_identity
+from ..errors import ContactViolation, ContractViolation
 from ..realtime import wait_until
 from . import codec
 from . import contract as c
@@ -49,7 +51,12 @@ class PlantNode(GraphNode):
         from humanoid_gait.runner.run_rule import RunRule
         from humanoid_gait.sim import build_stage
         self.plant_error = PlantError
-        self.plant = build_stage(self.core_config(), "plant")
+        cfg = self.core_config()
+        self.plant = build_stage(cfg, "plant")
+        law, interface = law_identity(self.param("controller") or None, cfg)
+        self.contract = ContractMonitor(cfg["simulation"]["contract_tolerance"], law, interface)
+        self.contract_out = codec.ArrayCodec(T.PLANT_CONTRACT.layout)
+        self._tick_inputs: dict = {}       # torques and command check of the current tick
         self.real_time = bool(self.param("real_time"))
         self.status_every = max(int(self.param("status_every")), 1)
 
@@ -80,7 +87,8 @@ class PlantNode(GraphNode):
                 wanted = len(topic.subscribers) + (1 if self.param("expect_recorder") else 0) + 1
                 self._link_checks.append((f"{topic.name} -> {wanted} subscribers (with the visualizer)",
                                           lambda pub=pub, wanted=wanted: pub.get_subscription_count() >= wanted))
-        for topic, handler in c.wired_inputs(c.PLANT, {T.GAIT_PHASE: self._on_phase, T.TORQUES: self._on_torques}):
+        for topic, handler in c.wired_inputs(c.PLANT, {T.GAIT_PHASE: self._on_phase, T.TORQUES: self._on_torques,
+                                                       T.COMMAND_CHECK: self._on_command_check}):
             self.add_input(topic, handler, serialized=True)
         self.status_pub = self.create_publisher(c.CONTROL_TYPE, c.STATUS, c.LATCHED_QOS)
         self.create_subscription(c.CONTROL_TYPE, c.READY, self._on_ready, c.LATCHED_QOS)
@@ -160,7 +168,10 @@ class PlantNode(GraphNode):
         return int(self.plant.tick)
 
     def missing_inputs(self) -> list[str]:
-        return {WAIT_PHASE: [T.GAIT_PHASE.name], WAIT_TORQUES: [T.TORQUES.name]}.get(self.state, [])
+        if self.state == WAIT_TORQUES:
+            return [name for key, name in (("torques", T.TORQUES.name), ("check", T.COMMAND_CHECK.name))
+                    if key not in self._tick_inputs]
+        return [T.GAIT_PHASE.name] if self.state == WAIT_PHASE else []
     # --- end faults ---------------------------------------------------------------------------------
 
     # --- the tick -----------------------------------------------------------------------------
@@ -228,15 +239,45 @@ class PlantNode(GraphNode):
         # checked (12 finite values of tick k): a rejected message leaves the plant waiting for a valid
         # one of its tick, so the core never integrates a non-finite torque
         tick, t, torques = codec.decode_joint_vector(msg)
-        if not self._expect(WAIT_TORQUES, tick, "torques"):
+        if not self._expect(WAIT_TORQUES, tick, "torques") or not self._first_of_tick("torques", tick):
             return
-        torques = torques.reshape(-1)
+        self._tick_inputs["torques"] = (t, torques.reshape(-1))
+        self._maybe_step(tick)
+
+    def _on_command_check(self, msg) -> None:
+        tick, _, u, header = codec.checked(msg, T.COMMAND_CHECK_LAYOUT)
+        if not self._expect(WAIT_TORQUES, tick, "command check") or not self._first_of_tick("check", tick):
+            return
+        self._tick_inputs["check"] = u.reshape(-1) if header[-1] == 1.0 else None
+        self._maybe_step(tick)
+
+    def _first_of_tick(self, what: str, tick: int) -> bool:
+        if what in self._tick_inputs:
+            self.lockstep_error(LockstepError(f"a second {what} message of tick {tick}"))
+            return False
+        return True
+
+    def _maybe_step(self, tick: int) -> None:
+        """Tick k steps once its torques and the command they realise are in (either order)."""
+        if len(self._tick_inputs) < 2:
+            return
+        (t, torques), u = self._tick_inputs["torques"], self._tick_inputs["check"]
+        self._tick_inputs = {}
+        kin = self.plant.kinematics()                 # the state of tick k, for the contract monitor
+        phase = self.plant.phase
         try:
             out = self.plant.step(torques)
         except self.plant_error as error:
             self._fail_run(error)
             return
         self._publish_results(tick, t, torques, out)
+        residual, loop = self.contract.measure(kin, u, out.qdd)
+        self.publish_cdr(T.PLANT_CONTRACT.name, self.contract_out.cdr(tick, t, [residual, loop]))
+        try:
+            self.contract.check(tick, phase, residual, loop)
+        except ContractViolation as error:
+            self._fail_run(error, "contract violation")
+            return
         try:
             self.plant.check_contacts(out)            # contact.check: fail, once the tick is published
         except ContactViolation as error:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 from ..control.computed_torque import ComputedTorque
-from ..control.registry import load_controller
+from ..control.registry import build_law, load_torque_stage
 from ..dynamics.plant import Plant
 from ..gait.phase_selector import PhaseSelector
 from ..gait.reference import ReferenceGenerator
@@ -23,8 +23,9 @@ def build_model(cfg: dict) -> WalkerModel:
 
 def build_stages(cfg: dict, model: WalkerModel | None = None, controller=None) -> SimpleNamespace:
     """The five stages of the loop, each a small object with explicit inputs and outputs.
-    `controller` is a controller object or a spec for control.registry.load_controller;
-    by default `simulation.controller` (the OPC)."""
+    `controller` is a law (control/api.py), a spec for control.registry.build_law or an object of
+    the earlier interface; by default `simulation.controller` (the OPC). The controller stage is a
+    control.law_stage.LawStage."""
     model = model or build_model(cfg)
     return SimpleNamespace(model=model, gait=scaled_gait(cfg["gait"], model.params.height),
                            **{name: build_stage(cfg, name, model, controller) for name in STAGES})
@@ -51,11 +52,12 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
         return ReferenceGenerator(gait, cfg["opc"], model.params.c_hat)
     if name == "torque":
         # the contact-aware distribution predicts the end of double support by the selector's rule
+        spec = str(cfg["computed_torque"].get("stage", "") or "")
+        if spec:                       # a plug-in stage (control/registry.py load_torque_stage)
+            return load_torque_stage(spec, model, cfg)
         exit_distance = build_stage(cfg, "selector", model).heel_o1_distance
         return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]),
                               cfg["contact"], float(cfg["simulation"]["dt"]), exit_distance)
     if name == "controller":
-        if controller is None or isinstance(controller, str):
-            controller = load_controller(controller, model, cfg)      # None: simulation.controller
-        return controller
+        return build_law(controller, model, cfg)                  # None: simulation.controller
     raise ValueError(f"unknown stage {name!r}; expected one of {STAGES}")
