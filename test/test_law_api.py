@@ -143,3 +143,19 @@ def test_the_computed_torque_stage_is_a_plug_in(cfg):
     ref = Simulation(cfg).run(duration=0.2)
     assert CountingTorque.calls == rec.n_ticks == ref.n_ticks == 20
     np.testing.assert_array_equal(rec["torques"], ref["torques"])
+
+
+def test_the_documented_minimal_law_walks(tmp_path, monkeypatch, cfg):
+    text = (REPO / "docs" / "stage_api.md").read_text()
+    start = text.index("# my_walker_ctl/__init__.py")
+    package = tmp_path / "my_walker_ctl"
+    package.mkdir()
+    (package / "__init__.py").write_text(text[start:text.index("```", start)])
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        rec = Simulation(load_run_config(controller="my_walker_ctl:TaskP"), controller="my_walker_ctl:TaskP").run(
+            duration=0.5)
+    finally:
+        sys.modules.pop("my_walker_ctl", None)
+    assert rec.status == "ok", rec.message
+    assert len(set(rec["phase"].tolist())) >= 2 and np.nanmax(rec["accel_residual"]) < 1e-6

@@ -5,6 +5,7 @@ graph refuses: bad law parameters before start (exit 2 naming the key), a law br
 closure during the run (exit 1 naming the law)."""
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -30,9 +31,12 @@ def user_venv(tmp_path_factory) -> Path:
     site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                check=True, capture_output=True, text=True, timeout=120).stdout.strip())
     (site / "_project_env.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    sources = tmp_path_factory.mktemp("sources")
+    for name in EXAMPLES:                    # copied: pip builds in the source tree
+        shutil.copytree(REPO / "examples" / name, sources / name)
     result = subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install",
                              "--no-deps", "--no-build-isolation", "--no-index", "--quiet",
-                             *(str(REPO / "examples" / name) for name in EXAMPLES)],
+                             *(str(sources / name) for name in EXAMPLES)],
                             capture_output=True, text=True, timeout=600, cwd=tmp_path_factory.getbasetemp())
     assert result.returncode == 0, result.stdout + result.stderr
     return venv

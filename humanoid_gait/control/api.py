@@ -140,3 +140,21 @@ class ControlLaw:
         reference a gait.reference.Reference (p_des, v_des of the controlled outputs at t + reference.dt,
         labels). Returns 12 accelerations [rad/s^2] or torques [N m] (command_interface)."""
         raise NotImplementedError
+
+
+def declared(target) -> dict:
+    """{key: Parameter} a law class declares."""
+    return {p.key: p for p in getattr(target, "parameters", ()) or ()}
+
+
+def law_values(target, given: dict | None = None, label: str | None = None) -> dict:
+    """The law's parameter values: its defaults, updated by `given` ({key: value}), each checked."""
+    name = label or getattr(target, "name", "") or "law"
+    params = declared(target)
+    given = dict(given or {})
+    for key in given:
+        if key not in params:
+            known = ", ".join(sorted(params)) or "none"
+            raise ConfigError(f"{name}.{key} = {given[key]!r}: unknown parameter of law {name} "
+                              f"(its parameters: {known})")
+    return {key: p.check(given.get(key, p.default), f"{name}.{key}") for key, p in params.items()}

@@ -12,25 +12,8 @@ ControlContext.parameters. The built-in laws keep their sections in the core con
 from __future__ import annotations
 
 from ..config import ConfigError, flatten, load_config, unknown_key
+from .api import declared, law_values
 from .registry import BUILTIN, ControllerLoadError, entry_point_names, resolve
-
-
-def declared(target) -> dict:
-    """{key: Parameter} a law class declares."""
-    return {p.key: p for p in getattr(target, "parameters", ()) or ()}
-
-
-def law_values(target, given: dict | None = None, label: str | None = None) -> dict:
-    """The law's parameter values: its defaults, updated by `given` ({key: value}), each checked."""
-    name = label or getattr(target, "name", "") or "law"
-    params = declared(target)
-    given = dict(given or {})
-    for key in given:
-        if key not in params:
-            known = ", ".join(sorted(params)) or "none"
-            raise ConfigError(f"{name}.{key} = {given[key]!r}: unknown parameter of law {name} "
-                              f"(its parameters: {known})")
-    return {key: p.check(given.get(key, p.default), f"{name}.{key}") for key, p in params.items()}
 
 
 def _law_namespaces(spec: str) -> dict:

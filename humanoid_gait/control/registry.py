@@ -28,6 +28,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import GaitError
+from .api import declared, law_values
 
 ENTRY_POINT_GROUP = "humanoid_gait.controllers"
 TORQUE_STAGE_GROUP = "humanoid_gait.torque_stages"
@@ -146,7 +147,6 @@ def build_law(spec, model, cfg: dict):
 
 
 def _parameters(law, cfg) -> dict:
-    from .parameters import declared, law_values
     section = getattr(law, "config_section", None)
     if section:                                  # the built-in laws: a core config section
         return dict(cfg.get(section, {}))

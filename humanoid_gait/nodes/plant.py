@@ -6,9 +6,11 @@ beat when real_time is true).
 Out (start of tick k):  /clock, /plant/pre_switch/phase, /plant/pre_switch/key_points
 In:  /gait/phase        -> switch model (IK re-initialisation entering DS)
 Out:                       /joint_states (q, qd), /plant/key_points
-In:  /control/torques   -> step
+In:  /control/torques and /control/command_check (either order) -> step
 Out (results of tick k): /plant/applied_effort, /plant/joint_accel, /plant/reactions,
-                         /plant/loop_error, /plant/ground_wrench/{left,right} (feet in contact),
+                         /plant/loop_error, /plant/contract (the contract monitor, control/contract.py:
+                         above simulation.contract_tolerance the run fails naming the law),
+                         /plant/ground_wrench/{left,right} (feet in contact),
                          /plant/ground_cop, /plant/joint_wrench/<joint> (the joints of the phase:
                          hips, knees, ankles every tick, a toe in double support when it is welded),
                          /plant/joint_points (NaN rows for joints not in the phase)
