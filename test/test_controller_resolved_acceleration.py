@@ -7,8 +7,8 @@ import pytest
 import yaml
 
 from humanoid_gait.control.opc import loop_acceleration_terms, root_origin_from_points
-from humanoid_gait.control.resolved_acceleration import (DEFAULTS, ResolvedAccelerationController,
-                                                         controlled_point_terms, damped_solve)
+from humanoid_gait.control.outputs import controlled_point_terms
+from humanoid_gait.control.resolved_acceleration import DEFAULTS, ResolvedAccelerationController, damped_solve
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.gait.reference import Reference
 from humanoid_gait.sim import Simulation, build_stages, tick_once

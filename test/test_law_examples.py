@@ -11,6 +11,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ros_support import end_process, private_domain_id, ros_env, start_bringup
@@ -79,11 +80,15 @@ def test_example_walks_in_the_graph(user_venv, tmp_path, law, mode):
     summary = json.loads((tmp_path / f"{law}.summary.json").read_text())
     assert summary["ok"] and summary["mode"] == mode and summary["controller"] == law, output
     assert summary["cycles"] >= 2 and summary["lockstep_errors"] == {}
-    from humanoid_gait.bag.rows import bag_config
+    from humanoid_gait.bag.rows import bag_config, read_run
     cfg, info, _, _ = bag_config(summary["bag"])
     assert info["controller"] == law
+    rows = read_run(summary["bag"]).rows                  # the contract monitor's figures, per tick
     if law == "task_pd":                                 # the law's parameters, recorded in the bag
         assert cfg["task_pd"]["wn"] == 24.0 and cfg["task_pd"]["zeta"] == 1.0
+        assert np.nanmax(rows["loop_violation"]) < 1e-6 and np.nanmax(rows["accel_residual"]) < 1e-6
+    else:                                                # effort level: nothing to compare
+        assert np.isnan(rows["accel_residual"]).all() and "u" not in rows
 
 
 @pytest.mark.ros

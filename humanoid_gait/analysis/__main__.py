@@ -8,7 +8,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config import ConfigError, load_config, parse_override
+from ..config import ConfigError, parse_override
+from ..control.parameters import load_run_config
 from ..control.registry import load_controller
 from ..errors import GaitError
 from ..sim import Simulation, build_model
@@ -33,7 +34,7 @@ def main(argv=None) -> int:
     if a.fps < 1 or a.ticks_per_frame < 1:
         ap.error("--fps and --ticks-per-frame must be >= 1")       # exit 2, one line
     try:                                  # a configuration mistake: one line, exit 2, nothing simulated
-        cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+        cfg = load_run_config(a.params, dict(parse_override(o) for o in a.overrides), controller=a.controller)
         model = build_model(cfg)
         controller = load_controller(a.controller, model, cfg)
     except (ConfigError, GaitError, ValueError, OSError) as error:

@@ -50,7 +50,7 @@ STAMPED = {T.JOINT_STATES.name, T.APPLIED_EFFORT.name}        # JointState: (pos
 # the topics the rows are read from
 TOPICS = (JOINTS, PHASE, KEY_POINTS, T.JOINT_ACCEL.name, T.COMMAND_ACCEL.name, T.APPLIED_EFFORT.name,
           T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name,
-          T.CONTACT.name)
+          T.CONTACT.name, T.PLANT_CONTRACT.name)
 
 
 class BagConfigWarning(UserWarning):
@@ -282,6 +282,9 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
         rows["ref_p"] = np.array([padded(r[2][1], r[1][0]) for r in ref])
         rows["ref_v"] = np.array([padded(r[2][1], r[1][1]) for r in ref])
         rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
+    if by[T.PLANT_CONTRACT.name] and complete(T.PLANT_CONTRACT.name):     # the contract monitor's figures
+        contract = vector(T.PLANT_CONTRACT.name)
+        rows["accel_residual"], rows["loop_violation"] = contract[:, 0], contract[:, 1]
     if by[T.CONTACT.name] and complete(T.CONTACT.name):
         rows["contact"] = vector(T.CONTACT.name).reshape(len(ticks), *T.CONTACT.layout.shape)
     if by[COP] and complete(COP):

@@ -12,7 +12,13 @@
 - the name of an entry point in the group "humanoid_gait.controllers", e.g. in setup.py
       entry_points={"humanoid_gait.controllers": ["mine = my_pkg.ctl:MyController"]}
 
-A controller class is built as `Class(model, cfg_section, rtol)` with cfg_section =
+A law of the control-law API (control/api.py: update and configure) is built as `Class()` and
+configured with its ControlContext (its parameters: the config section `Class.config_section` of a
+built-in, else its declared parameters resolved as `<name>.<key>`, control/parameters.py);
+`build_law` wraps it in the loop's stage (control/law_stage.py).
+
+A class of the earlier interface (command(phase, q, qd, ref, points)) is built as
+`Class(model, cfg_section, rtol)` with cfg_section =
 cfg[Class.config_section] if the class names one, else cfg[Class.name] if present, else {};
 rtol = cfg["simulation"]["rank_tolerance"]. A class whose constructor also takes
 `tick_period` receives cfg["simulation"]["dt"]. An object (not a class) found at the spec is
@@ -40,7 +46,8 @@ BUILTIN = {
 
 @runtime_checkable
 class Controller(Protocol):
-    """What the loop needs of a control law (the controller node's contract).
+    """The earlier interface of a control law (still accepted: control/law_stage.py LegacyLaw wraps
+    it; a new law implements control/api.py ControlLaw).
 
     name: short identifier (also the default config section).
     command(phase, q, qd, ref, points) -> u: phase id 0..3 (LDS, LSS, RDS, RSS); q, qd the

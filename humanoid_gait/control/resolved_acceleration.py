@@ -46,7 +46,6 @@ from ..gait.reference import Reference
 from ..model.phases import is_double_support, phase_id
 from ..model.tree import WalkerModel
 from .api import ACCELERATION, ControlLaw, ControlState
-from .outputs import combined_point_terms, controlled_point_terms  # noqa: F401  (their owner is outputs.py)
 
 SECTION = "resolved_acceleration"
 

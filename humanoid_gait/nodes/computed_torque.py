@@ -41,6 +41,8 @@ class ComputedTorqueNode(StageNode):
                     T.COMMAND_ACCEL: self._on_accel, T.COMMAND_EFFORT: self._on_effort}
         for topic, handler in c.wired_inputs(c.TORQUE, handlers):
             self.add_input(topic, handler, serialized=True)
+        # the other interface's command never comes: not an input a stall waits for
+        self._lockstep_inputs.remove((T.COMMAND_ACCEL if self.effort else T.COMMAND_EFFORT).name)
         self.start_link_check()
 
     def _on_accel(self, msg) -> None:
