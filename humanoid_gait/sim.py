@@ -14,7 +14,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .config import load_config, parse_override
+from .config import ConfigError, parse_override
+from .control.api import EFFORT
+from .control.contract import ContractMonitor
+from .control.parameters import load_run_config
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
 from .dynamics.contact import contact_rows
@@ -23,12 +26,14 @@ from .runner.run_rule import RunRule
 from .runner.signals import REF_LABELS, Record, actual_outputs, ground_rows, padded_reference  # noqa: F401
 from .runner.stages import STAGES, build_model, build_stage, build_stages  # noqa: F401
 from .runner.switching import LawSwitcher, SwitchError, parse_schedule, schedule_laws
-from .control.registry import ControllerLoadError, load_controller
+from .control.law_stage import LawStage
+from .control.registry import ControllerLoadError, build_law
 
 
 def tick_once(st: SimpleNamespace):
     """Tick k up to the torques (the plant then steps). Returns (phase, points, velocities,
-    ref, u, T)."""
+    ref, u, T). An effort-level law's command is T itself (the computed-torque stage is bypassed)
+    and u is NaN."""
     pts = st.plant.key_points()
     phase = st.selector.select(st.plant.phase, pts)
     st.plant.set_phase(phase)
@@ -38,9 +43,11 @@ def tick_once(st: SimpleNamespace):
     switcher = getattr(st, "switcher", None)
     if switcher is not None:                   # the law of this tick (after a switch due at it)
         st.controller = switcher.select(st.plant.tick, phase)
-    u = st.controller.command(phase, st.plant.q, st.plant.qd, ref, pts)
-    T = st.torque.compute(phase, st.plant.q, st.plant.qd, u)
-    return phase, pts, vel, ref, u, T
+    command = st.controller.step(st.plant.tick, st.plant.t, phase, st.plant.q, st.plant.qd, pts, vel, ref)
+    if st.controller.command_interface == EFFORT:
+        return phase, pts, vel, ref, np.full(12, np.nan), command
+    T = st.torque.compute(phase, st.plant.q, st.plant.qd, command)
+    return phase, pts, vel, ref, command, T
 
 
 def build_switcher(cfg: dict, model, initial, schedule=None, extra_laws=()) -> LawSwitcher:
@@ -50,16 +57,22 @@ def build_switcher(cfg: dict, model, initial, schedule=None, extra_laws=()) -> L
     requests = parse_schedule(cfg["simulation"]["switch"] if schedule is None else schedule)
     if initial is None or isinstance(initial, str):
         first = str(initial or cfg["simulation"]["controller"])
-        laws = {first: load_controller(first, model, cfg)}
+        laws = {first: build_law(first, model, cfg)}
     else:
-        first = str(initial.name)
-        laws = {first: initial}
+        stage = initial if isinstance(initial, LawStage) else build_law(initial, model, cfg)
+        first = str(stage.label)
+        laws = {first: stage}
     source = {r.law: f"switch {r.text()}" for r in reversed(requests)}
     for spec in schedule_laws(first, requests, extra_laws)[1:]:
+        where = source.get(spec, f"switch_laws {spec!r}")
         try:
-            laws[spec] = load_controller(spec, model, cfg)
+            laws[spec] = build_law(spec, model, cfg)
         except ControllerLoadError as error:        # say where the law was asked for
-            raise SwitchError(f"{source.get(spec, f'switch_laws {spec!r}')}: {error}") from None
+            raise SwitchError(f"{where}: {error}") from None
+        interface, wanted = laws[spec].command_interface, laws[first].command_interface
+        if interface != wanted:        # the torque stage and the plant follow one interface per run
+            raise SwitchError(f"{where}: law {spec!r} commands {interface}, the run's first law {first!r} "
+                              f"{wanted}: a run switches between laws of one command interface")
     return LawSwitcher(laws, first, requests)
 
 
@@ -68,9 +81,13 @@ class Simulation:
     simulation.switch)."""
 
     def __init__(self, cfg: dict | None = None, controller=None, switch=None):
-        self.cfg = cfg if cfg is not None else load_config()
+        self.cfg = cfg if cfg is not None else load_run_config(controller=controller if isinstance(
+            controller, str) else None)
         self.stages = build_stages(self.cfg, controller=controller)
         self.stages.switcher = build_switcher(self.cfg, self.stages.model, self.stages.controller, switch)
+        law = self.stages.controller
+        self.contract = ContractMonitor(self.cfg["simulation"]["contract_tolerance"], law.name,
+                                        law.command_interface)
 
     def run(self, cycles: int | None = 2, duration: float | None = None,
             progress=None, max_duration: float | None = None, on_cycle=None) -> Record:
@@ -107,13 +124,17 @@ class Simulation:
                     break
                 q, qd = st.plant.q.copy(), st.plant.qd.copy()
                 ref_p, ref_v = padded_reference(ref)
+                kin = st.plant.kinematics()                  # the state of tick k, for the contract
                 out = st.plant.step(T)
+                residual, loop_violation = self.contract.measure(kin, u, out.qdd)
                 rec.append(t=t, tick=tick, phase=phase, q=q, qd=qd, qdd=out.qdd, u=u,
                            torques=T, reactions=out.reactions, ground=ground_rows(out.ground), points=pts,
                            point_velocities=vel, ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
                            conditioning=out.conditioning, contact=contact_rows(out.contacts),
-                           law=st.switcher.index)
+                           accel_residual=residual, loop_violation=loop_violation, law=st.switcher.index)
+                self.contract.law = st.controller.name          # the law that computed this tick
+                self.contract.check(tick, phase, residual, loop_violation)
                 st.plant.check_contacts(out)
                 if progress is not None:
                     progress(t, phase, rule.completed)
@@ -136,7 +157,14 @@ def summarize(rec: Record) -> dict:
         "o1_z_min": o1_z.min(), "o1_z_max": o1_z.max(),
         "wall_time_s": rec.wall_time, "real_time_factor": dur / rec.wall_time if rec.wall_time else 0.0,
         "max_loop_error_m": float(rec["loop_error"].max()),
+        "max_accel_residual": _nanmax(rec["accel_residual"]),
+        "max_loop_violation": _nanmax(rec["loop_violation"]),
     }
+
+
+def _nanmax(values) -> float:
+    values = np.asarray(values, float)
+    return float(np.nanmax(values)) if values.size and np.isfinite(values).any() else float("nan")
 
 
 def main(argv=None) -> int:
@@ -152,10 +180,11 @@ def main(argv=None) -> int:
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
     try:
-        cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+        cfg = load_run_config(a.params, dict(parse_override(o) for o in a.overrides), controller=a.controller)
         sim = Simulation(cfg, controller=a.controller, switch=a.switch)
-    except ValueError as error:               # ConfigError, SwitchError, ControllerLoadError
-        print(f"python -m humanoid_gait.sim: {error}", file=sys.stderr)
+    except (ConfigError, ValueError) as error:   # a configuration mistake (SwitchError, ControllerLoadError): nothing ran
+        kind = "configuration error: " if isinstance(error, ConfigError) else ""
+        print(f"sim: {kind}{error}", file=sys.stderr)
         return 2
     rec = sim.run(cycles=a.cycles)
     if a.save:

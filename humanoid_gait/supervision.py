@@ -40,7 +40,8 @@ from typing import Any, Protocol
 
 import yaml
 
-from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.config import ConfigError
+from humanoid_gait.control.parameters import load_run_config
 from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, TOPIC, VISUALIZER, ros_name
 from humanoid_gait.topics import BRINGUP, LIVE
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
@@ -121,7 +122,7 @@ def validate_plan(plan) -> None:
             spec = ""
         key = json.dumps([walker, sorted(core.items()), spec], default=str)
         if key not in checked:
-            cfg = load_config(walker, overrides=core)
+            cfg = load_run_config(walker, overrides=core, controller=spec or None)
             stages = build_stages(cfg, controller=spec or None)   # posture, controller
             checked[key] = cfg
         else:

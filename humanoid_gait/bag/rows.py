@@ -36,6 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from .. import topics as T
 from ..config import flatten, load_config
+from ..control.parameters import load_run_config
 from ..sim import build_model
 from .reader import partial_read, raw_messages, summary_counts
 from .reader import read_metadata as read_metadata_records
@@ -49,7 +50,7 @@ STAMPED = {T.JOINT_STATES.name, T.APPLIED_EFFORT.name}        # JointState: (pos
 # the topics the rows are read from
 TOPICS = (JOINTS, PHASE, KEY_POINTS, T.JOINT_ACCEL.name, T.COMMAND_ACCEL.name, T.APPLIED_EFFORT.name,
           T.REACTIONS.name, *GROUND_WRENCH.values(), COP, T.GAIT_REFERENCE.name, T.LOOP_ERROR.name,
-          T.CONTACT.name, T.ACTIVE_LAW.name)
+          T.CONTACT.name, T.ACTIVE_LAW.name, T.PLANT_CONTRACT.name)
 
 
 class BagConfigWarning(UserWarning):
@@ -127,7 +128,7 @@ def bag_config(path: str | Path) -> tuple[dict, dict, dict, list[str]]:
         try:
             stored = yaml.safe_load(info["config"])
             try:
-                cfg = load_config(overrides=flatten(stored))
+                cfg = load_run_config(overrides=flatten(stored), controller=info.get("controller") or None)
             except Exception as error:    # written by another version: use it as it is
                 notes.append(f"bag config does not validate against this version ({error}); used as stored")
                 cfg = stored
@@ -294,6 +295,9 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
         rows["ref_dt"] = np.array([float(r[3][3]) if len(r[3]) > 3 else np.nan for r in ref])
     if by[T.ACTIVE_LAW.name] and complete(T.ACTIVE_LAW.name):
         rows["law"] = vector(T.ACTIVE_LAW.name)[:, 0].astype(int)
+    if by[T.PLANT_CONTRACT.name] and complete(T.PLANT_CONTRACT.name):     # the contract monitor's figures
+        contract = vector(T.PLANT_CONTRACT.name)
+        rows["accel_residual"], rows["loop_violation"] = contract[:, 0], contract[:, 1]
     if by[T.CONTACT.name] and complete(T.CONTACT.name):
         rows["contact"] = vector(T.CONTACT.name).reshape(len(ticks), *T.CONTACT.layout.shape)
     if by[COP] and complete(COP):

@@ -72,6 +72,14 @@ def schedule_laws(initial: str, schedule: Iterable[SwitchRequest], extra: Iterab
     return laws
 
 
+def _takes_no_argument(method) -> bool:
+    try:
+        return all(p.default is not p.empty or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+                   for p in inspect.signature(method).parameters.values())
+    except (TypeError, ValueError):
+        return False
+
+
 def call_reset(law: Any, phase: int) -> None:
     """law.reset(phase), or law.reset() for a law whose reset takes no phase; nothing without one."""
     reset = getattr(law, "reset", None)
@@ -133,6 +141,8 @@ class LawSwitcher:
             configure = getattr(law, "configure", None)
             if callable(configure) and self.context is not None:
                 configure(self.context(phase))
+            elif callable(configure) and _takes_no_argument(configure):
+                configure()                         # a control stage configuring its law with its own context
             call_reset(law, phase)
             self.active = spec
             self.history.append(SwitchRequest(tick, spec))
