@@ -196,6 +196,12 @@ class _Graph:
     def get_subscriptions_info_by_topic(self, topic):
         return self.subscribers.get(topic, [])
 
+    def get_namespace(self):
+        return "/"
+
+    def resolve_topic_name(self, name):
+        return "/" + name.lstrip("/")
+
 
 class _Sup:
     def __init__(self):
