@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import re
 from pathlib import Path
 
 import yaml
@@ -17,6 +18,132 @@ import yaml
 
 class ConfigError(ValueError):
     """A parameter file or override is wrong; the message names key, value and expectation."""
+
+
+# --- the one YAML loader of the product (config files, node parameter files, overrides) --------------
+YAML_MAX_BYTES = 1 << 20        # a parameter file is a few kB; beyond this it is no parameter file
+YAML_MAX_NODES = 100_000        # nodes of the document with every alias expanded
+YAML_MAX_DEPTH = 64             # nesting, aliases expanded
+# YAML 1.2 floats that YAML 1.1 (PyYAML) reads as strings: 1e6, 1.0e6, .5e-3 (1.0e+6 it reads already)
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _YamlBound(yaml.YAMLError):
+    """The document exceeds the loader's bounds (alias expansion, depth)."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that counts each node with its aliases expanded while composing, so an alias bomb
+    (a few bytes that expand to billions of nodes) is refused before anything is built from it."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._size: dict[int, tuple[int, int]] = {}      # id(node) -> (expanded nodes, height)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        alias = self.check_event(yaml.AliasEvent)
+        self._depth += 1
+        if self._depth > YAML_MAX_DEPTH:
+            raise _YamlBound(f"nested deeper than {YAML_MAX_DEPTH} levels")
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if alias:
+            if id(node) not in self._size:
+                raise _YamlBound("an alias refers to the node that contains it (a recursive alias)")
+            count, height = self._size[id(node)]
+        elif isinstance(node, yaml.ScalarNode):
+            count, height = 1, 0
+        else:
+            children = [c for pair in node.value for c in pair] if isinstance(node, yaml.MappingNode) \
+                else node.value
+            sizes = [self._size[id(c)] for c in children]
+            count = 1 + sum(n for n, _ in sizes)
+            height = 1 + max((h for _, h in sizes), default=0)
+        if count > YAML_MAX_NODES:
+            raise _YamlBound(f"its aliases expand to more than {YAML_MAX_NODES} nodes (an alias bomb?)")
+        if self._depth + height > YAML_MAX_DEPTH:
+            raise _YamlBound(f"nested deeper than {YAML_MAX_DEPTH} levels (aliases expanded)")
+        self._size[id(node)] = (count, height)
+        return node
+
+
+_BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789."))
+
+
+def parse_yaml(text: str, source: str):
+    """The YAML document `text`, bounded in size, alias expansion and depth; ConfigError naming
+    `source` (a file, an option) and what is wrong, in one line."""
+    if len(text) > YAML_MAX_BYTES:
+        raise ConfigError(f"{source}: {len(text)} characters, more than the {YAML_MAX_BYTES} a parameter "
+                          f"file may have")
+    loader = _BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    except _YamlBound as error:
+        raise ConfigError(f"{source}: refused: {error}") from None
+    except yaml.YAMLError as error:
+        detail = " ".join(str(error).split())
+        raise ConfigError(f"{source}: not valid YAML ({detail[:200]})") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: refused: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+def read_yaml_file(path, what: str = "parameter file"):
+    """The YAML document of the file at `path` (parse_yaml's bounds), which must exist, be a regular
+    file of UTF-8 text and not be empty; ConfigError naming `what` and the file otherwise."""
+    p = Path(path)
+    source = f"{what} {p}"
+    if not p.exists():
+        raise ConfigError(f"{source}: does not exist")
+    if not p.is_file():
+        raise ConfigError(f"{source}: not a regular file")
+    try:
+        with open(p, "rb") as f:
+            data = f.read(YAML_MAX_BYTES + 1)
+    except OSError as error:
+        raise ConfigError(f"{source}: cannot be read ({error.strerror or error})") from None
+    if len(data) > YAML_MAX_BYTES:
+        raise ConfigError(f"{source}: larger than {YAML_MAX_BYTES} bytes, no parameter file")
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ConfigError(f"{source}: UTF-16 text; expected UTF-8")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"{source}: not UTF-8 text (byte {data[error.start]:#04x} at offset {error.start}; "
+                          f"a binary file?)") from None
+    if "\x00" in text:
+        raise ConfigError(f"{source}: holds NUL bytes (a binary file?), not YAML text")
+    if not text.strip() or all(not line.strip() or line.lstrip().startswith("#") for line in text.splitlines()):
+        raise ConfigError(f"{source}: empty (no parameters)")
+    return parse_yaml(text.removeprefix("\ufeff"), source)
+
+
+def brief(value, limit: int = 80) -> str:
+    """repr(value), cut to `limit` characters: messages stay one short line whatever was given."""
+    text = repr(value) if not isinstance(value, (list, dict)) or _small(value) else None
+    if text is None:
+        text = f"<a {type(value).__name__} of {len(value)} items>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _small(value, budget: int = 200) -> bool:
+    stack, seen = [value], 0
+    while stack:
+        item = stack.pop()
+        seen += 1
+        if seen > budget:
+            return False
+        if isinstance(item, dict):
+            stack.extend(item.keys())
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+    return True
 
 
 def default_config_path() -> Path:
@@ -65,17 +192,20 @@ CHOICES = {"simulation.integrator": ("euler", "rk4"), "opc.ds_mode": ("constrain
 RANGES = {"simulation.substeps": (1, 1000)}
 
 
-def _params(doc: dict, source: str) -> dict:
+def _params(doc, source: str) -> dict:
+    """The parameters of a ROS 2 parameter file's document: `<node or /**>: ros__parameters: {...}`
+    sections, merged in file order."""
     if not isinstance(doc, dict):
-        raise ConfigError(f"{source}: expected a mapping at the top level")
-    if "/**" in doc or any(isinstance(v, dict) and "ros__parameters" in v for v in doc.values()):
-        out: dict = {}
-        for node, body in doc.items():
-            if not isinstance(body, dict) or "ros__parameters" not in body:
-                raise ConfigError(f"{source}: section {node!r} has no ros__parameters")
-            _deep_update(out, body["ros__parameters"])
-        return out
-    return doc
+        raise ConfigError(f"{source}: expected sections '<node>: ros__parameters: {{...}}' at the top level, "
+                          f"got a {type(doc).__name__}")
+    out: dict = {}
+    for node, body in doc.items():
+        if not isinstance(body, dict) or "ros__parameters" not in body:
+            raise ConfigError(f"{source}: section {brief(node)} has no ros__parameters")
+        if not isinstance(body["ros__parameters"], dict):
+            raise ConfigError(f"{source}: section {brief(node)}: ros__parameters is no mapping of parameters")
+        _deep_update(out, body["ros__parameters"])
+    return out
 
 
 def _deep_update(dst: dict, src: dict) -> None:
@@ -99,7 +229,7 @@ def flatten(d: dict, prefix: str = "") -> dict:
 
 def _check_value(key: str, value, default):
     def fail(expected):
-        raise ConfigError(f"{key} = {value!r}: expected {expected}")
+        raise ConfigError(f"{key} = {brief(value)}: expected {expected}")
 
     if isinstance(default, bool):
         if not isinstance(value, bool):
@@ -155,48 +285,24 @@ def _check_value(key: str, value, default):
 
 
 def parse_override(text: str):
-    """'key:=value' or 'key=value' -> (key, value parsed as YAML)."""
+    """'key:=value' or 'key=value' -> (key, value parsed as YAML by the one bounded loader)."""
     sep = ":=" if ":=" in text else "="
     if sep not in text:
-        raise ConfigError(f"override {text!r}: expected key:=value")
+        raise ConfigError(f"override {brief(text)}: expected key:=value")
     key, raw = text.split(sep, 1)
     key = key.strip()
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"override {text!r}: value is not valid YAML ({exc})") from None
-    return key, _numbers(value)
-
-
-def _numbers(value):
-    """YAML 1.1 reads '1e-4' as a string; on the command line it clearly means a number."""
-    if isinstance(value, list):
-        return [_numbers(v) for v in value]
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
+    return key, parse_yaml(raw, f"override {key}{sep}") if raw != "" else ""
 
 
 def load_config(path=None, overrides=None) -> dict:
     """Validated configuration (nested dict). `overrides` maps dotted keys to values."""
     default_path = default_config_path()
-    with open(default_path) as f:
-        defaults = _params(yaml.safe_load(f), str(default_path))
+    defaults = _params(read_yaml_file(default_path, "default config"), str(default_path))
     cfg = copy.deepcopy(defaults)
     flat_defaults = flatten(defaults)
     user: dict = {}
     if path is not None:
-        p = Path(path)
-        if not p.exists():
-            raise ConfigError(f"parameter file {p} does not exist")
-        try:
-            doc = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"parameter file {p}: not valid YAML ({exc})") from None
-        user.update(flatten(_params(doc or {}, str(p))))
+        user.update(flatten(_params(read_yaml_file(path), f"parameter file {path}")))
     for k, v in (overrides or {}).items():
         user[k] = v
     # ROS passes node-private parameters such as use_sim_time; accept and drop them.
@@ -206,7 +312,7 @@ def load_config(path=None, overrides=None) -> dict:
         if key not in flat_defaults:
             near = difflib.get_close_matches(key, list(flat_defaults), n=1, cutoff=0.75)
             hint = f" (did you mean {near[0]}?)" if near else ""
-            raise ConfigError(f"{key} = {value!r}: unknown parameter{hint}")
+            raise ConfigError(f"{key} = {brief(value)}: unknown parameter{hint}")
         value = _check_value(key, value, flat_defaults[key])
         node = cfg
         parts = key.split(".")
@@ -218,3 +324,32 @@ def load_config(path=None, overrides=None) -> dict:
     cfg["gait"]["start_phase"] = cfg["gait"]["start_phase"].upper()
     cfg["simulation"]["integrator"] = cfg["simulation"]["integrator"].lower()
     return cfg
+
+
+# The bodies the gait is tested for (test/test_gait_feasible.py walks this grid of mass and height):
+# outside it a run may start, but nothing says it walks. The command lines refuse such a body unless
+# --allow-untested is given; load_config accepts it (a parameter study sweeps beyond it in-process).
+TESTED_MASS = (45.0, 90.0)          # [kg], walker.mass
+TESTED_HEIGHT = (1.45, 1.90)        # [m], walker.height
+ALLOW_UNTESTED = "--allow-untested"
+
+
+def untested_body(cfg: dict) -> list[str]:
+    """What of the configuration's body lies outside the tested range (TESTED_MASS, TESTED_HEIGHT,
+    gravity > 0), one phrase each; [] for a tested body."""
+    walker = cfg["walker"]
+    out = []
+    for key, (low, high), unit in (("mass", TESTED_MASS, "kg"), ("height", TESTED_HEIGHT, "m")):
+        if not low <= walker[key] <= high:
+            out.append(f"walker.{key} = {walker[key]:g}: outside the tested range {low:g}-{high:g} {unit}")
+    if not walker["gravity"] > 0:
+        out.append(f"walker.gravity = {walker['gravity']:g}: the gait needs gravity > 0")
+    return out
+
+
+def check_tested_body(cfg: dict) -> None:
+    """ConfigError (one line) if the body is outside the tested range (untested_body): for the command
+    lines, which run it only with --allow-untested."""
+    problems = untested_body(cfg)
+    if problems:
+        raise ConfigError(f"{'; '.join(problems)} (pass {ALLOW_UNTESTED} to run it anyway)")

@@ -44,6 +44,8 @@ from humanoid_gait.bag.schema import schema_text
 from humanoid_gait.config import ConfigError
 from humanoid_gait.live.foxglove_server import DEFAULT_HOST, DEFAULT_PORT, FoxgloveLive
 from humanoid_gait.nodes.contract import DATA_QOS
+from humanoid_gait.options import OneLineParser, non_negative_number, non_negative_seconds, port_number, whole_number
+from humanoid_gait.run_plan import domain_id_arg
 from humanoid_gait.supervision import default_domain_id
 
 ACK_TIMEOUT = 5.0           # s for the subscribers to acknowledge the last messages
@@ -271,26 +273,26 @@ class Replayer:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="humanoid-gait replay", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(prog="humanoid-gait replay", description=__doc__.split("\n\n")[0],
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("bag", help="a recorded run (.mcap)")
-    p.add_argument("--rate", type=float, default=1.0, help="playback speed, x real time (default 1; 0 = flat out)")
+    p.add_argument("--rate", type=non_negative_number, default=1.0, help="playback speed, x real time (default 1; 0 = flat out)")
     p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=None, metavar="T", help="only these topics (and /clock)")
     p.add_argument("--no-clock", action="store_true", help="do not republish /clock")
-    p.add_argument("--domain-id", type=int, default=None, metavar="ID",
+    p.add_argument("--domain-id", type=domain_id_arg, default=None, metavar="ID",
                    help="ROS domain to publish in (default: $ROS_DOMAIN_ID, else 0, as bringup and every ROS 2 tool)")
-    p.add_argument("--wait-subscribers", type=int, default=0, metavar="N",
+    p.add_argument("--wait-subscribers", type=whole_number(0), default=0, metavar="N",
                    help="before the first message, wait until every publisher has N subscribers")
-    p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
+    p.add_argument("--wait-timeout", type=non_negative_seconds, default=30.0, metavar="S",
                    help="wall s to wait for them, then publish anyway (default 30)")
     p.add_argument("--live", action="store_true", help="also serve the bag over the Foxglove WebSocket protocol")
-    p.add_argument("--live-port", type=int, default=DEFAULT_PORT,
+    p.add_argument("--live-port", type=port_number, default=DEFAULT_PORT,
                    help=f"port of the live server (default {DEFAULT_PORT}; 0 = any free port)")
     p.add_argument("--live-host", default=DEFAULT_HOST,
                    help=f"interface of the live server (default {DEFAULT_HOST}, loopback only)")
     p.add_argument("--live-wait", action="store_true", help="with --live: start once a Foxglove client subscribes")
-    p.add_argument("--live-linger", type=float, default=2.0, metavar="S",
+    p.add_argument("--live-linger", type=non_negative_seconds, default=2.0, metavar="S",
                    help="with --live: after the last message, serve until the subscribed clients have gone, "
                         "at most S seconds (default 2), so they receive the end of the bag")
     p.add_argument("--summary-json", default=None, metavar="FILE",
@@ -303,12 +305,6 @@ def main(argv: list[str] | None = None) -> int:
     """0: replayed; 2: a usage mistake (an option, a topic not in the bag, no readable bag), nothing
     published; 1: the replay failed."""
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
-    if not args.rate >= 0:
-        print(f"replay: --rate must be >= 0, got {args.rate}", file=sys.stderr)
-        return 2
-    if not args.live_linger >= 0:
-        print(f"replay: --live-linger must be >= 0 s, got {args.live_linger}", file=sys.stderr)
-        return 2
     try:
         if args.domain_id is None:
             args.domain_id = default_domain_id()

@@ -17,12 +17,14 @@ try:
 except ImportError:                        # an install without ament: config/ is found by the other paths
     get_package_share_directory = None
 
-from humanoid_gait.config import ConfigError, flatten
+from humanoid_gait.config import (ALLOW_UNTESTED, TESTED_HEIGHT, TESTED_MASS, ConfigError, flatten, parse_yaml,
+                                  read_yaml_file)
 from humanoid_gait.live.foxglove_server import DEFAULT_HOST as LIVE_DEFAULT_HOST
 from humanoid_gait.live.foxglove_server import DEFAULT_PORT as LIVE_DEFAULT_PORT
 from humanoid_gait.nodes.contract import RECORDER, STAGE_NODES, VISUALIZER
 from humanoid_gait.realtime import DEFAULT_PRIORITY as DEFAULT_RT_PRIORITY
-from humanoid_gait.supervision import claim_free_domain, default_domain_id
+from humanoid_gait.options import OneLineParser, port_number, positive_seconds
+from humanoid_gait.supervision import check_domain_id, claim_free_domain, default_domain_id
 from humanoid_gait.version import package_version
 
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -42,14 +44,14 @@ def config_dir() -> Path:
         return Path(sys.prefix) / "share" / "humanoid_gait" / "config"
 
 
-def parse_value(text: str) -> Any:
-    """A command-line parameter value, typed as ROS 2 types it (YAML)."""
-    return yaml.safe_load(text) if text != "" else ""
+def parse_value(text: str, key: str = "") -> Any:
+    """A command-line parameter value, typed as ROS 2 types it (YAML, the one bounded loader)."""
+    return parse_yaml(text, f"command-line parameter {key}:=") if text != "" else ""
 
 
 def read_parameter_file(path: Path, node: str | None = None) -> dict[str, Any]:
     """Parameters of a ROS 2 parameter file that apply to `node` ('/**' then the node's own section)."""
-    doc = yaml.safe_load(Path(path).read_text()) or {}
+    doc = read_yaml_file(path)
     params: dict[str, Any] = {}
     for scope in ("/**", "**", node, f"/{node}" if node else None):
         if scope and isinstance(doc.get(scope), dict):
@@ -75,28 +77,31 @@ def split_cli_overrides(items: list[str]) -> tuple[dict[str, Any], list[str]]:
         if ":=" not in item:
             raise ConfigError(f"command-line parameter {item!r}: expected key:=value")
         key, value = item.split(":=", 1)
-        overrides[key] = parse_value(value)
+        overrides[key] = parse_value(value, key)
         i += 1
     return overrides, files
 
 
 
-def domain_arg(text: str) -> int | str:
-    """--domain-id: a whole number 0..232, or "auto"."""
-    if text == "auto":
-        return text
+def domain_id_arg(text: str) -> int:
+    """A --domain-id usable on this host (supervision.check_domain_id: 0..101 or 215..232 with Linux's
+    default ephemeral ports)."""
     try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a ROS domain id (0..232) or auto, got {text!r}") from None
-    if not 0 <= value <= 232:
-        raise argparse.ArgumentTypeError(f"expected a ROS domain id (0..232) or auto, got {value}")
-    return value
+        return check_domain_id(int(text))
+    except ValueError as error:
+        if isinstance(error, ConfigError):
+            raise argparse.ArgumentTypeError(str(error).removeprefix("--domain-id ")) from None
+        raise argparse.ArgumentTypeError(f"expected a ROS domain id, got {text!r}") from None
+
+
+def domain_arg(text: str) -> int | str:
+    """bringup's --domain-id: "auto" or domain_id_arg."""
+    return text if text == "auto" else domain_id_arg(text)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="humanoid-gait bringup", description=DESCRIPTION,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(prog="humanoid-gait bringup", description=DESCRIPTION, raise_as=ConfigError,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     p.add_argument("--composed", action="store_true", help="run all nodes in this process (one executor)")
     p.add_argument("--cycles", type=int, default=None, help="gait cycles to run (default 2)")
@@ -110,11 +115,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run without the recorder; writes no file into --bag-dir (the summary is printed, and "
                         "written only to --summary-json; the nodes' logs go to a temporary directory)")
     p.add_argument("--walker-config", default=None, help="core config file (default config/walker.yaml)")
+    p.add_argument(ALLOW_UNTESTED, action="store_true",
+                   help=f"run a body outside the tested range ({TESTED_MASS[0]:g}-{TESTED_MASS[1]:g} kg, "
+                        f"{TESTED_HEIGHT[0]:g}-{TESTED_HEIGHT[1]:g} m, gravity > 0); refused without it")
     p.add_argument("--params-file", action="append", default=[], help="extra ROS 2 parameter file")
     p.add_argument("--domain-id", type=domain_arg, default=None, metavar="ID",
-                   help="ROS domain of the run (default: $ROS_DOMAIN_ID, else 0, as every ROS 2 tool); 'auto': "
+                   help="ROS domain of the run, 0..101 or 215..232 with Linux's default ephemeral ports (default: "
+                        "$ROS_DOMAIN_ID, else 0, as every ROS 2 tool); 'auto': "
                         "a free one in 1..101 that no other participant or bringup on this host uses")
-    p.add_argument("--startup-timeout", type=float, default=120.0, help="wall s to wait for every node to be ready (default 120)")
+    p.add_argument("--startup-timeout", type=positive_seconds, default=120.0, help="wall s to wait for every node to be ready (default 120)")
     p.add_argument("--summary-json", default=None,
                    help="where to write the summary (default <bag-dir>/<run-name>.summary.json; with --no-bag, "
                         "not written unless given)")
@@ -125,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "entry-point name of group humanoid_gait.controllers (same as controller:=SPEC)")
     p.add_argument("--live", action="store_true",
                    help="serve the run over the Foxglove WebSocket protocol (implies --real-time)")
-    p.add_argument("--live-port", type=int, default=LIVE_DEFAULT_PORT,
+    p.add_argument("--live-port", type=port_number, default=LIVE_DEFAULT_PORT,
                    help=f"port of the live server (default {LIVE_DEFAULT_PORT}; 0 = any free port)")
     p.add_argument("--live-host", default=LIVE_DEFAULT_HOST,
                    help=f"interface of the live server (default {LIVE_DEFAULT_HOST}, loopback only)")

@@ -6,6 +6,7 @@ from pathlib import Path
 from humanoid_gait.bag.rows import read_run
 from humanoid_gait.model.phases import PHASES
 from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, STAGE_NODES, VISUALIZER
+from humanoid_gait.nodes.parameters import NODE_PARAMETERS
 from humanoid_gait.realtime import describe
 from humanoid_gait.runner.metrics import contact_lines, run_summary
 
@@ -18,9 +19,10 @@ def summarise(plan, sup, wall: float) -> dict:
         published.update(sup.reports.get(name, {}).get("published", {}))
     recorder = sup.reports.get(RECORDER, {})
     controller = sup.reports.get(CONTROLLER, {})
+    failure = sup.failure or (walk_shortfall(plan, plant, sup.stop_requested) if plant else "")
     summary = {
         "run_name": plan.run_name, "mode": "composed" if plan.composed else "processes",
-        "domain_id": plan.domain_id, "ok": not sup.failure and bool(plant), "failure": sup.failure,
+        "domain_id": plan.domain_id, "ok": not failure and bool(plant), "failure": failure,
         "stop_reason": plant.get("stop_reason", sup.stop_requested),
         "ticks": plant.get("ticks", 0), "t_end": plant.get("t_end", 0.0), "cycles": plant.get("cycles", 0),
         "phases": [PHASES[p] for p, _ in plant.get("phase_runs", [])],
@@ -59,6 +61,27 @@ def summarise(plan, sup, wall: float) -> dict:
         except Exception as error:          # the summary must not hide the run's own result
             summary["analysis"] = {"error": repr(error)}
     return summary
+
+
+def walk_shortfall(plan, plant: dict, stop_requested: str = "") -> str:
+    """Why a run the plant ended itself did not do what was asked ("" if it did): asked for N gait
+    cycles it must have walked N (a stall, e.g. a body that never completes a step, walked fewer);
+    asked for S seconds (`--cycles 0 --seconds S`) the time must have run; a tick limit reached or a
+    stop asked for (a signal) is what the user wanted."""
+    asked = plan.parameters.get(PLANT, {})
+    cycles, seconds = int(asked.get("cycles", NODE_PARAMETERS["cycles"])), float(asked.get("seconds", 0.0))
+    max_ticks = int(asked.get("max_ticks", 0))
+    reason = str(plant.get("stop_reason", ""))
+    if (stop_requested and reason == stop_requested) or (max_ticks and plant.get("ticks", 0) >= max_ticks):
+        return ""
+    if seconds > 0 and plant.get("t_end", 0.0) >= seconds - 1e-9:      # the plant's duration rule
+        return ""
+    walked = int(plant.get("cycles", 0))
+    if cycles > 0 and walked < cycles:
+        return f"walked {walked} of {cycles} gait cycles ({reason or 'no reason given'})"
+    if cycles == 0 and seconds > 0:
+        return f"ran {plant.get('t_end', 0.0):.2f} of {seconds:g} s ({reason or 'no reason given'})"
+    return ""
 
 
 def report_order(plan, sup) -> list[str]:

@@ -7,16 +7,16 @@ metrics (runner/metrics.py). The names below are re-exported for the tools and t
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from types import SimpleNamespace
 
 import numpy as np
 
-from .config import load_config, parse_override
+from .config import ALLOW_UNTESTED, ConfigError, check_tested_body, load_config, parse_override
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
+from .options import OneLineParser, whole_number
 from .dynamics.contact import contact_rows
 from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
@@ -103,17 +103,26 @@ def summarize(rec: Record) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m humanoid_gait.sim",
-                                 description="Run the walker in-process and print a summary.")
-    ap.add_argument("--cycles", type=int, default=2)
+    ap = OneLineParser(prog="python -m humanoid_gait.sim",
+                       description="Run the walker in-process and print a summary.")
+    ap.add_argument("--cycles", type=whole_number(1), default=2, help="gait cycles to run (default 2)")
+    ap.add_argument(ALLOW_UNTESTED, action="store_true",
+                    help="run a body outside the tested range (humanoid_gait.config.TESTED_MASS, TESTED_HEIGHT)")
     ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
     ap.add_argument("--save", metavar="NPZ", help="write every per-tick signal to this file")
     ap.add_argument("--controller", help="control law: opc | resolved_acceleration | "
                                          "package.module:Class | entry-point name")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
-    cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
-    rec = Simulation(cfg, controller=a.controller).run(cycles=a.cycles)
+    try:                                  # a configuration mistake: one line, exit 2, nothing simulated
+        cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+        if not a.allow_untested:
+            check_tested_body(cfg)
+        sim = Simulation(cfg, controller=a.controller)
+    except (ConfigError, GaitError, ValueError) as error:
+        print(f"{ap.prog}: configuration error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    rec = sim.run(cycles=a.cycles)
     if a.save:
         rec.save(a.save)
     for k, v in summarize(rec).items():

@@ -32,9 +32,7 @@ import time
 from pathlib import Path
 from typing import Any, Protocol
 
-import yaml
-
-from humanoid_gait.config import ConfigError, load_config
+from humanoid_gait.config import ConfigError, brief, check_tested_body, load_config, read_yaml_file
 from humanoid_gait.nodes.contract import PLANT, RECORDER, TOPIC
 from humanoid_gait.nodes.parameters import NODE_PARAMETERS, split_parameters
 from humanoid_gait.sim import build_stages
@@ -56,39 +54,37 @@ def check_parameter_files(files: list, node_names: list[str]) -> None:
     for nodes of the graph only."""
     known = set(node_names)
     for f in files:
-        path = Path(f)
-        if not path.is_file():
-            raise config_error(f"parameter file {f}: does not exist")
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as error:
-            raise config_error(f"parameter file {f}: not valid YAML ({str(error).splitlines()[0]})") from None
-        except (OSError, UnicodeDecodeError) as error:
-            raise config_error(f"parameter file {f}: cannot be read ({error})") from None
-        if doc is None:
-            continue
+        doc = read_yaml_file(f)
         if not isinstance(doc, dict):
             raise config_error(f"parameter file {f}: expected sections '<node>: ros__parameters: {{...}}', "
                                f"got a {type(doc).__name__}")
         for section, body in doc.items():
             name = str(section).lstrip("/")
             if section not in ("/**", "**") and name not in known:
-                raise config_error(f"parameter file {f}: section {section!r} is no node of the graph "
+                raise config_error(f"parameter file {f}: section {brief(section)} is no node of the graph "
                                    f"(expected /** or one of {', '.join(sorted(known))})")
             if not isinstance(body, dict) or set(body) != {"ros__parameters"} \
                     or not isinstance(body["ros__parameters"], (dict, type(None))):
-                raise config_error(f"parameter file {f}: section {section!r}: expected "
-                                   f"'ros__parameters: {{key: value, ...}}', got {body!r:.80}")
+                raise config_error(f"parameter file {f}: section {brief(section)}: expected "
+                                   f"'ros__parameters: {{key: value, ...}}', got {brief(body)}")
 
 
 def check_walker_config(path) -> None:
-    if path is not None and not Path(path).is_file():
+    """--walker-config: an existing, readable, non-empty parameter file with ros__parameters sections
+    (read by the one loader, humanoid_gait.config.read_yaml_file)."""
+    if path is None:
+        return
+    if not Path(path).exists():
         raise config_error(f"--walker-config {path}: the file does not exist")
+    if not Path(path).is_file():
+        raise config_error(f"--walker-config {path}: not a regular file")
+    load_config(path)
 
 
 def validate_plan(plan) -> None:
     """Every node's resolved parameters: node parameters (type, range, unknown keys), the core config
     with its overrides (load_config) and the stages built from it (starting posture, controller spec).
+    A body outside the tested range (config.check_tested_body) is refused unless --allow-untested.
     Normalises the node parameters in place. Raises ConfigError (or the
     core's StartPostureError) with one message."""
     rt_priority = getattr(plan.args, "rt_priority", None)
@@ -111,6 +107,8 @@ def validate_plan(plan) -> None:
         key = json.dumps([walker, sorted(core.items()), node_params.get("controller", "")], default=str)
         if key not in checked:
             cfg = load_config(walker, overrides=core)
+            if not getattr(plan.args, "allow_untested", False):
+                check_tested_body(cfg)
             build_stages(cfg, controller=node_params.get("controller") or None)   # posture, controller
             checked[key] = cfg
 
@@ -147,15 +145,84 @@ def run_note(run_name: str) -> str:
     return f"humanoid_gait run {run_name} (bringup pid {os.getpid()})"
 
 
+# RTPS default port mapping (DDS-RTPS 2.x, 9.6.1.1; Fast DDS's defaults): a participant p of domain d
+# uses PB + DG d + {0, 1} (multicast) and PB + DG d + {10, 11} + PG p (unicast)
+PORT_BASE, DOMAIN_GAIN, PARTICIPANT_GAIN, UNICAST_OFFSET = 7400, 250, 2, 10
+DOMAIN_PARTICIPANTS = 32        # participants per domain whose ports must be free (a run has at most 10)
+DEFAULT_EPHEMERAL = (32768, 60999)
+
+
+def domain_ports(domain_id: int) -> tuple[int, int]:
+    """(lowest, highest) UDP port of the domain's first DOMAIN_PARTICIPANTS participants."""
+    low = PORT_BASE + DOMAIN_GAIN * domain_id
+    return low, low + UNICAST_OFFSET + 1 + PARTICIPANT_GAIN * (DOMAIN_PARTICIPANTS - 1)
+
+
+def ephemeral_ports() -> tuple[int, int]:
+    """The host's ephemeral port range (Linux: /proc/sys/net/ipv4/ip_local_port_range): the kernel hands
+    these to any socket, so a domain whose ports lie there can find them taken."""
+    try:
+        low, high = (int(x) for x in Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+        return low, high
+    except (OSError, ValueError):
+        return DEFAULT_EPHEMERAL
+
+
+def valid_domain_ids() -> list[int]:
+    """Domain ids whose ports fit in 16 bits and miss the ephemeral range: with Linux's default
+    32768-60999, 0..101 and 215..232 (the ROS 2 documentation's ranges)."""
+    low, high = ephemeral_ports()
+    out = []
+    for d in range(0, 1000):
+        first, last = domain_ports(d)
+        if last > 65535:
+            break
+        if last < low or first > high:
+            out.append(d)
+    return out
+
+
+def _ranges(ids: list[int]) -> str:
+    spans, start = [], None
+    for i, d in enumerate(ids):
+        if start is None:
+            start = d
+        if i + 1 == len(ids) or ids[i + 1] != d + 1:
+            spans.append(f"{start}..{d}" if d != start else str(d))
+            start = None
+    return " or ".join(spans)
+
+
+def check_domain_id(domain_id, source: str = "--domain-id") -> int:
+    """`domain_id` if it is a usable ROS domain id on this host (valid_domain_ids), else ConfigError
+    naming `source` and the usable ranges."""
+    if isinstance(domain_id, bool) or not isinstance(domain_id, int):
+        raise config_error(f"{source} {domain_id!r}: expected a whole number (a ROS domain id)")
+    valid = valid_domain_ids()
+    if domain_id in valid:
+        return domain_id
+    first, last = domain_ports(domain_id) if domain_id >= 0 else (None, None)
+    if domain_id < 0:
+        why = "a ROS domain id is a whole number >= 0"
+    elif last > 65535:
+        why = f"its ports would end at {last}, beyond 65535 (the RTPS port mapping)"
+    else:
+        low, high = ephemeral_ports()
+        why = (f"its ports {first}-{last} collide with this host's ephemeral ports {low}-{high}, which the "
+               f"kernel hands to any socket")
+    raise config_error(f"{source} {domain_id}: {why}; use {_ranges(valid)}")
+
+
 def default_domain_id() -> int:
     """The ROS convention, for bringup and replay alike: ROS_DOMAIN_ID from the environment, else 0."""
     text = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if not text:
         return 0
     try:
-        return int(text)
+        value = int(text)
     except ValueError:
         raise config_error(f"ROS_DOMAIN_ID = {text!r}: expected a whole number (a ROS domain id)") from None
+    return check_domain_id(value, "ROS_DOMAIN_ID =")
 
 
 def domain_in_use(domain_id: int) -> bool:

@@ -20,11 +20,13 @@ _used_domains: set[int] = set()
 
 
 def private_domain_id() -> int:
-    """A ROS domain id for one run (102..230: above the usual 0..101, below the Linux port limit)."""
+    """A ROS domain id for one run: one bringup accepts (supervision.valid_domain_ids: 0..101 or
+    215..232 on Linux), not 0 (every ROS 2 tool's default), free on this host."""
     from humanoid_gait import supervision
     rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
+    usable = [d for d in supervision.valid_domain_ids() if d != 0]
     while True:
-        domain = rng.randint(102, 230)
+        domain = rng.choice(usable)
         # an in-process bringup.main of this test process keeps its domain lock for the process's life
         held_here = f"domain-{domain}" in supervision._HELD_LOCKS
         if domain not in _used_domains and not held_here and not supervision.domain_in_use(domain):

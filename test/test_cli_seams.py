@@ -13,6 +13,7 @@ import pytest
 from ros_support import REPO, private_domain_id, ros_env
 
 from humanoid_gait import cli, replay, run_plan
+from humanoid_gait.config import ConfigError
 from humanoid_gait.version import package_version
 
 
@@ -57,10 +58,9 @@ def test_domain_auto_picks_a_free_domain():
 
 
 @pytest.mark.parametrize("value", ["-1", "233", "many"])
-def test_a_bad_domain_id_is_a_usage_error(capsys, value):
-    with pytest.raises(SystemExit) as done:
+def test_a_bad_domain_id_is_a_usage_error(value):
+    with pytest.raises(ConfigError, match=f"argument --domain-id: .*{value}"):
         run_plan.parse_args(["--domain-id", value])
-    assert done.value.code == 2 and "--domain-id" in capsys.readouterr().err
 
 
 def test_a_run_without_a_bag_writes_nothing_into_the_bag_directory(tmp_path):

@@ -167,12 +167,15 @@ def test_replay_live_streams_the_bag_to_foxglove(short_bag, tmp_path):
     assert json.loads((tmp_path / "replay.json").read_text())["live_url"] == f"ws://127.0.0.1:{port}"
 
 
-@pytest.mark.parametrize("args,fragment", [(["--rate", "-1"], "--rate must be >= 0"),
-                                           (["--live-linger", "-0.5"], "--live-linger must be >= 0 s")])
+@pytest.mark.parametrize("args,fragment", [(["--rate", "-1"], "argument --rate: expected a finite number >= 0"),
+                                           (["--live-linger", "-0.5"],
+                                            "argument --live-linger: expected a number of seconds >= 0")])
 def test_replay_refuses_bad_timing_options(short_bag, capsys, args, fragment):
     from humanoid_gait.replay import main
-    assert main([str(short_bag[0]), *args]) == 2
-    assert fragment in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main([str(short_bag[0]), *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and fragment in err[0], err
 
 
 def test_replay_refuses_topics_not_in_the_bag(short_bag, capsys):

@@ -8,32 +8,35 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config import ConfigError, load_config, parse_override
+from ..config import ALLOW_UNTESTED, ConfigError, check_tested_body, load_config, parse_override
 from ..control.registry import load_controller
 from ..errors import GaitError
+from ..options import OneLineParser, whole_number
 from ..sim import Simulation, build_model
 from .metrics import compute_metrics, write_metrics_json, write_ticks_csv
 from .progress import ProgressLine
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m humanoid_gait.analysis", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cycles", type=int, default=2, help="gait cycles to simulate (default 2)")
+    ap = OneLineParser(prog="python -m humanoid_gait.analysis", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cycles", type=whole_number(1), default=2, help="gait cycles to simulate (default 2)")
+    ap.add_argument(ALLOW_UNTESTED, action="store_true",
+                    help="run a body outside the tested range (humanoid_gait.config.TESTED_MASS, TESTED_HEIGHT)")
     ap.add_argument("--controller", default="opc",
                     help="control law: opc (default) | resolved_acceleration | package.module:Class | entry-point name")
     ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
     ap.add_argument("--out", default="figs", help="output directory (default figs/)")
     ap.add_argument("--gif", action="store_true", help="also write gait.gif")
-    ap.add_argument("--fps", type=int, default=20, help="with --gif: frames per second (default 20)")
-    ap.add_argument("--ticks-per-frame", type=int, default=5,
+    ap.add_argument("--fps", type=whole_number(1), default=20, help="with --gif: frames per second (default 20)")
+    ap.add_argument("--ticks-per-frame", type=whole_number(1), default=5,
                     help="with --gif: ticks drawn per frame: 5 ticks of 10 ms at 20 fps is real time (default 5)")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
-    if a.fps < 1 or a.ticks_per_frame < 1:
-        ap.error("--fps and --ticks-per-frame must be >= 1")       # exit 2, one line
     try:                                  # a configuration mistake: one line, exit 2, nothing simulated
         cfg = load_config(a.params, dict(parse_override(o) for o in a.overrides))
+        if not a.allow_untested:
+            check_tested_body(cfg)
         model = build_model(cfg)
         controller = load_controller(a.controller, model, cfg)
     except (ConfigError, GaitError, ValueError, OSError) as error:

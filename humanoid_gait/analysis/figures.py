@@ -20,6 +20,7 @@ References are drawn at the time they are meant for, t + Delta t.
 """
 from __future__ import annotations
 
+import contextvars
 from pathlib import Path
 
 import matplotlib
@@ -126,7 +127,26 @@ def occurrence(phase, which_phase: int, cycle: int = 2):
     return runs[cycle - 1] if len(runs) >= cycle else runs[-1]
 
 
+# (t [s], tick, why) of a failed run's end while write_figures draws (None: the run ended well)
+_RUN_END: contextvars.ContextVar = contextvars.ContextVar("run_end", default=None)
+
+
+def mark_run_end(fig, end) -> None:
+    """A failed run's end on every time axis of `fig` (a red line at its last tick) and why, below."""
+    t_end, tick, why = end
+    timed = [ax for ax in fig.axes if ax.get_xlabel().startswith("t [s]")]
+    for ax in fig.axes:
+        if any(ax is a or ax.get_shared_x_axes().joined(ax, a) for a in timed):
+            lo, hi = ax.get_xlim()
+            if lo <= t_end <= hi + 0.05 * (hi - lo):
+                ax.axvline(t_end, color="tab:red", lw=1.2, ls="--", zorder=5)
+    fig.text(0.01, 0.003, f"run failed after tick {tick} (t = {t_end:.2f} s): {' '.join(why.split())}"[:160],
+             color="tab:red", fontsize=8, ha="left", va="bottom")
+
+
 def _save(fig, path: Path) -> Path:
+    if _RUN_END.get() is not None:
+        mark_run_end(fig, _RUN_END.get())
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
@@ -239,7 +259,7 @@ def joint_angle_figure(rows, side: str, number: int, path: Path) -> Path:
 def joint_torque_figure(rows, side: str, phase: int, number: int, path: Path,
                         cycle: int = 2) -> Path | None:
     span = occurrence(rows["phase"], phase, cycle)
-    if span is None:
+    if span is None or "torques" not in rows:
         return None
     a, b = span
     t = np.asarray(rows["t"], float)[a:b]
@@ -261,7 +281,7 @@ def joint_torque_figure(rows, side: str, phase: int, number: int, path: Path,
 
 def ground_force_figure(rows, phase: int, number: int, path: Path, cycle: int = 2) -> Path | None:
     span = occurrence(rows["phase"], phase, cycle)
-    if span is None:
+    if span is None or "ground" not in rows:
         return None
     a, b = span
     t = np.asarray(rows["t"], float)[a:b]
@@ -338,8 +358,10 @@ def contact_figure(rows, path: Path, body_weight: float) -> Path | None:
 
 
 def write_figures(rows, model, outdir, cycle: int = 2, snapshot_interval: float = 0.1,
-                  progress=None) -> dict:
-    """Write every figure into `outdir`; returns {name: path}. progress(done, total)."""
+                  progress=None, end=None) -> dict:
+    """Write every figure into `outdir`; returns {name: path}. progress(done, total). `end`: (t, tick,
+    why) of a failed run (humanoid_gait.bag.rows.BagRun.end_mark), marked on every time axis; the
+    figures of a phase the run never reached are left out."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
@@ -358,12 +380,16 @@ def write_figures(rows, model, outdir, cycle: int = 2, snapshot_interval: float 
                      lambda p, f=ph, n=num: ground_force_figure(rows, f, n, p, cycle)))
     jobs.append(("fig_contact", lambda p: contact_figure(rows, p, model.params.weight)))
     paths = {}
-    for i, (name, make) in enumerate(jobs):
-        path = make(out / f"{name}.png")
-        if path is not None:
-            paths[name] = path
-        if progress is not None:
-            progress(i + 1, len(jobs))
+    token = _RUN_END.set(end)
+    try:
+        for i, (name, make) in enumerate(jobs):
+            path = make(out / f"{name}.png")
+            if path is not None:
+                paths[name] = path
+            if progress is not None:
+                progress(i + 1, len(jobs))
+    finally:
+        _RUN_END.reset(token)
     return paths
 
 

@@ -9,13 +9,16 @@
     partial_read(check, expected)        # "read 966 of ? messages (t = 0.00-0.62 s): the file ends early ..."
 
 A file that is not a bag at all (missing, a directory without a bag, empty, not MCAP: a text file,
-a SQLite rosbag2 .db3) raises BagError with a plain message. A complete MCAP file is read with rosbags'
-AnyReader (the summary and index). A damaged one -- truncated (no summary, cut in the middle of a chunk,
-e.g. the `.mcap.part` of a recorder that was killed), or with corrupt bytes -- is read record by record
-from the start: every chunk that decompresses and checks (CRC) is used, a corrupt chunk is skipped (its
-length is in its record header), the read stops where the file ends or stops making sense, and the
-BagCheck says how much was read ("read 1200 messages (t = 0.00-0.74 s); the file ends early (truncated
-at byte 81234 of 81234, in a chunk record); 1 chunk lost"). If nothing at all can be read, BagError.
+a SQLite rosbag2 .db3), or an MCAP of another program (messages that are not ROS 2 CDR), raises
+BagError with a plain message. A complete MCAP file is read through its summary and index with every
+chunk's CRC checked (mcap's reader); a rosbag2 directory with rosbags' AnyReader. A damaged one -- a
+chunk whose CRC does not match (one flipped byte is enough), truncated (no summary, cut in the middle
+of a chunk, e.g. the `.mcap.part` of a recorder that was killed), or with corrupt bytes -- is read
+record by record from the start: every chunk that decompresses and checks (CRC) is used, a corrupt
+chunk is skipped (its length is in its record header), the read stops where the file ends or stops
+making sense, and the BagCheck says how much was read ("read 1200 messages (t = 0.00-0.74 s); the file
+ends early (truncated at byte 81234 of 81234, in a chunk record); 1 chunk lost"). If nothing at all
+can be read, BagError.
 """
 from __future__ import annotations
 
@@ -61,6 +64,7 @@ class BagCheck:
     lost_bytes: int = 0
     undecodable: int = 0            # messages whose CDR did not decode
     problems: list = field(default_factory=list)
+    encodings: dict = field(default_factory=dict)   # topic -> "<schema encoding>/<message encoding>"
 
     @property
     def ok(self) -> bool:
@@ -89,15 +93,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None) -> BagContents:
     path = Path(path)
     if path.is_dir():
         return _read_with_rosbags(path, topics, BagCheck(str(path), complete=True))
-    check = _sniff(path)
-    if check.complete:
-        try:
-            return _read_with_rosbags(path, topics, check)
-        except Exception as error:            # summary/index or a chunk damaged: read what is there
-            check = _sniff(path)
-            check.complete = False
-            check.problems.append(f"the indexed read failed ({_short(error)})")
-    records, check = _scan(path, check)
+    records, check = raw_messages(path, topics)
     return BagContents(_decode(records, topics, check), check)
 
 
@@ -126,7 +122,8 @@ check_bag = open_bag
 
 def raw_messages(path: str | Path, topics: list[str] | None = None) -> tuple[list["RawMessage"], BagCheck]:
     """Every readable message undecoded (topic, type name, log time, CDR bytes), in log-time order, and
-    the BagCheck; a complete file through its index, a damaged one record by record."""
+    the BagCheck; a complete file through its index with every chunk's CRC checked (mcap), a damaged one
+    (a CRC that does not match included) record by record, skipping the chunks that do not check."""
     path = Path(path)
     check = _sniff(path)
     if check.complete:
@@ -134,20 +131,43 @@ def raw_messages(path: str | Path, topics: list[str] | None = None) -> tuple[lis
             from mcap.reader import make_reader
             out = []
             with open(path, "rb") as f:
-                for schema, channel, message in make_reader(f).iter_messages(topics=topics, log_time_order=True):
+                reader = make_reader(f, validate_crcs=True)
+                for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
                     out.append(RawMessage(channel.topic, schema.name if schema else "", message.log_time,
                                           message.data))
+                    check.encodings.setdefault(channel.topic, _encoding(schema, channel))
             _count(check, {t: [(r.log_time, None) for r in out if r.topic == t] for t in {r.topic for r in out}})
-            return out, check
-        except Exception as error:
+        except Exception as error:           # e.g. a chunk CRC that does not match: read record by record
             check = _sniff(path)
             check.complete = False
             check.problems.append(f"the indexed read failed ({_short(error)})")
+        else:
+            _require_ros2(check)
+            return out, check
     records, check = _scan(path, check)
     if topics is not None:
         records = [r for r in records if r.topic in topics]
     records.sort(key=lambda r: r.log_time)
+    _require_ros2(check)
     return records, check
+
+
+ROS2_ENCODING = "ros2msg/cdr"       # what a humanoid_gait bag holds (and any rosbag2 MCAP)
+
+
+def _encoding(schema, channel) -> str:
+    return f"{schema.encoding if schema else ''}/{channel.message_encoding}"
+
+
+def _require_ros2(check: BagCheck) -> None:
+    """BagError (one line) unless every channel read holds ROS 2 messages (ros2msg schemas, CDR data):
+    an MCAP of another program (JSON, protobuf, ... messages) is no humanoid_gait bag."""
+    foreign = sorted((topic, enc) for topic, enc in check.encodings.items() if enc != ROS2_ENCODING)
+    if foreign:
+        kinds = sorted({enc for _, enc in foreign})
+        raise BagError(f"{check.path}: not a humanoid_gait bag: {len(foreign)} of {len(check.encodings)} "
+                       f"topics hold {', '.join(kinds)} messages (e.g. {foreign[0][0]}), not ROS 2 CDR "
+                       f"({ROS2_ENCODING})")
 
 
 def summary_counts(path: str | Path) -> dict[str, int] | None:
@@ -305,7 +325,9 @@ def _scan(path: Path, check: BagCheck) -> tuple[list[RawMessage], BagCheck]:
     size = len(data)
     check.size = size
     schemas: dict[int, str] = {}
+    schema_encodings: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
+    channel_encodings: dict[int, str] = {}
     pending: list[Message] = []       # messages whose channel is not known yet
     out: list[RawMessage] = []
     counts: Counter = Counter()
@@ -318,8 +340,10 @@ def _scan(path: Path, check: BagCheck) -> tuple[list[RawMessage], BagCheck]:
     def take(record) -> None:
         if isinstance(record, Schema):
             schemas[record.id] = record.name
+            schema_encodings[record.id] = record.encoding
         elif isinstance(record, Channel):
             channels[record.id] = (record.topic, record.schema_id)
+            channel_encodings[record.id] = record.message_encoding
         elif isinstance(record, Message):
             pending.append(record)
 
@@ -329,6 +353,8 @@ def _scan(path: Path, check: BagCheck) -> tuple[list[RawMessage], BagCheck]:
             if m.channel_id in channels:
                 topic, schema_id = channels[m.channel_id]
                 out.append(RawMessage(topic, schemas.get(schema_id, ""), m.log_time, m.data))
+                check.encodings.setdefault(
+                    topic, f"{schema_encodings.get(schema_id, '')}/{channel_encodings[m.channel_id]}")
                 counts[topic] += 1
             else:
                 keep.append(m)

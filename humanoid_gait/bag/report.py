@@ -12,12 +12,14 @@ runs, from the bags alone (no rclpy; humanoid_gait.bag.rows reads the arrays and
 
 A damaged bag (truncated, a corrupt chunk) is analysed as far as it is readable, with one line on
 stderr saying how much was read (exit 0, the metrics' `bag_read` says it too); a file that is no bag
-or holds nothing readable (empty, text, not MCAP, cut inside its first record) is one line on stderr
-and exit code 2; a readable bag that is no humanoid_gait run (or too short) exits 1.
+or holds nothing readable (empty, text, not MCAP, cut inside its first record), and an MCAP of another
+program (not ROS 2 CDR messages, or none of a humanoid_gait run's topics) is one line on stderr and
+exit code 2; a run too short to analyse exits 1. A failed run's bag (a numerical failure, an abort, a
+recorder killed mid-way) is analysed as far as it goes: its figures mark the last tick and why it
+failed (the run's reports in the bag, else its summary JSON beside it), metrics.json has `failure`.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -29,6 +31,7 @@ import numpy as np
 from ..analysis.human_gait import comparison_text, walker_figures
 from ..dynamics.contact import summarize_contacts
 from ..model.phases import PHASES
+from ..options import OneLineParser, whole_number
 from ..runner.metrics import contact_lines
 from .reader import BagError
 from .rows import BagConfigWarning, BagRun, read_run
@@ -50,6 +53,11 @@ def load(path: str | Path, quiet: bool = False) -> BagRun:
         run = read_run(path, progress=_progress(f"read {Path(path).name}", quiet))
     if run.damage:
         print(f"warning: {path}: {run.damage}; using the {run.n_ticks} ticks read", file=sys.stderr)
+    if run.end_mark is not None:
+        t_end, tick, why = run.end_mark
+        print(f"note: {path}: the run failed after tick {tick} (t = {t_end:.2f} s, the last one recorded whole): "
+              f"{' '.join(why.split())}",
+              file=sys.stderr)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return run
@@ -65,6 +73,8 @@ def run_metrics(run: BagRun) -> dict:
     metrics.update(bag=str(run.path), controller=run.controller, stop_reason=run.stop_reason,
                    config_from_bag=run.config_from_bag, walker_height_m=float(p.height),
                    bag_complete=not run.damage, bag_read=run.damage or None, notes=list(run.notes))
+    end = run.end_mark
+    metrics["failure"] = None if end is None else {"last_t_s": end[0], "last_tick": end[1], "reason": end[2]}
     return metrics
 
 
@@ -106,7 +116,7 @@ def analyze(bag: str | Path, out: str | Path | None = None, gif: bool = False, q
     paths["metrics.json"] = write_metrics_json(metrics, out / "metrics.json")
     paths["metrics.csv"] = write_metrics_csv(metrics, out / "metrics.csv")
     paths["ticks.csv"] = write_ticks_csv(run.rows, out / "ticks.csv", run.reaction_labels or None)
-    paths.update(write_figures(run.rows, run.model, out, progress=_progress("figures", quiet)))
+    paths.update(write_figures(run.rows, run.model, out, progress=_progress("figures", quiet), end=run.end_mark))
     if gif:
         from humanoid_gait.analysis.animation import write_gif
         paths["gait.gif"] = write_gif(run.rows, run.model, out / "gait.gif", fps=fps,
@@ -153,6 +163,9 @@ def table_rows(metrics: dict) -> list[tuple[str, str, object]]:
     rows.append(("peak Fz left", "N", _get(metrics, "ground_peak_fz_N.left")))
     rows.append(("peak Fz right", "N", _get(metrics, "ground_peak_fz_N.right")))
     rows.append(("loop-closure error max", "m", _get(metrics, "loop_closure_error_m.max")))
+    failure = metrics.get("failure") or {}
+    rows.append(("failed after", "s", failure.get("last_t_s")))
+    rows.append(("  why", "", (failure.get("reason") or "")[:60] or None))
     return rows
 
 
@@ -199,6 +212,18 @@ def compare_figures(runs: list[BagRun], out: Path) -> dict:
     colours = ("tab:blue", "tab:red", "tab:green", "tab:purple")
     paths = {}
 
+    def mark_ends(fig) -> None:
+        """Each failed run's last recorded tick, a dotted line in its colour, and why, below."""
+        notes = []
+        for run, colour in zip(runs, colours):
+            if run.end_mark is not None:
+                t_end, tick, why = run.end_mark
+                for ax in fig.axes:
+                    ax.axvline(t_end, color=colour, lw=1.0, ls=":", zorder=5)
+                notes.append(f"{run.label} failed after tick {tick} (t = {t_end:.2f} s): {' '.join(why.split())}"[:120])
+        for i, note in enumerate(notes):
+            fig.text(0.01, 0.003 + 0.02 * i, note, fontsize=7, color="0.2", ha="left", va="bottom")
+
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for r, point in enumerate(("O1", "G1")):
         index = KEY_POINTS.index(point)
@@ -219,6 +244,7 @@ def compare_figures(runs: list[BagRun], out: Path) -> dict:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Tracking: actual (solid) and reference at t + Δt (dashed)")
     fig.tight_layout()
+    mark_ends(fig)
     paths["compare_tracking"] = out / "compare_tracking.png"
     fig.savefig(paths["compare_tracking"], dpi=100)
     plt.close(fig)
@@ -238,6 +264,7 @@ def compare_figures(runs: list[BagRun], out: Path) -> dict:
     axes.flat[0].legend(fontsize=7)
     fig.suptitle("Joint torques")
     fig.tight_layout()
+    mark_ends(fig)
     paths["compare_torques"] = out / "compare_torques.png"
     fig.savefig(paths["compare_torques"], dpi=100)
     plt.close(fig)
@@ -259,6 +286,7 @@ def compare_figures(runs: list[BagRun], out: Path) -> dict:
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Ground reaction forces (feet in contact)")
     fig.tight_layout()
+    mark_ends(fig)
     paths["compare_ground_forces"] = out / "compare_ground_forces.png"
     fig.savefig(paths["compare_ground_forces"], dpi=100)
     plt.close(fig)
@@ -293,19 +321,17 @@ def one_line(error: BaseException) -> str:
 
 
 def analyze_main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="humanoid-gait analyze", description="Figures and metrics of a recorded run (from the bag alone)")
+    p = OneLineParser(prog="humanoid-gait analyze", description="Figures and metrics of a recorded run (from the bag alone)")
     p.add_argument("bag", help="the run's .mcap")
     p.add_argument("--out", default=None, help="output directory (default: <bag>-analysis next to the bag)")
     p.add_argument("--gif", dest="gif", action="store_true", default=True,
                    help="write the gait.gif animation (the default)")
     p.add_argument("--no-gif", dest="gif", action="store_false", help="skip the animation")
-    p.add_argument("--fps", type=int, default=20, help="frames per second of gait.gif (default 20)")
-    p.add_argument("--ticks-per-frame", type=int, default=5,
+    p.add_argument("--fps", type=whole_number(1), default=20, help="frames per second of gait.gif (default 20)")
+    p.add_argument("--ticks-per-frame", type=whole_number(1), default=5,
                    help="ticks drawn per frame of gait.gif: 5 ticks of 10 ms at 20 fps is real time (default 5)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     a = p.parse_args(argv)
-    if a.fps < 1 or a.ticks_per_frame < 1:
-        p.error("--fps and --ticks-per-frame must be >= 1")       # exit 2, one line
     try:
         paths = analyze(a.bag, a.out, gif=a.gif, quiet=a.quiet, fps=a.fps, ticks_per_frame=a.ticks_per_frame)
     except BagError as error:              # no bag, or nothing readable in it: one plain line
@@ -327,7 +353,7 @@ def analyze_main(argv: list[str] | None = None) -> int:
 
 
 def compare_main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="humanoid-gait compare", description="Compare two recorded runs")
+    p = OneLineParser(prog="humanoid-gait compare", description="Compare two recorded runs")
     p.add_argument("bag_a", metavar="BAG_A", help="the first run's .mcap (the reference)")
     p.add_argument("bag_b", metavar="BAG_B", help="the second run's .mcap, compared with BAG_A")
     p.add_argument("--out", default=None, help="output directory (default: compare-<a>-vs-<b> next to BAG_A)")

@@ -31,13 +31,12 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from .. import topics as T
-from ..config import flatten, load_config
+from ..config import ConfigError, flatten, load_config, parse_yaml
 from ..sim import build_model
-from .reader import partial_read, raw_messages, summary_counts
+from .reader import BagError, partial_read, raw_messages, summary_counts
 from .reader import read_metadata as read_metadata_records
 from .writer import METADATA_NAME, RUN_METADATA_NAME
 
@@ -87,6 +86,31 @@ class BagRun:
         return str(self.run.get(T.PLANT, {}).get("stop_reason", ""))
 
     @property
+    def failure(self) -> str:
+        """Why the run failed, as it recorded it: a node's failure in the end-of-run reports (the plant's
+        numerical failure), an abort or stall as the plant's stop reason, else the run's summary JSON
+        beside the bag ("failure"), else a recording that ends early; "" for a run that ended well."""
+        for node in (T.PLANT, T.CONTROLLER):
+            if self.run.get(node, {}).get("failure"):
+                return str(self.run[node]["failure"])
+        if self.stop_reason.startswith(("aborted", "stalled")):
+            return self.stop_reason
+        summary = summary_beside(self.path)
+        if summary and not summary.get("ok", True) and summary.get("failure"):
+            return str(summary["failure"])
+        if self.damage and not self.run:
+            return f"the recording ends early ({self.damage})"
+        return ""
+
+    @property
+    def end_mark(self) -> tuple[float, int, str] | None:
+        """(t [s], tick, why) of the last tick a failed run recorded whole; None for a run that ended well."""
+        why = self.failure
+        if not why or not self.n_ticks:
+            return None
+        return float(self.rows["t"][-1]), int(self.rows["tick"][-1]), why
+
+    @property
     def last_run_complete(self) -> bool:
         """Whether the last phase run ended inside the recording: a run for N gait cycles ends at the
         switch into the start phase (as the in-process runner); any other end cuts a phase short."""
@@ -98,6 +122,18 @@ class BagRun:
 
 
 # --- metadata -----------------------------------------------------------------------------------------
+def summary_beside(path: str | Path) -> dict | None:
+    """bringup's summary JSON of the bag (<run>.summary.json beside <run>.mcap or <run>.mcap.part), or
+    None (none there, or unreadable)."""
+    path = Path(path)
+    name = path.name.removesuffix(".part").removesuffix(".mcap")
+    try:
+        summary = json.loads((path.parent / f"{name}.summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if isinstance(summary, dict) else None
+
+
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
     """{name: {key: value}} of the bag's MCAP metadata records (of a damaged file: those before the
     damage; humanoid_gait.bag.reader.read_metadata)."""
@@ -124,14 +160,14 @@ def bag_config(path: str | Path) -> tuple[dict, dict, dict, list[str]]:
     cfg = None
     if "config" in info:
         try:
-            stored = yaml.safe_load(info["config"])
+            stored = parse_yaml(info["config"], f"{path}: the config metadata")
             try:
                 cfg = load_config(overrides=flatten(stored))
             except Exception as error:    # written by another version: use it as it is
                 notes.append(f"bag config does not validate against this version ({error}); used as stored")
                 cfg = stored
-        except yaml.YAMLError as error:
-            notes.append(f"bag config is not YAML: {error}")
+        except ConfigError as error:
+            notes.append(f"bag config is not usable YAML: {error}")
     if cfg is None:
         message = (f"{path}: no '{METADATA_NAME}' config metadata in the bag; analysing with the default "
                    "config/walker.yaml (mass, height, ... may not be the run's)")
@@ -228,8 +264,20 @@ def read_run(path: str | Path, progress: Callable[[int, int], None] | None = Non
 
     for required in (JOINTS, PHASE, KEY_POINTS):
         if not by[required]:
-            raise ValueError(f"{path}: no {required} messages; not a humanoid_gait run bag")
+            raise BagError(f"{path}: no {required} messages; not a humanoid_gait run bag")
     ticks = sorted(set(by[JOINTS]) & set(by[PHASE]) & set(by[KEY_POINTS]))
+    if ticks and not damage:
+        # a run that ended inside its last tick (a numerical failure, an abort) has that tick's early
+        # messages (joint state, phase) but not those of the stages after the failure: end the rows
+        # at the last tick every recorded per-tick topic has
+        dense = [t for t in TOPICS if by[t] and t not in GROUND_WRENCH.values()]
+        last = len(ticks)
+        while last > 0 and not all(ticks[last - 1] in by[t] for t in dense):
+            last -= 1
+        if last < len(ticks):
+            notes.append(f"the last {len(ticks) - last} ticks (from tick {ticks[last]}) are not wholly "
+                         f"recorded (the run ended inside them); left out")
+            ticks = ticks[:last]
     if damage:
         # a damaged bag: keep the ticks whose every per-tick message (and ground wrench in contact) was read
         dense = [t for t in TOPICS if by[t] and t not in GROUND_WRENCH.values()]
