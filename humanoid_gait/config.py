@@ -21,8 +21,8 @@ class ConfigError(ValueError):
 
 
 # --- the one YAML loader of the product (config files, node parameter files, overrides) --------------
-YAML_MAX_BYTES = 1 << 20        # a parameter file is a few kB; beyond this it is no parameter file
-YAML_MAX_NODES = 100_000        # nodes of the document with every alias expanded
+YAML_MAX_BYTES = 256 << 10      # a parameter file is a few kB (config/walker.yaml: 10 kB, 394 nodes)
+YAML_MAX_NODES = 10_000         # nodes of the document with every alias expanded (PyYAML: ~60 µs each)
 YAML_MAX_DEPTH = 64             # nesting, aliases expanded
 # YAML 1.2 floats that YAML 1.1 (PyYAML) reads as strings: 1e6, 1.0e6, .5e-3 (1.0e+6 it reads already)
 _EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
@@ -40,9 +40,11 @@ class _BoundedLoader(yaml.SafeLoader):
         super().__init__(stream)
         self._size: dict[int, tuple[int, int]] = {}      # id(node) -> (expanded nodes, height)
         self._depth = 0
+        self._aliases = 0
 
     def compose_node(self, parent, index):
         alias = self.check_event(yaml.AliasEvent)
+        self._aliases += bool(alias)
         self._depth += 1
         if self._depth > YAML_MAX_DEPTH:
             raise _YamlBound(f"nested deeper than {YAML_MAX_DEPTH} levels")
@@ -63,7 +65,8 @@ class _BoundedLoader(yaml.SafeLoader):
             count = 1 + sum(n for n, _ in sizes)
             height = 1 + max((h for _, h in sizes), default=0)
         if count > YAML_MAX_NODES:
-            raise _YamlBound(f"its aliases expand to more than {YAML_MAX_NODES} nodes (an alias bomb?)")
+            raise _YamlBound(f"its aliases expand to more than {YAML_MAX_NODES} nodes (an alias bomb?)"
+                             if self._aliases else f"more than {YAML_MAX_NODES} nodes, no parameter file is that large")
         if self._depth + height > YAML_MAX_DEPTH:
             raise _YamlBound(f"nested deeper than {YAML_MAX_DEPTH} levels (aliases expanded)")
         self._size[id(node)] = (count, height)

@@ -21,17 +21,43 @@ _used_domains: set[int] = set()
 
 def private_domain_id() -> int:
     """A ROS domain id for one run: one bringup accepts (supervision.valid_domain_ids: 0..101 or
-    215..232 on Linux), not 0 (every ROS 2 tool's default), free on this host."""
+    215..232 on Linux), not 0 (every ROS 2 tool's default), free on this host: no participant on it and
+    no bringup holding its lock; 215..232 first (`--domain-id auto` picks from 1..101)."""
     from humanoid_gait import supervision
     rng = random.Random(os.getpid() * 1000 + time.monotonic_ns())
     usable = [d for d in supervision.valid_domain_ids() if d != 0]
-    while True:
-        domain = rng.choice(usable)
-        # an in-process bringup.main of this test process keeps its domain lock for the process's life
-        held_here = f"domain-{domain}" in supervision._HELD_LOCKS
-        if domain not in _used_domains and not held_here and not supervision.domain_in_use(domain):
-            _used_domains.add(domain)
-            return domain
+    high = [d for d in usable if d > 101]
+    candidates = rng.sample(high, len(high)) + rng.sample([d for d in usable if d <= 101], len(usable) - len(high))
+    # domains this process used before come last: their runs have ended, so they may be used again
+    candidates.sort(key=lambda d: d in _used_domains)
+    for _ in range(120):
+        for domain in candidates:
+            # an in-process bringup.main of this test process keeps its domain lock for the process's life
+            held_here = f"domain-{domain}" in supervision._HELD_LOCKS
+            if not held_here and not supervision.domain_in_use(domain) and not _locked_elsewhere(domain):
+                _used_domains.add(domain)
+                return domain
+        time.sleep(1.0)                   # every domain busy: wait for a run to end
+    raise RuntimeError("no free ROS domain on this host for 120 s")
+
+
+def _locked_elsewhere(domain: int) -> bool:
+    """Whether another process holds bringup's lock of `domain` (probed, not taken)."""
+    import fcntl
+    from humanoid_gait import supervision
+    path = supervision.LOCK_DIR / f"humanoid_gait-domain-{domain}.lock"
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
 
 
 def ros_env(domain_id: int) -> dict[str, str]:

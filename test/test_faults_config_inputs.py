@@ -3,13 +3,14 @@ in-process runner) before anything starts, with exit code 2 and one line naming 
 In-process through bringup.main, which returns before any process or ROS participant exists."""
 from __future__ import annotations
 
+import json
 import time
 import tracemalloc
 from types import SimpleNamespace
 
 import pytest
 
-from ros_support import private_domain_id
+from ros_support import end_process, private_domain_id, start_bringup
 
 from humanoid_gait import bringup, sim, supervision
 from humanoid_gait.config import (ConfigError, YAML_MAX_NODES, check_tested_body, load_config, parse_override,
@@ -96,8 +97,10 @@ OVERRIDES = [
     ("mass inf", ["walker.mass:=.inf"], ["walker.mass = inf: expected a finite number"]),
     ("mass empty", ["walker.mass:="], ["walker.mass = '': expected a number"]),
     ("mass a mapping", ["walker.mass:={a: 1}"], ["walker.mass = {'a': 1}: expected a number"]),
-    ("mass a list of 10000", ["walker.mass:=[" + ", ".join(["0"] * 10000) + "]"],
-     ["walker.mass = <a list of 10000 items>: expected a number"]),
+    ("mass a list of 5000", ["walker.mass:=[" + ", ".join(["0"] * 5000) + "]"],
+     ["walker.mass = <a list of 5000 items>: expected a number"]),
+    ("a list of 20000", ["walker.mass:=[" + ", ".join(["0"] * 20000) + "]"],
+     ["walker.mass:=: refused: more than 10000 nodes, no parameter file is that large"]),
     ("mass a boolean", ["walker.mass:=true"], ["walker.mass = True: expected a number"]),
     ("list too short", ["opc.s_ss:=[1.0e-4]"], ["opc.s_ss = [0.0001]: expected a list of 10 numbers"]),
     ("dt negative", ["simulation.dt:=-1e-2"], ["simulation.dt = -0.01: expected a value > 0"]),
@@ -137,7 +140,7 @@ FILES = [
     ("alias bomb file", f"/**:\n  ros__parameters:\n    walker:\n      mass: {BOMB}\n".encode(),
      ["refused: its aliases expand to more than"]),
     ("broken YAML file", b"/**:\n  ros__parameters: [1, 2\n", ["not valid YAML"]),
-    ("2 MB file", b"# " + b"x" * (2 << 20) + b"\n", ["larger than 1048576 bytes"]),
+    ("2 MB file", b"# " + b"x" * (2 << 20) + b"\n", ["larger than 262144 bytes"]),
     ("untested body in a file", b"/**:\n  ros__parameters:\n    walker:\n      mass: 30.0\n",
      ["walker.mass = 30: outside the tested range 45-90 kg"]),
     ("exponent in a file parses", b"/**:\n  ros__parameters:\n    walker:\n      height: 1e3\n",
@@ -190,8 +193,8 @@ def test_an_alias_bomb_is_refused_at_once_with_bounded_memory():
     tracemalloc.stop()
     print(f"alias bomb of {len(BOMB)} characters refused in {elapsed * 1e3:.1f} ms, peak {peak / 1e6:.2f} MB")
     assert peak < 20e6                      # what composing a few hundred nodes takes, not gigabytes
-    # a document as large as the bound allows, without aliases, still loads
-    assert len(parse_yaml("[" + ", ".join(["1.0e-3"] * 1000) + "]", "test")) == 1000
+    # a document as large as the bound allows still loads
+    assert len(parse_yaml("[" + ", ".join(["1.0e-3"] * (YAML_MAX_NODES - 1)) + "]", "test")) == YAML_MAX_NODES - 1
 
 
 def test_exponents_parse_as_numbers():
@@ -266,3 +269,20 @@ def plan_asking(**plant):
 def test_a_run_that_walks_fewer_cycles_than_asked_is_no_success(asked, plant, stop, failure):
     found = walk_shortfall(plan_asking(**asked), plant, stop)
     assert (failure in found) if failure else found == "", found
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.fault(group="configuration", attack="a gait that never completes a cycle (stall): not ok")
+def test_a_run_that_walks_no_cycle_fails_with_the_reason(tmp_path):
+    """A double support of 50 s: the run stalls at the limit of 6 s of plant time without a gait cycle."""
+    proc = start_bringup(tmp_path, "stall", "--composed", "--no-viz", "--no-bag", "--cycles", "1",
+                         "--summary-json", str(tmp_path / "stall.json"), "gait.t_ds:=50.0")
+    try:
+        output, _ = proc.communicate(timeout=900)
+    finally:
+        end_process(proc)
+    assert proc.returncode == 1, output
+    assert "FAILED: walked 0 of 1 gait cycles (stalled: 1 gait cycles not completed within 6.0 s)" in output
+    summary = json.loads((tmp_path / "stall.json").read_text())
+    assert not summary["ok"] and summary["cycles"] == 0 and summary["ticks"] > 0
