@@ -204,7 +204,7 @@ def test_analyze_works_on_a_recording_cut_mid_way(failed_bag, tmp_path, capsys):
     _, records, end = chunks(chunked)[-2]                    # cut inside a chunk: no end, no run reports
     part.write_bytes(chunked.read_bytes()[: (records + end) // 2])
     assert analyze_main([str(part), "--out", str(tmp_path / "k"), "--no-gif", "--quiet"]) == 0
-    err = capsys.readouterr().err
-    assert "the file ends early" in err and "the run failed after tick" in err, err
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "the file ends early" in err[0], err
     metrics = json.loads((tmp_path / "k" / "metrics.json").read_text())
     assert not metrics["bag_complete"] and metrics["failure"]["reason"].startswith("the recording ends early")

@@ -53,7 +53,7 @@ def load(path: str | Path, quiet: bool = False) -> BagRun:
         run = read_run(path, progress=_progress(f"read {Path(path).name}", quiet))
     if run.damage:
         print(f"warning: {path}: {run.damage}; using the {run.n_ticks} ticks read", file=sys.stderr)
-    if run.end_mark is not None:
+    if run.end_mark is not None and run.reported_failure:      # a damaged bag's end: said just above
         t_end, tick, why = run.end_mark
         print(f"note: {path}: the run failed after tick {tick} (t = {t_end:.2f} s, the last one recorded whole): "
               f"{' '.join(why.split())}",

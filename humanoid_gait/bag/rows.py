@@ -86,10 +86,10 @@ class BagRun:
         return str(self.run.get(T.PLANT, {}).get("stop_reason", ""))
 
     @property
-    def failure(self) -> str:
+    def reported_failure(self) -> str:
         """Why the run failed, as it recorded it: a node's failure in the end-of-run reports (the plant's
         numerical failure), an abort or stall as the plant's stop reason, else the run's summary JSON
-        beside the bag ("failure"), else a recording that ends early; "" for a run that ended well."""
+        beside the bag ("failure"); "" for a run that ended well or whose end was not recorded."""
         for node in (T.PLANT, T.CONTROLLER):
             if self.run.get(node, {}).get("failure"):
                 return str(self.run[node]["failure"])
@@ -98,6 +98,14 @@ class BagRun:
         summary = summary_beside(self.path)
         if summary and not summary.get("ok", True) and summary.get("failure"):
             return str(summary["failure"])
+        return ""
+
+    @property
+    def failure(self) -> str:
+        """reported_failure, else, for a damaged recording without the run's end (a recorder killed
+        mid-way), that the recording ends early."""
+        if self.reported_failure:
+            return self.reported_failure
         if self.damage and not self.run:
             return f"the recording ends early ({self.damage})"
         return ""
