@@ -286,3 +286,12 @@ def test_a_run_that_walks_no_cycle_fails_with_the_reason(tmp_path):
     assert "FAILED: walked 0 of 1 gait cycles (stalled: 1 gait cycles not completed within 6.0 s)" in output
     summary = json.loads((tmp_path / "stall.json").read_text())
     assert not summary["ok"] and summary["cycles"] == 0 and summary["ticks"] > 0
+
+
+@pytest.mark.fault(group="configuration", attack="analysis: mass 30 kg")
+def test_the_in_process_analysis_refuses_an_untested_body(tmp_path, capsys):
+    from humanoid_gait.analysis.__main__ import main
+    assert main(["walker.mass:=30", "--out", str(tmp_path / "figs")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "walker.mass = 30: outside the tested range 45-90 kg" in err[0], err
+    assert not (tmp_path / "figs").exists()
