@@ -8,7 +8,7 @@ from humanoid_gait.bag.reader import BagError, open_bag, raw_messages, summary_c
 from humanoid_gait.bag.rows import read_run
 from humanoid_gait.model.phases import PHASES
 from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, STAGE_NODES, TORQUE, VISUALIZER
-from humanoid_gait.nodes.parameters import core_config_of
+from humanoid_gait.nodes.parameters import NODE_PARAMETERS, core_config_of
 from humanoid_gait.realtime import describe
 from humanoid_gait.runner.metrics import contact_lines, run_summary
 
@@ -68,7 +68,7 @@ def summarise(plan, sup, wall: float) -> dict:
     bag_file = recorder.get("bag") or (str(plan.bag_path) if plan.bag_path.exists() else None)
     readable = bag_file or (str(part) if part.exists() else None)
     lost_by_topic = recorded_loss(published, bag_counts(readable)) if plan.record else {}
-    failure = sup.failure
+    failure = sup.failure or (walk_shortfall(plan, plant, sup.stop_requested) if plant else "")
     pause = max(recorder.get("paused_s") or [0.0])
     lease = recorder.get("lease_s")
     if lease and pause > lease:
@@ -146,6 +146,27 @@ def ignored_messages(plan, sup) -> dict[str, dict[str, int]]:
         if isinstance(counts, dict):
             out[name] = counts
     return {name: counts for name, counts in out.items() if counts}
+
+
+def walk_shortfall(plan, plant: dict, stop_requested: str = "") -> str:
+    """Why a run the plant ended itself did not do what was asked ("" if it did): asked for N gait
+    cycles it must have walked N (a stall, e.g. a body that never completes a step, walked fewer);
+    asked for S seconds (`--cycles 0 --seconds S`) the time must have run; a tick limit reached or a
+    stop asked for (a signal) is what the user wanted."""
+    asked = plan.parameters.get(PLANT, {})
+    cycles, seconds = int(asked.get("cycles", NODE_PARAMETERS["cycles"])), float(asked.get("seconds", 0.0))
+    max_ticks = int(asked.get("max_ticks", 0))
+    reason = str(plant.get("stop_reason", ""))
+    if (stop_requested and reason == stop_requested) or (max_ticks and plant.get("ticks", 0) >= max_ticks):
+        return ""
+    if seconds > 0 and plant.get("t_end", 0.0) >= seconds - 1e-9:      # the plant's duration rule
+        return ""
+    walked = int(plant.get("cycles", 0))
+    if cycles > 0 and walked < cycles:
+        return f"walked {walked} of {cycles} gait cycles ({reason or 'no reason given'})"
+    if cycles == 0 and seconds > 0:
+        return f"ran {plant.get('t_end', 0.0):.2f} of {seconds:g} s ({reason or 'no reason given'})"
+    return ""
 
 
 def report_order(plan, sup) -> list[str]:

@@ -7,19 +7,19 @@ metrics (runner/metrics.py). The names below are re-exported for the tools and t
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from types import SimpleNamespace
 
 import numpy as np
 
-from .config import ConfigError, parse_override
+from .config import ALLOW_UNTESTED, ConfigError, check_tested_body, parse_override
 from .control.api import EFFORT
 from .control.contract import ContractMonitor
 from .control.parameters import load_run_config
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
+from .options import OneLineParser, whole_number
 from .dynamics.contact import contact_rows
 from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
@@ -168,9 +168,11 @@ def _nanmax(values) -> float:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m humanoid_gait.sim",
-                                 description="Run the walker in-process and print a summary.")
-    ap.add_argument("--cycles", type=int, default=2)
+    ap = OneLineParser(prog="python -m humanoid_gait.sim",
+                       description="Run the walker in-process and print a summary.")
+    ap.add_argument("--cycles", type=whole_number(1), default=2, help="gait cycles to run (default 2)")
+    ap.add_argument(ALLOW_UNTESTED, action="store_true",
+                    help="run a body outside the tested range (humanoid_gait.config.TESTED_MASS, TESTED_HEIGHT)")
     ap.add_argument("--params", help="ROS 2 parameter file overriding config/walker.yaml")
     ap.add_argument("--save", metavar="NPZ", help="write every per-tick signal to this file")
     ap.add_argument("--controller", help="control law: opc | resolved_acceleration | "
@@ -179,12 +181,13 @@ def main(argv=None) -> int:
                     help="switch to LAW at tick TICK (repeatable; default simulation.switch)")
     ap.add_argument("overrides", nargs="*", help="key:=value overrides (dotted keys)")
     a = ap.parse_args(argv)
-    try:
+    try:                                  # a configuration mistake: one line, exit 2, nothing simulated
         cfg = load_run_config(a.params, dict(parse_override(o) for o in a.overrides), controller=a.controller)
+        if not a.allow_untested:
+            check_tested_body(cfg)
         sim = Simulation(cfg, controller=a.controller, switch=a.switch)
-    except (ConfigError, ValueError) as error:   # a configuration mistake (SwitchError, ControllerLoadError): nothing ran
-        kind = "configuration error: " if isinstance(error, ConfigError) else ""
-        print(f"sim: {kind}{error}", file=sys.stderr)
+    except (ConfigError, GaitError, ValueError) as error:    # SwitchError, ControllerLoadError are ValueErrors
+        print(f"{ap.prog}: configuration error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
     rec = sim.run(cycles=a.cycles)
     if a.save:

@@ -31,9 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from ..config import ConfigError, default_config_path, flatten, load_config
+from ..config import ConfigError, default_config_path, flatten, load_config, read_yaml_file
 
 SAMPLINGS = ("grid", "random", "lhs")
 TOP_KEYS = {"name", "base", "parameters", "sampling", "samples", "repeats", "seed", "run", "metrics", "tune",
@@ -256,9 +255,9 @@ def load_study(path) -> Study:
     if not p.is_file():
         raise StudyError(f"study file {p} does not exist")
     try:
-        raw = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise StudyError(f"study file {p}: not valid YAML ({exc})") from None
+        raw = read_yaml_file(p, "study file") or {}         # the one bounded YAML loader
+    except ConfigError as exc:
+        raise StudyError(str(exc)) from None
     return study_from_dict(raw, p)
 
 
