@@ -6,6 +6,7 @@ import json
 import pytest
 from std_msgs.msg import String
 
+from humanoid_gait import topics as T
 from humanoid_gait.nodes import auth
 from humanoid_gait.nodes import contract as c
 
@@ -16,12 +17,12 @@ UNSIGNED = ["not json", "[1, 2, 3]", "", "null", '{"nonode": 1}', '{"abort": tru
             '{"node": "bringup", "seq": "1", "mac": 5}', "[" * 50000 + "]" * 50000,
             '{"node": "plant", "pad": "' + "x" * (auth.MAX_CONTROL_CHARS + 1) + '"}']
 # signed with the run key (a run node's bug, not an outsider) but unusable
-SIGNED_ODD = {c.STOP: [{"abort": "yes", "lost": 5}, {"reason": ["x"]}],
-              c.REPORT: [{"node": c.PLANT, "published": [1, 2]}, {"node": c.PLANT, "published": {"/clock": "x"}},
+SIGNED_ODD = {T.STOP.name: [{"abort": "yes", "lost": 5}, {"reason": ["x"]}],
+              T.REPORT.name: [{"node": c.PLANT, "published": [1, 2]}, {"node": c.PLANT, "published": {"/clock": "x"}},
                          {"node": 5}, {"node": c.PLANT, "ticks": "many"}, {"node": c.PLANT, "t_end": "late"}],
-              c.READY: [{"node": 7}, {"node": ["plant"]}],
-              c.STATUS: [{"tick": "x", "wall_s": 0}, {"tick": 1, "t": 0.0, "phase": 99, "cycles": 0, "wall_s": 1.0}, {}],
-              c.FAULT: [{"kind": "stalled", "waiting_for": 5, "publishers": None},
+              T.READY.name: [{"node": 7}, {"node": ["plant"]}],
+              T.STATUS.name: [{"tick": "x", "wall_s": 0}, {"tick": 1, "t": 0.0, "phase": 99, "cycles": 0, "wall_s": 1.0}, {}],
+              T.FAULT.name: [{"kind": "stalled", "waiting_for": 5, "publishers": None},
                         {"kind": "stalled", "waiting_for": ["/x"], "publishers": ["plant"], "tick": "now"}
                         ]}
 
@@ -58,18 +59,18 @@ def test_no_malformed_control_message_crashes_or_steers_a_node(ros, tmp_path):
     try:
         for node in nodes:
             subs = control_subscriptions(node)
-            assert c.STOP in subs, node.get_name()
+            assert T.STOP.name in subs, node.get_name()
             sent = feed(subs, node.run_key)
             assert not node.reported and not node.failure, node.get_name()
             for topic, fns in subs.items():
                 counted = sum(n for k, n in node.ignored.counts.items() if k.startswith(f"{topic} from "))
                 assert counted == sent[topic] * len(fns), (node.get_name(), topic, node.ignored.as_dict())
-            assert node.ignored.counts[f"{c.STOP} from ?"] >= 2 and node.ignored.counts[f"{c.STOP} from bringup"] >= 1
+            assert node.ignored.counts[f"{T.STOP.name} from ?"] >= 2 and node.ignored.counts[f"{T.STOP.name} from bringup"] >= 1
         plant = nodes[0]
         assert plant.state == "idle" and not plant.stop_reason and plant.waiting_for       # not started, not stopped
         # and a message of the run still goes through afterwards
-        stop = auth.ControlSigner(plant.run_key, "bringup").sign(c.STOP, {"reason": "SIGINT"})
-        for fn in control_subscriptions(plant)[c.STOP]:
+        stop = auth.ControlSigner(plant.run_key, "bringup").sign(T.STOP.name, {"reason": "SIGINT"})
+        for fn in control_subscriptions(plant)[T.STOP.name]:
             fn(String(data=stop))
         assert plant.stop_reason == "SIGINT"
     finally:

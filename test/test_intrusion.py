@@ -75,8 +75,8 @@ def test_a_rogue_node_is_named_and_ignored_and_the_bag_equals_a_clean_run(tmp_pa
     assert summary["ok"], output
     assert not summary["faults"] and not summary["lost"] and not summary["node_failures"]
     # named, in the summary and the printed summary
-    assert {("publisher", T.TORQUES.name), ("publisher", T.JOINT_STATES.name), ("publisher", c.STOP),
-            ("publisher", c.FAULT), ("publisher", c.REPORT), ("subscriber", T.CLOCK.name)} <= intruders_named(summary)
+    assert {("publisher", T.TORQUES.name), ("publisher", T.JOINT_STATES.name), ("publisher", T.STOP.name),
+            ("publisher", T.FAULT.name), ("publisher", T.REPORT.name), ("subscriber", T.CLOCK.name)} <= intruders_named(summary)
     assert f"INTRUDER: publisher /{NAME} on {T.TORQUES.name}" in output
     # every receiver ignored the forgeries, counted per kind and claimed sender
     ignored = summary["ignored"]
@@ -85,10 +85,10 @@ def test_a_rogue_node_is_named_and_ignored_and_the_bag_equals_a_clean_run(tmp_pa
         assert ignored[node][f"{T.JOINT_STATES.name} from ?"] > 0, node
     assert ignored[c.RECORDER][f"{T.TORQUES.name} from ?"] > 0
     for node in (*c.STAGE_NODES, c.RECORDER):
-        assert ignored[node][f"{c.STOP} from ?"] > 0, node
-    assert ignored["bringup"][f"{c.FAULT} from {c.TORQUE}"] > 0 and ignored["bringup"][f"{c.FAULT} from {c.CONTROLLER}"] > 0
-    assert ignored["bringup"][f"{c.REPORT} from {c.PLANT}"] > 0 and ignored["bringup"][f"{c.READY} from ghost"] > 0
-    assert ignored["bringup"][f"{c.STATUS} from {c.PLANT}"] > 0          # the replayed status
+        assert ignored[node][f"{T.STOP.name} from ?"] > 0, node
+    assert ignored["bringup"][f"{T.FAULT.name} from {c.TORQUE}"] > 0 and ignored["bringup"][f"{T.FAULT.name} from {c.CONTROLLER}"] > 0
+    assert ignored["bringup"][f"{T.REPORT.name} from {c.PLANT}"] > 0 and ignored["bringup"][f"{T.READY.name} from ghost"] > 0
+    assert ignored["bringup"][f"{T.STATUS.name} from {c.PLANT}"] > 0          # the replayed status
     assert "ignored messages (not of the run): bringup" in output
     record_property("lost", 0)
     # the bag holds what the run's own nodes published, as a clean run of the same config does

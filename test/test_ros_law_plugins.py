@@ -126,21 +126,18 @@ def test_two_namespaced_walkers_run_side_by_side_in_one_domain(tmp_path):
 
 def test_controller_node_takes_switch_requests_for_coming_ticks_only(ros):
     """A request names a law the node built and a tick not yet computed, else it is refused (kept for the
-    report); without a tick it takes effect at the next tick boundary."""
-    import json
-
-    from std_msgs.msg import String
-
+    report); without a tick it takes effect at the next tick boundary. (The bodies reach the handler
+    verified: an unsigned or malformed request never does, test_auth_nodes.py.)"""
     from humanoid_gait.nodes.controller import ControllerNode
     node = ControllerNode(parameters={"switch_laws": "resolved_acceleration"})
     try:
         assert node.switcher.names == ["opc", "resolved_acceleration"]
-        node._on_switch_request(String(data=json.dumps({"tick": 5, "controller": "resolved_acceleration"})))
-        node._on_switch_request(String(data=json.dumps({"tick": 9, "controller": "no_such_law"})))
-        node._on_switch_request(String(data="not json"))
+        node._on_switch_request({"tick": 5, "controller": "resolved_acceleration"})
+        node._on_switch_request({"tick": 9, "controller": "no_such_law"})
+        node._on_switch_request({"tick": 7, "controller": ""})
         node.switcher.select(0, 0)
-        node._on_switch_request(String(data=json.dumps({"tick": 0, "controller": "opc"})))
-        node._on_switch_request(String(data=json.dumps({"controller": "opc"})))
+        node._on_switch_request({"tick": 0, "controller": "opc"})
+        node._on_switch_request({"controller": "opc"})
         assert node.switcher.pending == {5: "resolved_acceleration", 1: "opc"}
         assert len(node.refused) == 3 and "no_such_law" in node.refused[0]
         report = node.report()

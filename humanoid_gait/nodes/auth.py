@@ -306,6 +306,7 @@ class Ignored:
         self.total = 0
 
     def add(self, kind: str, error: AuthError) -> None:
+        kind = table_name(kind)                  # one key per topic, however the subscriber named it
         self.counts[f"{kind} from {error.claim}"] += 1
         self.total += 1
         if self.total <= MAX_LOGGED or self.total % 100 == 0:
