@@ -369,6 +369,11 @@ class EmptyNode:
 
             def on_torques(msg) -> None:
                 tick = self.tick_of(kind, msg, at)
+                got = self.pending.get(tick, 0) + 1          # every last input of the tick (torques, check)
+                if got < len(LAST_INPUTS):
+                    self.pending[tick] = got
+                    return
+                self.pending.pop(tick, None)
                 for topic in self.outputs["torques"]:
                     if published_at(topic, tick):
                         self._publish(topic, tick)

@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any, Protocol
 
-from humanoid_gait.config import ConfigError, brief, check_tested_body, read_yaml_file
+from humanoid_gait.config import ConfigError, brief, check_tested_body, load_config, read_yaml_file
 from humanoid_gait.control.parameters import load_run_config
 from humanoid_gait.nodes.contract import CONTROLLER, PLANT, RECORDER, TOPIC, VISUALIZER, ros_name
 from humanoid_gait.topics import BRINGUP, LIVE

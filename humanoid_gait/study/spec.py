@@ -33,6 +33,18 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError, default_config_path, flatten, load_config, read_yaml_file
+from ..model.names import JOINT_NAMES
+from ..runner.signals import REF_LABELS
+
+# the metrics a trial row holds (study/trial.py computes them; a study file may name a subset)
+METRIC_COLUMNS = (["cycles", "ticks", "distance_m", "duration_s", "speed_m_s", "tracking_rms_m"]
+                  + [f"tracking_rms.{lab}" for lab in REF_LABELS]
+                  + ["peak_torque_max_Nm"] + [f"peak_torque.{j}" for j in JOINT_NAMES]
+                  + ["mechanical_work_J", "positive_work_J", "cost_of_transport", "contact_feasible_fraction",
+                     "contact_max_load_change_bw_per_tick", "contact_first_violation_tick",
+                     "contact_min_cop_margin_m", "contact_max_friction_demand", "contact_max_yaw_demand",
+                     "contact_min_normal_force_bw"])
+
 
 SAMPLINGS = ("grid", "random", "lhs")
 TOP_KEYS = {"name", "base", "parameters", "sampling", "samples", "repeats", "seed", "run", "metrics", "tune",
@@ -309,7 +321,6 @@ def study_from_dict(raw: dict, path: Path | None = None, check: bool = True) -> 
         if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
             raise StudyError("metrics: expected a list of metric names (default: all)")
         if not run.get("evaluator"):
-            from .trial import METRIC_COLUMNS
             unknown_metrics = [m for m in metrics if m not in METRIC_COLUMNS]
             if unknown_metrics:
                 raise StudyError(f"metrics: unknown metric(s) {unknown_metrics} (expected some of "

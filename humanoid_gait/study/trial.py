@@ -34,7 +34,6 @@ import numpy as np
 
 from ..config import ConfigError
 from ..model.names import JOINT_NAMES
-from ..runner.signals import REF_LABELS
 
 _WARM = {"done": False}
 
@@ -198,15 +197,6 @@ def run_metrics(rows, body_weight: float, mass: float, gravity: float) -> dict:
                    contact_max_yaw_demand=max((p["max_yaw_demand"] for p in phases), default=None),
                    contact_min_normal_force_bw=min((p["min_normal_force_bw"] for p in phases), default=None))
     return out
-
-
-METRIC_COLUMNS = (["cycles", "ticks", "distance_m", "duration_s", "speed_m_s", "tracking_rms_m"]
-                  + [f"tracking_rms.{lab}" for lab in REF_LABELS]
-                  + ["peak_torque_max_Nm"] + [f"peak_torque.{j}" for j in JOINT_NAMES]
-                  + ["mechanical_work_J", "positive_work_J", "cost_of_transport", "contact_feasible_fraction",
-                     "contact_max_load_change_bw_per_tick", "contact_first_violation_tick",
-                     "contact_min_cop_margin_m", "contact_max_friction_demand", "contact_max_yaw_demand",
-                     "contact_min_normal_force_bw"])
 
 
 def _pruning_hook(ctx: TrialContext, body_weight, mass, gravity):

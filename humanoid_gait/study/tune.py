@@ -72,7 +72,7 @@ class TuneSpec:
                                                                 "warmup_cycles": int((pr or {}).get("warmup_cycles", 1))}
         self.penalty = float(t.get("penalty", 1.0e6))
         if not study.run.get("evaluator"):       # the runner's columns (a plug-in names its own)
-            from .trial import METRIC_COLUMNS
+            from .spec import METRIC_COLUMNS
             known = set(METRIC_COLUMNS) | {"sustainable"}
             for what, name in [("objective", self.objective)] + [(f"constraints[{i}].metric", c["metric"])
                                                                  for i, c in enumerate(self.constraints)]:
