@@ -18,7 +18,7 @@ from .common import REPO
 
 POLL_PERIOD = 0.1                              # s between process polls of the supervisor
 EXIT_GRACE = 10.0                              # s for a process to end after SIGINT before SIGKILL
-PRIVATE_DOMAINS = range(102, 231)              # above bringup's own 1..101 (as the ROS tests pick)
+PRIVATE_DOMAINS = range(215, 233)              # valid ids above bringup's own 1..101 (supervision.valid_domain_ids)
 DISCOVERY_PROFILE = Path(humanoid_gait.__file__).resolve().parent / "nodes" / "fastdds_fast_discovery.xml"
 EMPTY_PIPELINE_MODULE = "benchmarks.empty_pipeline"
 CLOCK_MODULE = "benchmarks.clock"
@@ -28,11 +28,13 @@ _taken_domains: set[int] = set()
 
 def pick_domain_id() -> int:
     """A ROS domain that no participant on this machine uses (supervision.domain_in_use) and this bench
-    has not used before."""
+    has not used before (else one it used, once free again)."""
     rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    candidates = [d for d in PRIVATE_DOMAINS if d not in _taken_domains]
-    rng.shuffle(candidates)
-    for domain in candidates:
+    fresh = [d for d in PRIVATE_DOMAINS if d not in _taken_domains]
+    used = [d for d in PRIVATE_DOMAINS if d in _taken_domains]      # again once their run has ended
+    rng.shuffle(fresh)
+    rng.shuffle(used)
+    for domain in fresh + used:
         if not domain_in_use(domain):
             _taken_domains.add(domain)
             return domain

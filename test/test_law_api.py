@@ -97,7 +97,7 @@ def test_law_parameters_from_overrides_and_yaml(examples, tmp_path):
 def test_sim_refuses_bad_law_parameters(examples, capsys):
     assert sim_main(["--cycles", "1", "--controller", "task_pd:TaskPD", "task_pd.wn:=-1"]) == 2
     err = capsys.readouterr().err
-    assert err.strip() == "sim: configuration error: task_pd.wn = -1: expected a number >= 0"
+    assert err.strip() == "python -m humanoid_gait.sim: configuration error: task_pd.wn = -1: expected a number >= 0"
 
 
 def test_effort_law_bypasses_the_computed_torque(examples, cfg):

@@ -58,5 +58,9 @@ def law_sections(cfg: dict, given: dict, controller: str | None = None) -> dict:
 
 
 def load_run_config(path=None, overrides=None, controller: str | None = None) -> dict:
-    """The core config (humanoid_gait.config.load_config) with the control laws' own parameters."""
+    """The core config (humanoid_gait.config.load_config) with the control laws' own parameters.
+    controller "external" (bringup: a node of the user's takes the controller's place) brings its own
+    law: the config's simulation.controller stands for it here."""
+    if str(controller or "").strip() == "external":
+        controller = None
     return load_config(path, overrides, extension=lambda cfg, given: law_sections(cfg, given, controller))

@@ -264,7 +264,11 @@ def command_interface_of(spec: str | None, cfg: dict) -> str:
 
 
 def law_identity(spec: str | None, cfg: dict) -> tuple[str, str]:
-    """(name, command interface) of the law `spec` names (None: simulation.controller), without building it."""
+    """(name, command interface) of the law `spec` names (None: simulation.controller), without building it.
+    "external" (a node of the user's in the controller's place) stands for simulation.controller: set
+    it to a law of the external node's interface when that is effort."""
+    if str(spec or "").strip() == "external":
+        spec = None
     spec = spec or cfg["simulation"]["controller"]
     target = resolve(spec)
     interface = getattr(target, "command_interface", "acceleration") if is_law(target) else "acceleration"
