@@ -586,13 +586,17 @@ class IntrusionWatch:
         own_participants = {bytes(info.endpoint_gid[:12]) for _, _, info in endpoints
                             if (info.node_name, info.node_namespace) in self.own}
         now = time.monotonic()
+        unnamed_since, self._unnamed_since = self._unnamed_since, {}
         for topic, kind, info in endpoints:
             if (info.node_name, info.node_namespace) in self.own:
                 continue
             if info.node_name == self.UNNAMED:
                 if bytes(info.endpoint_gid[:12]) in own_participants:
                     continue
-                first = self._unnamed_since.setdefault(bytes(info.endpoint_gid), now)
+                # nameless since it was last seen nameless without a break (a run's process stopped
+                # beyond the lease is rediscovered nameless again: its grace starts anew)
+                gid = bytes(info.endpoint_gid)
+                first = self._unnamed_since[gid] = unnamed_since.get(gid, now)
                 if now - first < self.UNNAMED_GRACE:
                     continue
             self._found(info, topic, kind)
