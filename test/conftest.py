@@ -1,5 +1,8 @@
 import os
+import shutil
+import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -72,3 +75,29 @@ def ros():
         os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
     else:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+
+
+INSTALLED_EXAMPLES = ("effort_pd", "task_pd", "external_node")
+
+
+@pytest.fixture(scope="session")
+def user_venv(tmp_path_factory) -> Path:
+    """A venv on top of the project's environment (its site-packages added as a site directory, so
+    its .pth hooks run) with every example of examples/ pip-installed, offline, as separate packages:
+    as a user installs them (test_law_examples.py, test_ros_law_plugins.py)."""
+    repo = Path(__file__).resolve().parents[1]
+    venv = tmp_path_factory.mktemp("user") / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
+                   check=True, timeout=300)
+    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               check=True, capture_output=True, text=True, timeout=120).stdout.strip())
+    (site / "_project_env.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    sources = tmp_path_factory.mktemp("sources")
+    for name in INSTALLED_EXAMPLES:          # copied: pip builds in the source tree
+        shutil.copytree(repo / "examples" / name, sources / name)
+    result = subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install",
+                             "--no-deps", "--no-build-isolation", "--no-index", "--quiet",
+                             *(str(sources / name) for name in INSTALLED_EXAMPLES)],
+                            capture_output=True, text=True, timeout=600, cwd=tmp_path_factory.getbasetemp())
+    assert result.returncode == 0, result.stdout + result.stderr
+    return venv

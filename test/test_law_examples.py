@@ -5,10 +5,8 @@ graph refuses: bad law parameters before start (exit 2 naming the key), a law br
 closure during the run (exit 1 naming the law)."""
 import json
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -18,29 +16,8 @@ from ros_support import end_process, private_domain_id, ros_env, start_bringup
 
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
-EXAMPLES = ("effort_pd", "task_pd")
+EXAMPLES = ("effort_pd", "task_pd")          # the laws (the user_venv fixture also holds external_node)
 RUN_TIMEOUT = 900.0            # s: start-up (>= 120 s on a loaded machine) plus two cycles
-
-
-@pytest.fixture(scope="module")
-def user_venv(tmp_path_factory) -> Path:
-    """A venv on top of the project's environment (its site-packages added as a site directory, so
-    its .pth hooks run) with both examples pip-installed, offline, as separate packages."""
-    venv = tmp_path_factory.mktemp("user") / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)],
-                   check=True, timeout=300)
-    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                               check=True, capture_output=True, text=True, timeout=120).stdout.strip())
-    (site / "_project_env.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
-    sources = tmp_path_factory.mktemp("sources")
-    for name in EXAMPLES:                    # copied: pip builds in the source tree
-        shutil.copytree(REPO / "examples" / name, sources / name)
-    result = subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install",
-                             "--no-deps", "--no-build-isolation", "--no-index", "--quiet",
-                             *(str(sources / name) for name in EXAMPLES)],
-                            capture_output=True, text=True, timeout=600, cwd=tmp_path_factory.getbasetemp())
-    assert result.returncode == 0, result.stdout + result.stderr
-    return venv
 
 
 def _bringup(venv: Path, out: Path, name: str, *args: str) -> tuple[int, str]:

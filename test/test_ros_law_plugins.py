@@ -48,7 +48,7 @@ def test_switch_schedule_in_the_graph_agrees_with_in_process(tmp_path):
 
 
 @pytest.mark.slow
-def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
+def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag, user_venv):
     """controller:=external: bringup starts no controller and waits; the example package's node (a
     separate process) joins the lockstep and the run equals the built-in node's run of the same law.
     A topic remap applies to the composed nodes and, handed on by bringup's message, to the external one."""
@@ -66,10 +66,11 @@ def test_external_controller_node_reproduces_the_builtin_run(tmp_path, ra_bag):
         ros_arguments = re.search(r"its ROS arguments: (.*)$", line).group(1).split()
         key_file = re.search(r"its run key: HUMANOID_GAIT_RUN_KEY_FILE=([^;\s]+)", line).group(1)
         assert ros_arguments == ["-r", "/joint_states:=/x/joint_states"]
+        # the example as a user runs it: its installed console script (pip-installed into user_venv)
         env = dict(ros_env(domain), HUMANOID_GAIT_RUN_KEY_FILE=key_file,
-                   PYTHONPATH=os.pathsep.join([str(EXAMPLE), str(REPO), os.environ.get("PYTHONPATH", "")]))
+                   PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
         log = open(tmp_path / "external_node.log", "wb")
-        node = subprocess.Popen([sys.executable, "-m", "humanoid_gait_external_node", "--ros-args",
+        node = subprocess.Popen([str(user_venv / "bin" / "humanoid-gait-external-node"), "--ros-args",
                                  "--params-file", params, *ros_arguments], env=env, stdin=subprocess.DEVNULL, stdout=log,
                                 stderr=subprocess.STDOUT)
         log.close()
