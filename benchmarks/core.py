@@ -53,7 +53,7 @@ class StageTimer:
     TIMED = {"selector": {"select": "select"},
              "plant": {"set_phase": "set_phase", "key_points": "key_points",
                        "key_point_velocities": "key_points", "step": "plant_step"},
-             "reference": {"update": "reference"}, "controller": {"command": "opc"},
+             "reference": {"update": "reference"}, "controller": {"step": "opc"},
              "torque": {"compute": "computed_torque"}}
     NAMES = ("select", "set_phase", "key_points", "reference", "opc", "computed_torque", "plant_step")
     QP_PARTS = ("ds_qp_build", "ds_qp_solve")

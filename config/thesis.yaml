@@ -8,6 +8,7 @@
       o1_height: 0.80
       start_speed: 0.3
       start_stride: 0.2
+      start_o1_behind_heel: 0.10
       heel_rise: 0.03
       heel_strike: reinit
     opc:

@@ -64,7 +64,8 @@
       start_speed: 0.45       # O1 forward speed in the starting posture [m/s]
       stance_half_width: 0.08   # |y| of each heel in the starting posture [m]
       start_stride: 0.3       # heel-to-heel distance in the starting LDS posture [m]
-      start_o1_behind_heel: 0.10  # front heel ahead of O1 at the start [m]
+      start_o1_behind_heel: 0.03  # front heel ahead of O1 at the start [m]: where a steady walk enters
+                                  # double support (its mass centre over the trailing toe pad)
     phase_selector:
       heel_contact_height: 0.001   # heel on the ground when z <= this [m]
       heel_o1_distance: 0.02       # DS->SS when heel - O1 (x) <= this [m] (gait.reference: thesis; the

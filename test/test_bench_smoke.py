@@ -86,6 +86,9 @@ def test_quick_core_and_pinocchio(tmp_path):
     # the QP is part of the computed torque's time, on the double-support ticks only
     assert 0.0 < cpu["ds_qp_per_ds_tick_s"]["total"] <= cpu["stage_mean_by_kind_s"]["computed_torque"]["DS"]
     assert cpu["stage_mean_by_kind_s"]["ds_qp_build"]["SS"] == 0.0
+    # every stage of the tick is timed (a stage whose method was renamed would read 0 here)
+    stages = {k: v for k, v in cpu["stage_mean_s"].items() if not k.startswith("ds_qp_")}
+    assert all(v > 0.0 for v in stages.values()), stages
     shown = {row["figure"] for row in data["table"]}
     assert "real-time factor on CPU time (thread_time)" in shown
     assert "DS contact QP, CPU per DS tick (build + solve)" in shown

@@ -2,6 +2,7 @@
 feasible exactly when four corner forces, each inside its friction pyramid, produce it (an LP)."""
 import numpy as np
 import pytest
+from ros_support import REPO
 from scipy.optimize import linprog
 
 from humanoid_gait.dynamics.contact import (SupportRectangle, contact_state, local_wrench,
@@ -120,8 +121,10 @@ def test_every_foot_in_contact_is_checked_every_tick(cfg):
     assert again.cop_margin == pytest.approx(row[3], abs=1e-12)
 
 
-def test_check_fail_stops_at_the_first_violation_with_the_record_complete(cfg):
+def test_check_fail_stops_at_the_first_violation_with_the_record_complete():
+    from humanoid_gait.config import load_config
     from humanoid_gait.dynamics.contact import CONDITIONS
+    cfg = load_config(REPO / "config" / "thesis.yaml")     # infeasible: the default holds every condition
     report = contact_run(cfg)
     bad = np.argwhere(report["contact"][:, :, 6] > 0)
     tick, foot = bad[0]

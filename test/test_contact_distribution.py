@@ -244,3 +244,24 @@ def test_zero_roll_falls_back_to_the_minimum_norm_path(model, cfg):
     kin = ChainKinematics(model, model.chain("LDS"), q, np.zeros(12))
     T_ref, _, _ = inverse_dynamics(model, kin, np.zeros(12), p.gravity, stage.weighting(np.zeros(12)))
     np.testing.assert_allclose(T, T_ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("heel_down_counts", [True, False])
+def test_the_pivoting_foot_stands_on_its_sole_while_its_heel_is_down(heel_down_counts):
+    """The start posture of the previous default (the mass centre 10 cm behind the leading heel,
+    behind the trailing foot's toe pad; its heel flat on the ground): the QP plans the pivoting foot
+    on its whole sole, as the plant checks it, and holds every contact condition at tick 0. On its
+    toe pad alone (a heel that never counts as down) no split holds the motion's moment."""
+    cfg = load_config(None, {"gait.start_o1_behind_heel": 0.10})
+    st = build_stages(cfg)
+    if not heel_down_counts:
+        st.torque.heel_contact_height = -np.inf
+    phase, pts, vel, ref, u, T = tick_once(st)
+    assert is_double_support(phase) and abs(pts[Phase.of(phase).swing_heel, 2]) < 1e-9
+    out = st.plant.step(T)
+    status = st.torque.distribution.info["status"]
+    violations = {side: c.violated for side, c in out.contacts.items()}
+    if heel_down_counts:
+        assert status == "ok" and not any(violations.values()), (status, violations)
+    else:
+        assert status == "slack" and any(violations.values()), (status, violations)

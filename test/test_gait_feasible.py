@@ -23,11 +23,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.mark.parametrize("integrator,substeps", [("euler", 1), ("rk4", 2)])
 @pytest.mark.parametrize("mass,height", [(56.0, 1.60), (45.0, 1.45), (70.0, 1.75), (90.0, 1.90)])
-def test_the_default_gait_is_physically_feasible(mass, height, integrator, substeps, request):
-    if (mass, integrator) == (45.0, "euler"):
-        # the landing foot's first two double-support ticks hold its minimum load with the CoP up to
-        # 30 mm behind the heel (the QP's slack); RK4 with substeps holds it (docs/contact.md, Open)
-        request.applymarker(pytest.mark.xfail(strict=True, reason="45 kg Euler: landing foot's CoP at touchdown"))
+def test_the_default_gait_is_physically_feasible(mass, height, integrator, substeps):
     cfg = load_config(None, {"walker.mass": mass, "walker.height": height,
                              "simulation.integrator": integrator, "simulation.substeps": substeps})
     sim = Simulation(cfg)
@@ -39,13 +35,11 @@ def test_the_default_gait_is_physically_feasible(mass, height, integrator, subst
     seq = [ph for ph, _, _ in phase_runs(rec["phase"])]
     assert all(b == (a + 1) % 4 for a, b in zip(seq[:-1], seq[1:]))
     weight = sim.stages.model.params.weight
+    # the whole run, its first double support (the start from the prescribed posture) included
     whole = summarize_contacts(rec["phase"], rec["contact"], weight, PHASES)
     assert whole["max_load_change_bw_per_tick"] <= 0.1
-    for name in ("LSS", "RSS"):
-        assert whole["per_phase"][name]["cop_inside_fraction"] >= 0.99, name
-    start_end = phase_runs(rec["phase"])[0][2]
-    later = summarize_contacts(rec["phase"][start_end:], rec["contact"][start_end:], weight, PHASES)
-    for name, p in later["per_phase"].items():
+    assert set(whole["per_phase"]) == set(PHASES)
+    for name, p in whole["per_phase"].items():
         assert p["cop_inside_fraction"] >= 0.99, (name, p)
         assert p["max_friction_demand"] <= 1.0 and p["max_yaw_demand"] <= 1.0, (name, p)
         assert p["min_normal_force_bw"] >= 0.02, (name, p)

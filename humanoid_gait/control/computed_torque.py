@@ -13,9 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import kernels
+from ..dynamics.contact import pivot_heel_height, pivot_on_sole
 from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import inverse_dynamics, stage_kernel_args
-from ..model.phases import phase_id
+from ..model.phases import Phase, phase_id
 from ..model.tree import WalkerModel
 from .contact_distribution import DISTRIBUTIONS, ContactDistribution
 
@@ -24,8 +25,9 @@ class ComputedTorque:
     name = "computed_torque"
 
     def __init__(self, model: WalkerModel, ct: dict, rtol: float = 1e-9, contact: dict | None = None,
-                 dt: float = 0.01, heel_o1_distance: float = 0.02):
+                 dt: float = 0.01, heel_o1_distance: float = 0.02, heel_contact_height: float = 0.001):
         self.model = model
+        self.heel_contact_height = float(heel_contact_height)   # the pivot's heel is down below this [m]
         self.weights = np.asarray(ct["weights"], dtype=float)
         self.power_weight = float(ct.get("power_weight", 0.0))
         self.rtol = rtol
@@ -58,7 +60,10 @@ class ComputedTorque:
         q_a, qd_a, u_a, w_a = q[act], qd[act], np.asarray(u, dtype=float)[act], w[act]
         geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
         if chain.closed and self.distribution is not None:
-            T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol)
+            heel_z = pivot_heel_height(chain_kinematics(self.model, chain, q, None, origin), Phase.of(chain.phase),
+                                       self.model.params.a_ankle)
+            T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol,
+                                            pivot_on_sole(heel_z, self.heel_contact_height))
             if T_a is not None:
                 T = np.zeros(12)
                 T[act] = T_a

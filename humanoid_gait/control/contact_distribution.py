@@ -227,6 +227,9 @@ class _ChainConstants:
         fmin = float(qp["normal_force_factor"]) * f_min
         self.C_flat, self.b_flat = cone_rows(X - margin, Y - margin, mu_force, mu_yaw, fmin, X)
         self.C_toe, self.b_toe = cone_rows(tX - margin, tY - margin, mu_force, mu_yaw, fmin, X)
+        # while its heel is still down the pivoting foot stands on its whole sole (the plant's rule,
+        # dynamics/contact.pivot_on_sole): the flat foot's rows about the sole's centre, from the toe joint
+        self.sole_cx = cx - geometry.heel_to_toe_joint
         self.o1_index = int(chain.body_index[1])
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
@@ -288,20 +291,28 @@ class ContactDistribution:
         self._loads = {side: float(normal_force)}
         self._ds_phase = None
 
-    def problem(self, chain, q_a, qd_a, u_a, w_a, rtol):
+    @staticmethod
+    def _pivot_rows(cc, pivot_on_sole: bool):
+        """(centre from the toe joint [m], C, b) of the pivoting foot's support: its sole or its toe pad."""
+        return (cc.sole_cx, cc.C_flat, cc.b_flat) if pivot_on_sole else (cc.toe_cx, cc.C_toe, cc.b_toe)
+
+    def problem(self, chain, q_a, qd_a, u_a, w_a, rtol, pivot_on_sole: bool = False):
         """The kernel's problem at the chain's state (see contact_kernels.ds_problem)."""
         cc = self._constants(chain)
         geo, ne, moments_args, ground_args, _, origin = cc.args
+        toe_cx, C_toe, b_toe = self._pivot_rows(cc, pivot_on_sole)
         return cc, self._kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
                                 self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
-                                cc.flat_centre, cc.toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
-                                cc.C_toe, cc.b_toe)
+                                cc.flat_centre, toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
+                                C_toe, b_toe)
 
-    def torques(self, chain, q_a, qd_a, u_a, w_a, rtol):
+    def torques(self, chain, q_a, qd_a, u_a, w_a, rtol, pivot_on_sole: bool = False):
         """The chain's torques (n,) for the command u_a, or None when the problem is singular
-        (zero roll: the caller's minimum-norm path decides)."""
+        (zero roll: the caller's minimum-norm path decides). pivot_on_sole: the pivoting foot's heel
+        is still on the ground, so its support is the whole sole (else its toe pad)."""
         cc = self._constants(chain)
         geo, ne, moments_args, ground_args, _, origin = cc.args
+        toe_cx, C_toe, b_toe = self._pivot_rows(cc, pivot_on_sole)
         lead, trail = cc.flat_side, cc.toe_side
         loads = self._loads
         entry = self._ds_phase != chain.phase        # the first tick of this double support
@@ -316,8 +327,8 @@ class ContactDistribution:
         (ok, T_mn, N, H, g, G, h, n_cone, load0, load_z, entry_x, entry_share, progress,
          target) = self._qp_kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
                                    self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
-                                   cc.flat_centre, cc.toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
-                                   cc.C_toe, cc.b_toe, entry_x, entry_share, self.exit_x, self.dt,
+                                   cc.flat_centre, toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
+                                   C_toe, b_toe, entry_x, entry_share, self.exit_x, self.dt,
                                    self.rho, self.rate, self.exit_load, prev_lead,
                                    loads.get(trail, math.nan))
         if not ok:

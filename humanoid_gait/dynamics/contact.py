@@ -223,8 +223,9 @@ class ContactModel:
         `kin`: the kinematics of its chain)."""
         out = {phase.flat_side: self.sole(kin, phase.flat_foot)}
         if phase.double_support:
-            heel_z = kin.point(phase.swing_foot, (0.0, 0.0, -self.a_ankle))[2]
-            out[phase.swing_side] = (self.sole(kin, phase.swing_foot) if heel_z <= self.heel_contact_height
+            heel_z = pivot_heel_height(kin, phase, self.a_ankle)
+            out[phase.swing_side] = (self.sole(kin, phase.swing_foot)
+                                     if pivot_on_sole(heel_z, self.heel_contact_height)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
 
@@ -243,7 +244,7 @@ class ContactModel:
         if phase.double_support:
             i = index[phase.swing_foot]
             heel_z = P[i, 2] + R[i, 2, 2] * a
-            if heel_z <= self.heel_contact_height:
+            if pivot_on_sole(heel_z, self.heel_contact_height):
                 rect = _sole_rectangle(R[i], P[i], a, *self._sole)
             else:
                 rect = self.toe_pad(kin, phase.swing_toe)
@@ -251,6 +252,18 @@ class ContactModel:
             out[phase.swing_side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop,
                                                    w.cop.tolist(), mu, fmin)
         return out
+
+
+def pivot_on_sole(heel_z: float, heel_contact_height: float) -> bool:
+    """The support rule of double support's pivoting foot: its whole sole while its heel is on the
+    ground (heel height z <= heel_contact_height [m], the phase selector's), its toe pad once the heel
+    is up. The plant checks by it and the contact QP (control/contact_distribution.py) plans by it."""
+    return heel_z <= heel_contact_height
+
+
+def pivot_heel_height(kin, phase, a_ankle: float) -> float:
+    """Height [m] of double support's pivoting heel (the swing foot's heel point) in kinematics `kin`."""
+    return float(kin.point(phase.swing_foot, (0.0, 0.0, -a_ankle))[2])
 
 
 def _sole_rectangle(R, P, a: float, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:

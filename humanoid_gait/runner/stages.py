@@ -57,7 +57,8 @@ def build_stage(cfg: dict, name: str, model: WalkerModel | None = None, controll
             return load_torque_stage(spec, model, cfg)
         exit_distance = build_stage(cfg, "selector", model).heel_o1_distance
         return ComputedTorque(model, cfg["computed_torque"], float(cfg["simulation"]["rank_tolerance"]),
-                              cfg["contact"], float(cfg["simulation"]["dt"]), exit_distance)
+                              cfg["contact"], float(cfg["simulation"]["dt"]), exit_distance,
+                              float(cfg["phase_selector"]["heel_contact_height"]))
     if name == "controller":
         return build_law(controller, model, cfg)                  # None: simulation.controller
     raise ValueError(f"unknown stage {name!r}; expected one of {STAGES}")
