@@ -40,6 +40,8 @@
       reference: preview
       t_ss: 0.50              # preview: single-support duration [s]
       t_ds: 0.25              # preview: double-support duration [s]
+      heel_rise_delay: 0.06   # preview: the pivoting heel's height reference (at t + opc.dt_ds) leaves the
+                              # ground this long into double support [s]: the heel rests while the landing foot loads
       footstep_length: 0.30   # preview: heel-to-heel step length (stance heel -> landing heel) [m]
       zmp_heel: 0.30          # preview: SS ZMP starts this far along the sole (fraction of d10) ...
       zmp_toe: 1.10           # ... and ends here (> 1: on the toe pad the trailing foot stands on in DS)

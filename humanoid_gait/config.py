@@ -180,7 +180,7 @@ FRACTIONS = {"gait.ds_zmp_settle", "gait.swing_flat_by", "gait.swing_ramp"}     
 NON_NEGATIVE = {"simulation.contract_tolerance", "resolved_acceleration.damping", "resolved_acceleration.kp_posture",
                 "resolved_acceleration.kd_posture", "walker.gravity", "gait.step_length", "gait.touchdown_depth", "computed_torque.power_weight",
                 "gait.heel_rise", "gait.start_speed", "contact.toe_length", "contact.min_normal_force", "gait.speed_blend_time", "opc.h_ds_heel", "opc.r_ds_heel",
-                "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain",
+                "gait.zmp_heel", "gait.zmp_toe", "gait.swing_zmp_gain", "gait.heel_rise_delay",
                 "computed_torque.contact_qp.load_weight", "computed_torque.contact_qp.load_weight_elastic",
                 "computed_torque.contact_qp.cop_margin", "computed_torque.contact_qp.exit_load"}
 NON_NEGATIVE_LISTS = {"opc.h_ss", "opc.r_ss", "opc.s_ss", "opc.h_ds", "opc.r_ds", "opc.s_ds",
@@ -334,6 +334,9 @@ def load_config(path=None, overrides=None, extension=None) -> dict:
         _check_value(key, value, flat_defaults[key])
     cfg["gait"]["start_phase"] = cfg["gait"]["start_phase"].upper()
     cfg["simulation"]["integrator"] = cfg["simulation"]["integrator"].lower()
+    if cfg["gait"]["heel_rise_delay"] >= cfg["gait"]["t_ds"]:
+        raise ConfigError(f"gait.heel_rise_delay = {cfg['gait']['heel_rise_delay']:g}: expected less than "
+                          f"gait.t_ds = {cfg['gait']['t_ds']:g} (the heel must rise within double support)")
     if extension is not None:
         for section, values in extension(cfg, foreign).items():
             if section in defaults:

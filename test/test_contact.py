@@ -153,3 +153,35 @@ def test_the_summary_counts_load_steps_at_touchdown_and_lift_off():
     p = out["per_phase"]["LDS"]
     assert p["contact_ticks"] == 6 and p["cop_inside_fraction"] == pytest.approx(4 / 6)
     assert p["min_cop_margin_m"] == pytest.approx(-0.01) and out["first_violation_tick"] == 1
+
+
+def test_a_rising_pivot_heel_carries_nothing_behind_the_toe_joint(cfg):
+    """Rigid unilateral contact: a heel leaving the ground can carry no load. On every double-support
+    tick of a default run the pivoting foot's support is its whole sole only while its heel rests on
+    the ground, and once the heel rises its CoP lies on the toe pad, ahead of the toe joint."""
+    from humanoid_gait.dynamics.contact import FIELDS, HEEL_REST_SPEED
+    from humanoid_gait.model.phases import Phase
+    rec = contact_run(cfg)
+    h = cfg["phase_selector"]["heel_contact_height"]
+    half = FIELDS.index("area_half_length")
+    checked = {"sole": 0, "toe pad": 0}
+    for k, ph in enumerate(rec["phase"]):
+        phase = Phase.of(int(ph))
+        if not phase.double_support:
+            continue
+        z = rec["points"][k, phase.swing_heel, 2]
+        vz = rec["point_velocities"][k, phase.swing_heel, 2]
+        row = rec["contact"][k, ("left", "right").index(phase.swing_side)]
+        resting = z <= h and vz <= HEEL_REST_SPEED
+        on_sole = row[half] > 0.1                 # the sole's half-length, not the toe pad's (~0.02 m)
+        assert on_sole == resting, (k, z, vz, row[half])
+        checked["sole" if on_sole else "toe pad"] += 1
+        if not resting:
+            assert row[3] >= 0.0, (k, z, vz, row[3])          # on the toe pad
+    assert checked["sole"] > 0 and checked["toe pad"] > checked["sole"], checked
+
+
+def test_the_heel_rise_must_start_within_double_support():
+    from humanoid_gait.config import ConfigError, load_config
+    with pytest.raises(ConfigError, match=r"gait.heel_rise_delay = 0.3: expected less than gait.t_ds"):
+        load_config(None, {"gait.heel_rise_delay": 0.3})

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import kernels
-from ..dynamics.contact import pivot_heel_height, pivot_on_sole
+from ..dynamics.contact import pivot_heel_state, pivot_on_sole
 from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import inverse_dynamics, stage_kernel_args
 from ..model.phases import Phase, phase_id
@@ -60,10 +60,10 @@ class ComputedTorque:
         q_a, qd_a, u_a, w_a = q[act], qd[act], np.asarray(u, dtype=float)[act], w[act]
         geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
         if chain.closed and self.distribution is not None:
-            heel_z = pivot_heel_height(chain_kinematics(self.model, chain, q, None, origin), Phase.of(chain.phase),
-                                       self.model.params.a_ankle)
+            heel = pivot_heel_state(chain_kinematics(self.model, chain, q, qd, origin), Phase.of(chain.phase),
+                                    self.model.params.a_ankle)
             T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol,
-                                            pivot_on_sole(heel_z, self.heel_contact_height))
+                                            pivot_on_sole(*heel, self.heel_contact_height))
             if T_a is not None:
                 T = np.zeros(12)
                 T[act] = T_a

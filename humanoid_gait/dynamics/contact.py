@@ -223,9 +223,9 @@ class ContactModel:
         `kin`: the kinematics of its chain)."""
         out = {phase.flat_side: self.sole(kin, phase.flat_foot)}
         if phase.double_support:
-            heel_z = pivot_heel_height(kin, phase, self.a_ankle)
             out[phase.swing_side] = (self.sole(kin, phase.swing_foot)
-                                     if pivot_on_sole(heel_z, self.heel_contact_height)
+                                     if pivot_on_sole(*pivot_heel_state(kin, phase, self.a_ankle),
+                                                      self.heel_contact_height)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
 
@@ -243,8 +243,7 @@ class ContactModel:
                                               w.cop.tolist(), mu, fmin)
         if phase.double_support:
             i = index[phase.swing_foot]
-            heel_z = P[i, 2] + R[i, 2, 2] * a
-            if pivot_on_sole(heel_z, self.heel_contact_height):
+            if pivot_on_sole(*pivot_heel_state(kin, phase, self.a_ankle), self.heel_contact_height):
                 rect = _sole_rectangle(R[i], P[i], a, *self._sole)
             else:
                 rect = self.toe_pad(kin, phase.swing_toe)
@@ -254,16 +253,25 @@ class ContactModel:
         return out
 
 
-def pivot_on_sole(heel_z: float, heel_contact_height: float) -> bool:
-    """The support rule of double support's pivoting foot: its whole sole while its heel is on the
-    ground (heel height z <= heel_contact_height [m], the phase selector's), its toe pad once the heel
-    is up. The plant checks by it and the contact QP (control/contact_distribution.py) plans by it."""
-    return heel_z <= heel_contact_height
+# Below this upward speed a heel on the ground is at rest (the integration's drift at rest is
+# ~0.02 mm/s; a heel the gait lifts leaves at >= 5 mm/s from its first tick) [m/s].
+HEEL_REST_SPEED = 1e-3
 
 
-def pivot_heel_height(kin, phase, a_ankle: float) -> float:
-    """Height [m] of double support's pivoting heel (the swing foot's heel point) in kinematics `kin`."""
-    return float(kin.point(phase.swing_foot, (0.0, 0.0, -a_ankle))[2])
+def pivot_on_sole(heel_z: float, heel_vz: float, heel_contact_height: float) -> bool:
+    """The support rule of double support's pivoting foot: its whole sole while its heel rests on
+    the ground (height z <= heel_contact_height [m], the phase selector's, and not rising: vertical
+    speed <= HEEL_REST_SPEED), else its toe pad. A rising heel is leaving the ground, so the sole
+    behind the toe joint can carry nothing however low it still is. The plant checks by this rule
+    and the contact QP (control/contact_distribution.py) plans by it."""
+    return heel_z <= heel_contact_height and heel_vz <= HEEL_REST_SPEED
+
+
+def pivot_heel_state(kin, phase, a_ankle: float) -> tuple[float, float]:
+    """(height [m], vertical speed [m/s]) of double support's pivoting heel (the swing foot's heel
+    point) in kinematics `kin` (built with velocities)."""
+    x = kin.point(phase.swing_foot, (0.0, 0.0, -a_ankle))
+    return float(x[2]), float(kin.point_velocity(phase.swing_foot, x)[2])
 
 
 def _sole_rectangle(R, P, a: float, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:

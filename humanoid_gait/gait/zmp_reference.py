@@ -94,6 +94,7 @@ class PreviewReferenceGenerator:
         self.flat_by = float(gait["swing_flat_by"])
         self.swing_ramp = float(gait["swing_ramp"])
         self.heel_rise = float(gait["heel_rise"])
+        self.heel_rise_delay = float(gait["heel_rise_delay"])
         self.plan = {"t_ss": float(gait["t_ss"]), "t_ds": float(gait["t_ds"]),
                      "step_length": float(gait["footstep_length"]), "d10": float(d10),
                      "zmp_heel": float(gait["zmp_heel"]), "zmp_toe": float(gait["zmp_toe"]),
@@ -201,12 +202,15 @@ class PreviewReferenceGenerator:
         common_p = [cx, cy, self.o1_height, 0.0, 0.0]
         common_v = [vx, vy, 0.0, 0.0, 0.0]
         if ds:
+            # the pivoting heel rests until heel_rise_delay (its sole carries load only at rest:
+            # dynamics/contact.pivot_on_sole), then rises by sigma to heel_rise at t_ds
             T = self.plan["t_ds"]
-            sr = min(max(tp / T, 0.0), 1.0)
+            span = T - self.heel_rise_delay
+            sr = min(max((tp - self.heel_rise_delay) / span, 0.0), 1.0)
             sig, dsig = smoothstep(sr)
             z0 = float(start[ph.swing_heel, 2])
             heel_z = z0 + (self.heel_rise - z0) * sig
-            heel_vz = (self.heel_rise - z0) * dsig / T if tp < T else 0.0
+            heel_vz = (self.heel_rise - z0) * dsig / span if self.heel_rise_delay <= tp < T else 0.0
             return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
                              np.array(common_v + [heel_vz]), dt)
         # the path's duration T: the selector sees touchdown when the heel passes the contact height,
