@@ -140,7 +140,8 @@ class Supervisor:
         self.say(f"run key for nodes joining from outside: {auth.ENV_KEY_FILE}={self.key_file}")
         if not self.plan.composed:
             self._spawn()          # before rclpy starts any thread: fork + preexec_fn stay safe
-        rclpy.init(args=["bringup", "--ros-args", *enclave_args("bringup")] if enclave_args("bringup") else None,
+        # never sys.argv: rcl would read our key:=value options (controller:=opc) as deprecated remaps
+        rclpy.init(args=["bringup", "--ros-args", *enclave_args("bringup")] if enclave_args("bringup") else ["bringup"],
                    domain_id=self.plan.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("bringup", start_parameter_services=False, enable_rosout=False,
                                       parameter_overrides=[Parameter("start_type_description_service", value=False)],

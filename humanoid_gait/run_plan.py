@@ -130,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     p.add_argument("--composed", action="store_true", help="run all nodes in this process (one executor)")
-    p.add_argument("--cycles", type=int, default=None, help="gait cycles to run (default 2)")
+    p.add_argument("--cycles", type=int, default=None,
+                   help="gait cycles to run (default 2; 0: no cycle limit, until --seconds, --max-ticks or a signal)")
     p.add_argument("--seconds", type=float, default=None, help="sim seconds to run instead of cycles")
     p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
     p.add_argument("--real-time", action="store_true", help="pace the plant to the wall clock (100 Hz)")

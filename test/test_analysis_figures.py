@@ -74,10 +74,25 @@ def test_gif_frame_count(run, model, tmp_path, fps, ticks_per_frame):
         assert n_frames == round(duration * fps)
 
 
-def test_progress_line_writes_one_line():
-    buf = io.StringIO()
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_line_rewrites_one_line_on_a_terminal():
+    buf = _Terminal()
     bar = ProgressLine("work", stream=buf, min_interval=0.0)
     for i in range(1, 5):
         bar(i, 4)
     text = buf.getvalue()
-    assert text.count("\n") == 1 and "4/4" in text and "#" * 30 in text
+    assert text.count("\n") == 1 and text.count("\r") == 4 and "4/4" in text and "#" * 30 in text
+
+
+def test_progress_into_a_pipe_is_plain_lines():
+    buf = io.StringIO()                   # no terminal: a pipe or a log file
+    bar = ProgressLine("work", stream=buf, min_interval=0.0)
+    for i in range(1, 5):
+        bar(i, 4)
+    bar.close()
+    assert "\r" not in buf.getvalue() and buf.getvalue().splitlines() == [buf.getvalue().strip()]
+    assert "4/4" in buf.getvalue()

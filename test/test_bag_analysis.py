@@ -187,6 +187,9 @@ def test_compare_opc_with_resolved_acceleration(opc_bag, ra_bag, tmp_path, capsy
     assert float(rows["mechanical work sum|T qd|"][2]) == pytest.approx(ma["work"]["mechanical_work_J"], rel=1e-3)
     assert float(rows["mechanical work sum|T qd|"][3]) == pytest.approx(mb["work"]["mechanical_work_J"], rel=1e-3)
     assert ma["work"]["mechanical_work_J"] != mb["work"]["mechanical_work_J"]
+    md = (tmp_path / "compare.md").read_text().splitlines()
+    work = next(line for line in md if line.startswith("| mechanical work"))
+    assert work.replace("\\|", "").count("|") == md[2].count("|")      # as many cells as the header's
     assert ma["ticks"] == mb["ticks"] or abs(ma["ticks"] - mb["ticks"]) < 40          # both walk two cycles
     md = (tmp_path / "compare.md").read_text()
     assert md.count("|") > 40 and "tracking RMS O1.x" in md

@@ -54,6 +54,7 @@ def test_example_walks_in_the_graph(user_venv, tmp_path, law, mode):
         args.append("task_pd.wn:=24")                   # its own parameter, from the command line
     code, output = _bringup(user_venv, tmp_path, law, *args)
     assert code == 0, output
+    assert "deprecated" not in output             # our key:=value options are not rcl's remaps
     summary = json.loads((tmp_path / f"{law}.summary.json").read_text())
     assert summary["ok"] and summary["mode"] == mode and summary["controller"] == law, output
     assert summary["cycles"] >= 2 and summary["lockstep_errors"] == {}

@@ -213,8 +213,10 @@ def render_text(header, body) -> str:
 
 
 def render_markdown(header, body) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join(["---", "---"] + ["---:"] * (len(header) - 2)) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in body]
+    cell = lambda c: str(c).replace("|", "\\|")         # a label's own | would open a new column
+    out = ["| " + " | ".join(map(cell, header)) + " |",
+           "|" + "|".join(["---", "---"] + ["---:"] * (len(header) - 2)) + "|"]
+    out += ["| " + " | ".join(map(cell, r)) + " |" for r in body]
     return "\n".join(out) + "\n"
 
 
