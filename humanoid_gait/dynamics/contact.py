@@ -218,38 +218,30 @@ class ContactModel:
         return support_rectangle(kin.origin(toe), kin.rotation(toe), *self._toe_pad)
 
     def rectangles(self, kin, phase) -> dict[str, SupportRectangle]:
-        """The flat foot's sole and, in double support, the pivoting foot's: its toe pad once its heel
-        is up, its whole sole while the heel is still on the ground (`phase`: a model.phases.Phase,
-        `kin`: the kinematics of its chain)."""
-        out = {phase.flat_side: self.sole(kin, phase.flat_foot)}
+        """The flat foot's sole and, in double support, the pivoting foot's: its whole sole while its
+        heel rests on the ground, its toe pad once the heel is up (pivot_on_sole; `phase`: a
+        model.phases.Phase, `kin`: the kinematics of its chain, with velocities). The soles are read
+        from the kinematics' arrays (the plant's per-tick path; equal to `sole`)."""
+        R, P, index = kin.R, kin.P, kin.index
+        a = -self.a_ankle
+        i = index[phase.flat_foot]
+        out = {phase.flat_side: _sole_rectangle(R[i], P[i], a, *self._sole)}
         if phase.double_support:
-            out[phase.swing_side] = (self.sole(kin, phase.swing_foot)
+            i = index[phase.swing_foot]
+            out[phase.swing_side] = (_sole_rectangle(R[i], P[i], a, *self._sole)
                                      if pivot_on_sole(*pivot_heel_state(kin, phase, self.a_ankle),
                                                       self.heel_contact_height)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
 
     def evaluate(self, kin, phase, ground: dict) -> dict[str, ContactState]:
-        """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench). The same
-        rectangles as `rectangles`, read from the kinematics' arrays once (the plant's per-tick path)."""
-        R, P, index = kin.R, kin.P, kin.index
-        a = -self.a_ankle
+        """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench) on its
+        rectangle of `rectangles`."""
         mu, fmin = self.mu, self.min_normal_force
         out = {}
-        i = index[phase.flat_foot]
-        rect = _sole_rectangle(R[i], P[i], a, *self._sole)
-        w = ground[phase.flat_side]
-        out[phase.flat_side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop,
-                                              w.cop.tolist(), mu, fmin)
-        if phase.double_support:
-            i = index[phase.swing_foot]
-            if pivot_on_sole(*pivot_heel_state(kin, phase, self.a_ankle), self.heel_contact_height):
-                rect = _sole_rectangle(R[i], P[i], a, *self._sole)
-            else:
-                rect = self.toe_pad(kin, phase.swing_toe)
-            w = ground[phase.swing_side]
-            out[phase.swing_side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop,
-                                                   w.cop.tolist(), mu, fmin)
+        for side, rect in self.rectangles(kin, phase).items():
+            w = ground[side]
+            out[side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop, w.cop.tolist(), mu, fmin)
         return out
 
 
