@@ -21,13 +21,14 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from humanoid_gait.config import read_yaml_file  # noqa: E402
 from humanoid_gait.study import report, sweep, tune  # noqa: E402
 
 LAWS = ("opc", "resolved_acceleration")
 
 
 def _study_file(name: str, work: Path, quick: bool, edit) -> Path:
-    body = yaml.safe_load((REPO / "config" / "studies" / name).read_text())
+    body = read_yaml_file(REPO / "config" / "studies" / name, "study file")
     if quick:
         edit(body)
     path = work / name
@@ -95,7 +96,7 @@ def tuning(work: Path, out: Path, quick: bool, trials: int, engine_args: list[st
         raise SystemExit("the tuning study found no feasible trial")
     made = report.make_report(res, out=work / "tune-report")
     shutil.copy(made["history"], out / "tune_history.png")
-    cycles = int(yaml.safe_load(path.read_text())["run"]["cycles"])
+    cycles = int(read_yaml_file(path, "study file")["run"]["cycles"])
     runs = {}
     for label, cfg in (("default weights", load_config(None, {"simulation.controller": "opc"})),
                        ("tuned weights", load_config(res / "best.yaml"))):

@@ -10,7 +10,8 @@ from ..model.phases import PHASES
 PLAIN_INTERVAL = 5.0      # [s] between the plain lines written to a stream that is no terminal
 
 
-def _is_terminal(stream) -> bool:
+def is_terminal(stream) -> bool:
+    """Whether `stream` is a terminal (progress rewrites one line there; elsewhere it writes plain lines)."""
     try:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
@@ -28,7 +29,7 @@ class ProgressLine:
     def __init__(self, label: str = "", stream=None, min_interval: float = 0.2):
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
-        self.terminal = _is_terminal(self.stream)
+        self.terminal = is_terminal(self.stream)
         self.min_interval = float(min_interval) if self.terminal else max(float(min_interval), PLAIN_INTERVAL)
         self._last = time.perf_counter() if not self.terminal else -float("inf")
         self._t0 = time.perf_counter()

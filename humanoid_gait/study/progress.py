@@ -5,11 +5,13 @@ from __future__ import annotations
 import sys
 import time
 
+from ..analysis.progress import is_terminal
+
 
 class StudyProgress:
     def __init__(self, total: int, already: int = 0, label: str = "sweep", stream=None):
         self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.tty = is_terminal(self.stream)
         self.total, self.done, self.failed = int(total), int(already), 0
         self.session_done = 0
         self.label = label
