@@ -18,6 +18,8 @@ process that runs it needs numba. Called with the argument tuples of solve.stage
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -25,6 +27,118 @@ from ..dynamics.jit_kernels import (_column_scale, _norm1, _upper_inverse_norm1_
                                     frames, joint_moments, newton_euler, point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+
+
+@njit(**_OPTS)
+def _householder_envelope(Mt, Bt):
+    """Householder QR of M (m x r, given as its columns Mt (r, m)) applied to B (m x k, given as Bt
+    (k, m)), in place: afterwards R[i, j] = Mt[j, i] (i <= j) and Bt holds the columns of Q'B. Q is
+    never formed. Each column's nonzero rows are tracked as a range, so a reflector touches only
+    the columns it meets and only its own rows: M (the reactions' columns of the Newton-Euler
+    system) is sparse, a few rows per joint. Returns False when a column of R is exactly zero."""
+    r, m = Mt.shape
+    lo = np.empty(r, dtype=np.int64)
+    hi = np.empty(r, dtype=np.int64)
+    for k in range(r):
+        lo[k], hi[k] = m, -1
+        for i in range(m):
+            if Mt[k, i] != 0.0:
+                if lo[k] == m:
+                    lo[k] = i
+                hi[k] = i
+    for j in range(r):
+        x = Mt[j]
+        top = max(hi[j], j)
+        s = 0.0
+        for i in range(j, top + 1):
+            s += x[i] * x[i]
+        if s == 0.0:
+            return False
+        alpha = -math.copysign(math.sqrt(s), x[j])
+        v0 = x[j] - alpha
+        vv = s - x[j] * x[j] + v0 * v0            # |v|^2, v = (v0, x[j+1..top])
+        x[j] = alpha
+        if vv == 0.0:
+            continue
+        for k in range(j + 1, r):
+            if hi[k] < j or lo[k] > top:
+                continue
+            y = Mt[k]
+            d = v0 * y[j]
+            for i in range(j + 1, top + 1):
+                d += x[i] * y[i]
+            f = 2.0 * d / vv
+            y[j] -= f * v0
+            for i in range(j + 1, top + 1):
+                y[i] -= f * x[i]
+            lo[k] = min(lo[k], j)
+            hi[k] = max(hi[k], top)
+        for k in range(Bt.shape[0]):
+            y = Bt[k]
+            d = v0 * y[j]
+            for i in range(j + 1, top + 1):
+                d += x[i] * y[i]
+            f = 2.0 * d / vv
+            y[j] -= f * v0
+            for i in range(j + 1, top + 1):
+                y[i] -= f * x[i]
+    return True
+
+
+@njit(**_OPTS)
+def _null_basis(Mt):
+    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
+    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
+    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
+    k, n = Mt.shape
+    V = Mt.copy()
+    v0s = np.empty(k)
+    vvs = np.empty(k)
+    diag = np.empty(k)
+    for j in range(k):
+        x = V[j]
+        s = 0.0
+        for i in range(j, n):
+            s += x[i] * x[i]
+        alpha = -math.copysign(math.sqrt(s), x[j])
+        v0s[j] = x[j] - alpha
+        vvs[j] = s - x[j] * x[j] + v0s[j] * v0s[j]
+        diag[j] = alpha
+        for c in range(j + 1, k):
+            y = V[c]
+            if vvs[j] == 0.0:
+                break
+            d = v0s[j] * y[j]
+            for i in range(j + 1, n):
+                d += x[i] * y[i]
+            f = 2.0 * d / vvs[j]
+            y[j] -= f * v0s[j]
+            for i in range(j + 1, n):
+                y[i] -= f * x[i]
+    big = 0.0
+    for j in range(k):
+        big = max(big, abs(diag[j]))
+    Z = np.zeros((n, n - k))
+    for j in range(k):
+        if not abs(diag[j]) > 1e-12 * big:
+            return False, Z
+    for c in range(n - k):               # Z[:, c] = H_0 ... H_{k-1} e_{k+c}
+        z = np.zeros(n)
+        z[k + c] = 1.0
+        for j in range(k - 1, -1, -1):
+            if vvs[j] == 0.0:
+                continue
+            x = V[j]
+            d = v0s[j] * z[j]
+            for i in range(j + 1, n):
+                d += x[i] * z[i]
+            f = 2.0 * d / vvs[j]
+            z[j] -= f * v0s[j]
+            for i in range(j + 1, n):
+                z[i] -= f * x[i]
+        for i in range(n):
+            Z[i, c] = z[i]
+    return True, Z
 
 
 @njit(**_OPTS)
@@ -108,8 +222,8 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
             acc -= Gm[i, j] * u[j]
             A_T[i, j] = A12[i, act[j]]
         rhs[i] = acc
-    # reactions eliminated as in _min_norm_torques: QR of the column-scaled Gamma_P, padded square,
-    # its columns permuted so the toe joint's reactions come last: a null direction changes the
+    # reactions eliminated as in _min_norm_torques: QR of the column-scaled Gamma_P (Householder on
+    # its sparse columns, Q applied to [A_T | rhs] instead of formed), its columns permuted so the toe joint's reactions come last: a null direction changes the
     # toe's wrench through them alone (back substitution of the last rows), and the flat foot's by
     # the opposite (the total ground wrench is the motion's)
     (n_joints, con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,
@@ -138,22 +252,31 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
     for i in range(n_tail):
         perm[r - n_tail + i] = tail[i]
     scale = _column_scale(Gp)
-    Mp = np.zeros((rows, rows))
-    for i in range(rows):
-        for j in range(r):
-            Mp[i, j] = Gp[i, perm[j]] / scale[perm[j]]
-    Q, Rf = np.linalg.qr(Mp)
-    Rr = np.ascontiguousarray(Rf[:r, :r])
+    Mt = np.empty((r, rows))                        # the permuted, scaled columns of Gamma_P
     for j in range(r):
-        if Rf[j, j] == 0.0:
-            return bad
+        inv = 1.0 / scale[perm[j]]
+        for i in range(rows):
+            Mt[j, i] = Gp[i, perm[j]] * inv
+    Bt = np.empty((n + 1, rows))                    # [A_T | rhs] by columns: Q' of them below
+    for i in range(rows):
+        for j in range(n):
+            Bt[j, i] = A_T[i, j]
+        Bt[n, i] = rhs[i]
+    if not _householder_envelope(Mt, Bt):
+        return bad
+    Rr = np.zeros((r, r))
+    for j in range(r):
+        for i in range(j + 1):
+            Rr[i, j] = Mt[j, i]
     if not 1.0 / (_norm1(Rr) * _upper_inverse_norm1_estimate(Rr)) > rtol:
         return bad
-    Q1t = np.ascontiguousarray(Q[:, :r].T)
-    U2 = np.ascontiguousarray(Q[:, r:])
-    A = U2.T @ A_T                                  # the thesis's A (5 x n), A T = C
-    C = -(U2.T @ rhs)
-    k = A.shape[0]
+    k = rows - r
+    A = np.empty((k, n))                            # the thesis's A (5 x n), A T = C: the rows of
+    C = np.empty(k)                                 # Q'[A_T | rhs] below Gamma_P's range
+    for i in range(k):
+        for j in range(n):
+            A[i, j] = Bt[j, r + i]
+        C[i] = -Bt[n, r + i]
     winv = 1.0 / weights
     AWA = (A * winv) @ A.T
     lam_val, lam_vec = np.linalg.eigh(AWA)
@@ -162,28 +285,30 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
     for i in range(k):
         y[i] = y[i] / lam_val[i] if abs(lam_val[i]) > cut else 0.0
     T_mn = winv * (A.T @ (lam_vec @ y))
-    # W-orthonormal null space of A: QR of (A W^-1/2)' padded square, its last n - k columns
+    # W-orthonormal null space of A: N = W^-1/2 Z, Z orthonormal and orthogonal to (A W^-1/2)'
     ws = np.sqrt(winv)
-    M2 = np.zeros((n, n))
-    for i in range(n):
-        for j in range(k):
-            M2[i, j] = A[j, i] * ws[i]
-    Q2, R2 = np.linalg.qr(M2)
-    big = 0.0
+    M2t = np.empty((k, n))
     for j in range(k):
-        big = max(big, abs(R2[j, j]))
-    for j in range(k):
-        if not abs(R2[j, j]) > 1e-12 * big:
-            return bad
+        for i in range(n):
+            M2t[j, i] = A[j, i] * ws[i]
+    good, Z = _null_basis(M2t)
+    if not good:
+        return bad
     N = np.empty((n, nz))
     for i in range(n):
         for j in range(nz):
-            N[i, j] = ws[i] * Q2[i, k + j]
+            N[i, j] = ws[i] * Z[i, j]
     # reactions of T_mn (with the motion's known terms): both feet's wrenches
     T12 = np.zeros(12)
     for j in range(n):
         T12[act[j]] = T_mn[j]
-    y0 = _upper_solve(Rr, Q1t @ (rhs + A_T @ T_mn), False)
+    b0 = np.empty(r)
+    for i in range(r):
+        acc = Bt[n, i]
+        for j in range(n):
+            acc += Bt[j, i] * T_mn[j]
+        b0[i] = acc
+    y0 = _upper_solve(Rr, b0, False)
     P0 = np.empty(r)
     for j in range(r):
         P0[perm[j]] = y0[j] / scale[perm[j]]
@@ -196,12 +321,16 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
     e1 = Pos[n, 1] + toe_cx * sh - flat_centre[1]
     e2 = -flat_centre[2]
     Rt = np.ascontiguousarray(Rr[r - n_tail:, r - n_tail:])
-    Qt = np.ascontiguousarray(Q[:, r - n_tail:r].T)
-    AN = np.ascontiguousarray((A_T @ N).T)               # row c: A_T N[:, c]
     Wz = np.empty((2, 6, nz))
     Pc = np.zeros(r)
+    bt = np.empty(n_tail)
     for c in range(nz):
-        yt = _upper_solve(Rt, Qt @ AN[c], False)
+        for i in range(n_tail):                          # the tail rows of Q' A_T N[:, c]
+            acc = 0.0
+            for j in range(n):
+                acc += Bt[j, r - n_tail + i] * N[j, c]
+            bt[i] = acc
+        yt = _upper_solve(Rt, bt, False)
         for i in range(n_tail):
             Pc[tail[i]] = yt[i] / scale[tail[i]]
         for j in range(n):
