@@ -10,6 +10,7 @@ import numpy as np
 
 from humanoid_gait.dynamics import kernels
 from humanoid_gait.dynamics.kinematics import ChainKinematics
+from humanoid_gait.dynamics.plant import step_output_size, step_outputs, step_sizes
 from humanoid_gait.dynamics.solve import direct_dynamics, stage_kernel_args
 from humanoid_gait.model.phases import PHASES
 from humanoid_gait.model.tree import WalkerModel
@@ -26,10 +27,13 @@ def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, dt: floa
     act = chain.active
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
-    out = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
-                             origin, model.params.gravity, np.asarray(torques, dtype=float),
-                             dt, 0, False, 1e-12, rtol, 20)
-    return out[:6]
+    n, n_x, n_joints = step_sizes(model, chain)
+    out = np.empty(step_output_size(n, n_x, n_joints))
+    ok, rcond, *_ = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
+                                       origin, model.params.gravity, np.asarray(torques, dtype=float),
+                                       dt, 0, False, 1e-12, rtol, 20, out)
+    qdd, x, moments, ground, *_ = step_outputs(out, n, n_x, n_joints)
+    return ok, qdd, x, rcond, moments, ground
 
 
 class PinocchioPhase:

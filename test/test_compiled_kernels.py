@@ -186,10 +186,13 @@ def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_computed_torque():
         act = chain.active
         args = (geo, ne, moments_args, ground_args, plant.q[act], plant.qd[act], origin, plant.root_origin,
                 plant.toe_anchor, model.params.gravity, T, plant.dt, 1, False, plant.loop_tol, plant.rtol, 20)
-        a, b = aot.dynamics__plant_step(*args), jit_kernels.plant_step(*args)
-        assert a[0] and b[0]
-        for x, y in zip(a[1:], b[1:]):
-            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
+        size = plant._tick_constants(phase).out_size
+        out_a, out_b = np.full(size, np.nan), np.full(size, np.nan)
+        a, b = aot.dynamics__plant_step(*args, out_a), jit_kernels.plant_step(*args, out_b)
+        assert a[0] and b[0] and a[5] and b[5]
+        assert np.isfinite(out_a).all()              # every entry written
+        np.testing.assert_allclose(out_a, out_b, rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(a[1:5], b[1:5], rtol=1e-11, atol=1e-11)
 
 
 def test_backend_choice(monkeypatch, capsys):

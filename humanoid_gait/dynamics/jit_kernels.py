@@ -32,13 +32,9 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 
 @njit(**_OPTS)
-def frames(forward, is_x, axes, offsets, q, root):
-    """Orientations, origins, world joint axes and joint points of the chain at q (3.2-3.4)."""
+def _frames_into(forward, is_x, axes, offsets, q, root, R, P, W, O):
+    """frames, written into R (n+1, 3, 3), P (n+1, 3), W (n, 3), O (n, 3)."""
     n = q.shape[0]
-    R = np.empty((n + 1, 3, 3))
-    P = np.empty((n + 1, 3))
-    W = np.empty((n, 3))
-    O = np.empty((n, 3))
     for a in range(3):
         for b in range(3):
             R[0, a, b] = 1.0 if a == b else 0.0
@@ -67,17 +63,29 @@ def frames(forward, is_x, axes, offsets, q, root):
                                          + R[f, a, 2] * offsets[i, 2])
         for a in range(3):
             O[i, a] = P[i + 1, a] if forward[i] else P[i, a]
+
+
+@njit(**_OPTS)
+def frames(forward, is_x, axes, offsets, q, root):
+    """Orientations, origins, world joint axes and joint points of the chain at q (3.2-3.4)."""
+    n = q.shape[0]
+    R = np.empty((n + 1, 3, 3))
+    P = np.empty((n + 1, 3))
+    W = np.empty((n, 3))
+    O = np.empty((n, 3))
+    _frames_into(forward, is_x, axes, offsets, q, root, R, P, W, O)
     return R, P, W, O
 
 
 @njit(**_OPTS)
-def rates(W, O, qd):
-    """omega (3.5), joint-point velocities (3.6) and the bias terms of 3.7-3.9."""
+def _rates_into(W, O, qd, omega, v_joint, wdot, alpha_b):
+    """rates, written into omega (n+1, 3), v_joint (n, 3), wdot (n, 3), alpha_b (n+1, 3)."""
     n = qd.shape[0]
-    omega = np.zeros((n + 1, 3))
-    v_joint = np.zeros((n, 3))
-    wdot = np.empty((n, 3))
-    alpha_b = np.zeros((n + 1, 3))
+    for a in range(3):
+        omega[0, a] = 0.0
+        alpha_b[0, a] = 0.0
+        if n > 0:
+            v_joint[0, a] = 0.0
     for i in range(n):
         w0, w1, w2 = W[i, 0] * qd[i], W[i, 1] * qd[i], W[i, 2] * qd[i]
         c0, c1, c2 = _cross(omega[i, 0], omega[i, 1], omega[i, 2], w0, w1, w2)
@@ -94,46 +102,70 @@ def rates(W, O, qd):
             v_joint[i, 0] = v_joint[i - 1, 0] + v0
             v_joint[i, 1] = v_joint[i - 1, 1] + v1
             v_joint[i, 2] = v_joint[i - 1, 2] + v2
+
+
+@njit(**_OPTS)
+def rates(W, O, qd):
+    """omega (3.5), joint-point velocities (3.6) and the bias terms of 3.7-3.9."""
+    n = qd.shape[0]
+    omega = np.zeros((n + 1, 3))
+    v_joint = np.zeros((n, 3))
+    wdot = np.empty((n, 3))
+    alpha_b = np.zeros((n + 1, 3))
+    _rates_into(W, O, qd, omega, v_joint, wdot, alpha_b)
     return omega, v_joint, wdot, alpha_b
 
 
 @njit(**_OPTS)
-def point_velocities(O, omega, v_joint, m, X):
-    """Velocities (P, 3) of the world points X (P, 3) fixed in chain bodies m (P,)."""
-    V = np.zeros((X.shape[0], 3))
+def _point_velocities_into(O, omega, v_joint, m, X, V):
     for p in range(X.shape[0]):
         b = m[p]
         if b == 0:
+            V[p, 0] = V[p, 1] = V[p, 2] = 0.0
             continue
         v0, v1, v2 = _cross(omega[b, 0], omega[b, 1], omega[b, 2],
                             X[p, 0] - O[b - 1, 0], X[p, 1] - O[b - 1, 1], X[p, 2] - O[b - 1, 2])
         V[p, 0] = v_joint[b - 1, 0] + v0
         V[p, 1] = v_joint[b - 1, 1] + v1
         V[p, 2] = v_joint[b - 1, 2] + v2
+
+
+@njit(**_OPTS)
+def point_velocities(O, omega, v_joint, m, X):
+    """Velocities (P, 3) of the world points X (P, 3) fixed in chain bodies m (P,)."""
+    V = np.empty((X.shape[0], 3))
+    _point_velocities_into(O, omega, v_joint, m, X, V)
     return V
+
+
+@njit(**_OPTS)
+def _body_points_into(R, P, m, local, X):
+    for p in range(m.shape[0]):
+        b = m[p]
+        for a in range(3):
+            X[p, a] = P[b, a] + R[b, a, 0] * local[p, 0] + R[b, a, 1] * local[p, 1] + R[b, a, 2] * local[p, 2]
 
 
 @njit(**_OPTS)
 def body_points(R, P, m, local):
     """World positions (P, 3) of the body-frame points local (P, 3) of chain bodies m."""
     X = np.empty((m.shape[0], 3))
-    for p in range(m.shape[0]):
-        b = m[p]
-        for a in range(3):
-            X[p, a] = P[b, a] + R[b, a, 0] * local[p, 0] + R[b, a, 1] * local[p, 1] + R[b, a, 2] * local[p, 2]
+    _body_points_into(R, P, m, local, X)
     return X
 
 
 @njit(**_OPTS)
-def kinematics_with_points(forward, is_x, axes, offsets, q, qd, root, m, local):
-    """frames and rates at (q, qd), and the world positions and velocities of the body-frame points
-    local of chain bodies m, in one call (the plant's kinematics and key points of a tick):
-    (R, P, W, O, omega, v_joint, wdot, alpha_b, X, V)."""
-    R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
-    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
-    X = body_points(R, P, m, local)
-    V = point_velocities(O, omega, v_joint, m, X)
-    return R, P, W, O, omega, v_joint, wdot, alpha_b, X, V
+def kinematics_with_points(forward, is_x, axes, offsets, q, qd, root, m, local,
+                           R, P, W, O, omega, v_joint, wdot, alpha_b, X, V):
+    """frames and rates at (q, qd), and the world positions X and velocities V of the body-frame
+    points local of chain bodies m, in one call (the plant's kinematics and key points of a tick),
+    written into the arrays given (shapes as frames, rates and body_points return): an array a
+    kernel returns costs more to hand back than one the caller allocates."""
+    _frames_into(forward, is_x, axes, offsets, q, root, R, P, W, O)
+    _rates_into(W, O, qd, omega, v_joint, wdot, alpha_b)
+    _body_points_into(R, P, m, local, X)
+    _point_velocities_into(O, omega, v_joint, m, X, V)
+    return 0
 
 
 @njit(**_OPTS)
@@ -728,12 +760,15 @@ def _direct(geo, ne, q, qd, root, gravity, torques, rtol):
 
 @njit(**_OPTS)
 def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor, gravity, torques,
-               dt, substeps, rk4, loop_tol, rtol, max_iter):
+               dt, substeps, rk4, loop_tol, rtol, max_iter, out):
     """One plant tick (plant.Plant.step): every reaction at the tick's state, then `substeps`
     explicit Euler or RK4 steps with the torques held, each followed in double support by the
-    loop projection. Returns (ok, qdd, [qdd; reactions], rcond, joint moments, ground rows,
-    q, qd, position error, orientation error, joint positions P); ok False hands the tick to
-    the reference path (singular or non-finite), which reports it."""
+    loop projection. Writes qdd (n), [qdd; reactions] (n_x), joint moments (n_joints, 3), ground
+    rows (2, 9), the new q (n) and qd (n) and the joint positions P (n + 1, 3) one after another
+    into `out` (plant.step_outputs reads them: one array the caller allocates costs less than
+    seven handed back) and returns (ok, rcond, position error, orientation error, largest |qd|
+    of the new state, whether the new q and qd are finite); ok False hands the tick to the
+    reference path (singular or non-finite), which reports it."""
     n = q.shape[0]
     closed = ne[-1]
     ok, x, rcond, R, P = _direct(geo, ne, q, qd, root_dyn, gravity, torques, rtol)
@@ -780,7 +815,17 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
             forward, is_x, axes, offsets = geo
             qc, vc, pos_err, ori_err = project_loop(forward, is_x, axes, offsets, qc, vc, root, anchor,
                                                     loop_tol, rtol, max_iter)
-    return ok, qdd, x, rcond, M, ground, qc, vc, pos_err, ori_err, P
+    k = 0
+    for arr in (qdd, x, M.ravel(), ground.ravel(), qc, vc, P.ravel()):
+        for i in range(arr.shape[0]):
+            out[k + i] = arr[i]
+        k += arr.shape[0]
+    fastest = 0.0
+    finite = True
+    for i in range(n):
+        finite = finite and math.isfinite(qc[i]) and math.isfinite(vc[i])
+        fastest = max(fastest, abs(vc[i]))
+    return ok, rcond, pos_err, ori_err, fastest, finite
 
 
 @njit(**_OPTS)

@@ -56,6 +56,8 @@ def chain_geometry(model, chain) -> ChainGeometry:
 
 
 _CACHE: dict = {}
+_NO_POINTS = np.zeros(0, dtype=np.int64)
+_NO_LOCAL = np.zeros((0, 3))
 _CACHE_SIZE = 8
 
 
@@ -97,17 +99,31 @@ class ChainKinematics:
         self.chain = chain
         geo = self._geo = chain_geometry(model, chain)
         self.q_active = np.asarray(q, dtype=float)[geo.active]
-        self.R, self.P, self.W, self.O = kernels.frames(
-            geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
-            np.asarray(root_origin, dtype=float))
         self.index = chain.body_index
         self.systems: dict = {}            # gravity -> the Newton-Euler system at this state (newton_euler.assemble)
         if qd is None:
             self.qd_active = None
-        else:
+            self.R, self.P, self.W, self.O = kernels.frames(
+                geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
+                np.asarray(root_origin, dtype=float))
+        else:                              # frames and rates in one call, no points
             self.qd_active = np.asarray(qd, dtype=float)[geo.active]
-            self.omega, self.v_joint, self.wdot_q, self.alpha_bias = kernels.rates(
-                self.W, self.O, self.qd_active)
+            self._fill(geo, root_origin, _NO_POINTS, _NO_LOCAL)
+
+    def _fill(self, geo, root_origin, m, local):
+        """Frames, rates and the points local (P, 3) of chain bodies m (P,) in one kernel call, into
+        arrays allocated here; returns the points' world positions and velocities."""
+        n = self.q_active.shape[0]
+        empty = np.empty
+        self.R, self.P = empty((n + 1, 3, 3)), empty((n + 1, 3))
+        self.omega, self.alpha_bias = empty((n + 1, 3)), empty((n + 1, 3))
+        self.W, self.O, self.v_joint, self.wdot_q = empty((n, 3)), empty((n, 3)), empty((n, 3)), empty((n, 3))
+        X, V = empty((m.shape[0], 3)), empty((m.shape[0], 3))
+        kernels.kinematics_with_points(geo.forward, geo.is_x, geo.axes, geo.offsets, self.q_active,
+                                       self.qd_active, np.asarray(root_origin, dtype=float), m, local,
+                                       self.R, self.P, self.W, self.O, self.omega, self.v_joint, self.wdot_q,
+                                       self.alpha_bias, X, V)
+        return X, V
 
     @classmethod
     def with_points(cls, model: WalkerModel, chain: PhaseChain, q, qd, root_origin, m, local):
@@ -120,9 +136,7 @@ class ChainKinematics:
         geo = kin._geo = chain_geometry(model, chain)
         kin.q_active = np.asarray(q, dtype=float)[geo.active]
         kin.qd_active = np.asarray(qd, dtype=float)[geo.active]
-        (kin.R, kin.P, kin.W, kin.O, kin.omega, kin.v_joint, kin.wdot_q, kin.alpha_bias, X, V) = \
-            kernels.kinematics_with_points(geo.forward, geo.is_x, geo.axes, geo.offsets, kin.q_active,
-                                           kin.qd_active, np.asarray(root_origin, dtype=float), m, local)
+        X, V = kin._fill(geo, root_origin, m, local)
         kin.index = chain.body_index
         kin.systems = {}
         return kin, X, V

@@ -92,6 +92,27 @@ def joint_wrench_arrays(system, model: WalkerModel, reactions, moments, shift) -
     return names, reactions[:3 * len(names)].reshape(-1, 3), moments, system.kin.P[lay.joint_point_index] + shift
 
 
+def step_sizes(model: WalkerModel, chain) -> tuple[int, int, int]:
+    """(n joints, n_x unknowns [qdd; reactions], n_joints joints with moments) of a chain: the
+    sizes in kernels.plant_step's packed output."""
+    return chain.n, chain.n + len(chain_layout(model, chain).labels), int(stage_kernel_args(model, chain)[2][0])
+
+
+def step_output_size(n: int, n_x: int, n_joints: int) -> int:
+    """Length of kernels.plant_step's packed output (sizes as step_sizes)."""
+    return 3 * n + n_x + 3 * n_joints + 18 + 3 * (n + 1)
+
+
+def step_outputs(out: np.ndarray, n: int, n_x: int, n_joints: int) -> tuple:
+    """kernels.plant_step's packed output as (qdd (n,), [qdd; reactions] (n_x,), joint moments
+    (n_joints, 3), ground rows (2, 9), q (n,), qd (n,), joint positions P (n + 1, 3)): views."""
+    a = n + n_x
+    b = a + 3 * n_joints
+    c = b + 18
+    return (out[:n], out[n:a], out[a:b].reshape(n_joints, 3), out[b:c].reshape(2, 9), out[c:c + n],
+            out[c + n:c + 2 * n], out[c + 2 * n:].reshape(n + 1, 3))
+
+
 class _TickConstants:
     """What the compiled tick needs of a phase that never changes (looked up once per phase)."""
 
@@ -107,6 +128,8 @@ class _TickConstants:
         self.joint_names = lay.joint_names
         self.n_joint_forces = 3 * len(lay.joint_names)
         self.joint_point_index = lay.joint_point_index
+        _, self.n_x, self.n_joints = step_sizes(model, chain)
+        self.out_size = step_output_size(self.n, self.n_x, self.n_joints)
         self._slots = None
 
     def reaction_slots(self, plant: "Plant") -> np.ndarray:
@@ -327,17 +350,19 @@ class Plant:
         """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
         reference path (a rank-deficient double-support system or a non-finite result)."""
         act = tc.act
-        ok, qdd_a, x, rcond, moments, ground, q_a, qd_a, pos_err, ori_err, P = kernels.plant_step(
+        out = np.empty(tc.out_size)
+        ok, rcond, pos_err, ori_err, fastest, finite = kernels.plant_step(
             tc.geo, tc.ne, tc.moments_args, tc.ground_args, self.q[act], self.qd[act], tc.origin,
             self.root_origin, self.toe_anchor, self.model.params.gravity, T, self.dt, self.substeps,
-            self.integrator == "rk4", self.loop_tol, self.rtol, 20)
+            self.integrator == "rk4", self.loop_tol, self.rtol, 20, out)
         if not ok:
             return None
+        qdd_a, x, moments, ground, q_a, qd_a, P = step_outputs(out, tc.n, tc.n_x, tc.n_joints)
         q = self.q.copy()
         qd = self.qd.copy()
         q[act] = q_a
         qd[act] = qd_a
-        self._check_state(tc.chain, q, qd, pos_err)
+        self._check_state(tc.chain, q, qd, pos_err, (fastest, finite))
         qdd = np.zeros(12)
         qdd[act] = qdd_a
         reactions = x[tc.n:]
@@ -349,20 +374,27 @@ class Plant:
         fixed = np.zeros(len(self.reaction_labels))
         fixed[tc.reaction_slots(self)] = reactions
         out = StepOutput(self.t, self.tick, self.phase, qdd, T, fixed, ground_out, pos_err, ori_err,
-                         x.shape[0], float(rcond),
+                         tc.n_x, float(rcond),
                          lambda: (tc.joint_names, reactions[:tc.n_joint_forces].reshape(-1, 3), moments,
                                   P[tc.joint_point_index] + shift))
         self._advance(q, qd, pos_err)
         return out
 
-    def _check_state(self, chain, q, qd, pos_err) -> None:
-        speeds = np.abs(qd)
-        fastest = float(speeds.max())            # NaN when qd has one
-        # q.sum() is finite when every q is (up to overflow, which the exact test then clears)
-        if not (math.isfinite(fastest) and math.isfinite(q.sum())):
-            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-                self._fail("the state became non-finite")
+    def _check_state(self, chain, q, qd, pos_err, measured=None) -> None:
+        """`measured`: (largest |qd|, all finite) of the chain's joints, when the kernel has them
+        (the joints outside the chain keep their checked values)."""
+        if measured is None:
+            fastest = float(np.abs(qd).max())           # NaN when qd has one
+            # q.sum() is finite when every q is (up to overflow, which the exact test then clears)
+            finite = (math.isfinite(fastest) and math.isfinite(q.sum())) or bool(
+                np.isfinite(q).all() and np.isfinite(qd).all())
+        else:
+            fastest, finite = measured
+        if not finite:
+            self._fail("the state became non-finite")
         if fastest > self.max_joint_speed:
+            speeds = np.abs(qd)
+            fastest = float(speeds.max())
             k = int(np.argmax(speeds))
             self._fail(f"diverging state: theta{k + 2} at {fastest:.1f} rad/s "
                        f"(> simulation.max_joint_speed = {self.max_joint_speed:g})")

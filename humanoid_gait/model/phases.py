@@ -83,6 +83,8 @@ SWING_HEEL = tuple(p.swing_heel for p in PHASE)
 
 def phase_id(phase) -> int:
     """Phase id from a name ('LDS'), an id (0..3) or a Phase."""
+    if type(phase) is int and 0 <= phase < len(PHASE):     # the common case, asked many times a tick
+        return phase
     if isinstance(phase, Phase):
         return phase.id
     if isinstance(phase, str):
