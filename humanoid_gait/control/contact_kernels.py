@@ -30,6 +30,18 @@ _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
 
 @njit(**_OPTS)
+def _reflect(x, v0, vv, j, top, y):
+    """y <- (I - 2 v v' / vv) y on rows j..top, v = (v0, x[j+1..top]) a Householder vector."""
+    d = v0 * y[j]
+    for i in range(j + 1, top + 1):
+        d += x[i] * y[i]
+    f = 2.0 * d / vv
+    y[j] -= f * v0
+    for i in range(j + 1, top + 1):
+        y[i] -= f * x[i]
+
+
+@njit(**_OPTS)
 def _householder_envelope(Mt, Bt):
     """Householder QR of M (m x r, given as its columns Mt (r, m)) applied to B (m x k, given as Bt
     (k, m)), in place: afterwards R[i, j] = Mt[j, i] (i <= j) and Bt holds the columns of Q'B. Q is
@@ -63,25 +75,11 @@ def _householder_envelope(Mt, Bt):
         for k in range(j + 1, r):
             if hi[k] < j or lo[k] > top:
                 continue
-            y = Mt[k]
-            d = v0 * y[j]
-            for i in range(j + 1, top + 1):
-                d += x[i] * y[i]
-            f = 2.0 * d / vv
-            y[j] -= f * v0
-            for i in range(j + 1, top + 1):
-                y[i] -= f * x[i]
+            _reflect(x, v0, vv, j, top, Mt[k])
             lo[k] = min(lo[k], j)
             hi[k] = max(hi[k], top)
         for k in range(Bt.shape[0]):
-            y = Bt[k]
-            d = v0 * y[j]
-            for i in range(j + 1, top + 1):
-                d += x[i] * y[i]
-            f = 2.0 * d / vv
-            y[j] -= f * v0
-            for i in range(j + 1, top + 1):
-                y[i] -= f * x[i]
+            _reflect(x, v0, vv, j, top, Bt[k])
     return True
 
 
@@ -104,17 +102,10 @@ def _null_basis(Mt):
         v0s[j] = x[j] - alpha
         vvs[j] = s - x[j] * x[j] + v0s[j] * v0s[j]
         diag[j] = alpha
+        if vvs[j] == 0.0:
+            continue
         for c in range(j + 1, k):
-            y = V[c]
-            if vvs[j] == 0.0:
-                break
-            d = v0s[j] * y[j]
-            for i in range(j + 1, n):
-                d += x[i] * y[i]
-            f = 2.0 * d / vvs[j]
-            y[j] -= f * v0s[j]
-            for i in range(j + 1, n):
-                y[i] -= f * x[i]
+            _reflect(x, v0s[j], vvs[j], j, n - 1, V[c])
     big = 0.0
     for j in range(k):
         big = max(big, abs(diag[j]))
@@ -126,16 +117,8 @@ def _null_basis(Mt):
         z = np.zeros(n)
         z[k + c] = 1.0
         for j in range(k - 1, -1, -1):
-            if vvs[j] == 0.0:
-                continue
-            x = V[j]
-            d = v0s[j] * z[j]
-            for i in range(j + 1, n):
-                d += x[i] * z[i]
-            f = 2.0 * d / vvs[j]
-            z[j] -= f * v0s[j]
-            for i in range(j + 1, n):
-                z[i] -= f * x[i]
+            if vvs[j] != 0.0:
+                _reflect(V[j], v0s[j], vvs[j], j, n - 1, z)
         for i in range(n):
             Z[i, c] = z[i]
     return True, Z
