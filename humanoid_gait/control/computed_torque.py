@@ -13,10 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import kernels
-from ..dynamics.contact import pivot_heel_state, pivot_on_sole
 from ..dynamics.kinematics import chain_kinematics
 from ..dynamics.solve import inverse_dynamics, stage_kernel_args
-from ..model.phases import Phase, phase_id
+from ..model.phases import phase_id
 from ..model.tree import WalkerModel
 from .contact_distribution import DISTRIBUTIONS, ContactDistribution
 
@@ -60,10 +59,9 @@ class ComputedTorque:
         q_a, qd_a, u_a, w_a = q[act], qd[act], np.asarray(u, dtype=float)[act], w[act]
         geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
         if chain.closed and self.distribution is not None:
-            heel = pivot_heel_state(chain_kinematics(self.model, chain, q, qd, origin), Phase.of(chain.phase),
-                                    self.model.params.a_ankle)
+            # the pivoting foot's support (sole or toe pad) by the plant's rule at this state
             T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol,
-                                            pivot_on_sole(*heel, self.heel_contact_height))
+                                            heel_contact_height=self.heel_contact_height)
             if T_a is not None:
                 T = np.zeros(12)
                 T[act] = T_a

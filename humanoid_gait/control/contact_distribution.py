@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from ..dynamics.contact import FootGeometry
+from ..model.phases import Phase
 from ..dynamics.solve import stage_kernel_args
 
 DISTRIBUTIONS = ("min_norm", "contact_qp")
@@ -230,6 +231,8 @@ class _ChainConstants:
         # while its heel is still down the pivoting foot stands on its whole sole (the plant's rule,
         # dynamics/contact.pivot_on_sole): the flat foot's rows about the sole's centre, from the toe joint
         self.sole_cx = cx - geometry.heel_to_toe_joint
+        self.pivot_foot = int(chain.body_index[Phase.of(chain.phase).swing_foot])
+        self.heel_local = np.array([0.0, 0.0, -model.params.a_ankle])     # the heel in the foot's frame
         self.o1_index = int(chain.body_index[1])
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
@@ -306,13 +309,19 @@ class ContactDistribution:
                                 cc.flat_centre, toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
                                 C_toe, b_toe)
 
-    def torques(self, chain, q_a, qd_a, u_a, w_a, rtol, pivot_on_sole: bool = False):
+    def torques(self, chain, q_a, qd_a, u_a, w_a, rtol, pivot_on_sole: bool = False,
+                heel_contact_height: float | None = None):
         """The chain's torques (n,) for the command u_a, or None when the problem is singular
         (zero roll: the caller's minimum-norm path decides). pivot_on_sole: the pivoting foot's heel
-        is still on the ground, so its support is the whole sole (else its toe pad)."""
+        is still on the ground, so its support is the whole sole (else its toe pad); with
+        heel_contact_height [m] given, the kernel decides that at this state by
+        dynamics/contact.pivot_on_sole (the plant's rule) instead."""
         cc = self._constants(chain)
         geo, ne, moments_args, ground_args, _, origin = cc.args
-        toe_cx, C_toe, b_toe = self._pivot_rows(cc, pivot_on_sole)
+        if heel_contact_height is None:
+            mode, height = int(bool(pivot_on_sole)), 0.0
+        else:
+            mode, height = 2, float(heel_contact_height)
         lead, trail = cc.flat_side, cc.toe_side
         loads = self._loads
         entry = self._ds_phase != chain.phase        # the first tick of this double support
@@ -325,12 +334,13 @@ class ContactDistribution:
             prev_lead = loads.get(lead, math.nan)
             entry_x, entry_share = self._entry_x, self._entry_share
         (ok, T_mn, N, H, g, G, h, n_cone, load0, load_z, entry_x, entry_share, progress,
-         target) = self._qp_kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
-                                   self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
-                                   cc.flat_centre, toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
-                                   C_toe, b_toe, entry_x, entry_share, self.exit_x, self.dt,
-                                   self.rho, self.rate, self.exit_load, prev_lead,
-                                   loads.get(trail, math.nan))
+         target, on_sole) = self._qp_kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
+                                            self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
+                                            cc.flat_centre, cc.o1_index, cc.C_flat, cc.b_flat, cc.sole_cx,
+                                            cc.C_toe, cc.b_toe, cc.toe_cx, cc.pivot_foot, cc.heel_local,
+                                            mode, height, entry_x, entry_share, self.exit_x, self.dt,
+                                            self.rho, self.rate, self.exit_load, prev_lead,
+                                            loads.get(trail, math.nan))
         if not ok:
             self.info = {"status": "singular"}
             self._loads = {}
@@ -347,7 +357,8 @@ class ContactDistribution:
         f = load0 + load_z @ z
         self._loads = {lead: float(f[0]), trail: float(f[1])}
         self.info = {"status": "slack" if slack > 0.0 else "ok", "slack": slack, "iterations": iters,
-                     "target": target, "progress": progress, "loads": (float(f[0]), float(f[1]))}
+                     "target": target, "progress": progress, "loads": (float(f[0]), float(f[1])),
+                     "pivot_on_sole": bool(on_sole)}
         if slack > 0.0:
             self.info["slack_by"] = self.slack_report(lead, trail)
         return T_mn + N @ z

@@ -23,10 +23,13 @@ import math
 import numpy as np
 from numba import njit
 
+from ..dynamics.contact import pivot_on_sole
 from ..dynamics.jit_kernels import (_column_scale, _norm1, _upper_inverse_norm1_estimate, _upper_solve,
-                                    frames, joint_moments, newton_euler, point_velocities, rates)
+                                    body_points, frames, joint_moments, newton_euler, point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+
+_pivot_on_sole = njit(**_OPTS)(pivot_on_sole)       # the plant's support rule, compiled
 
 
 @njit(**_OPTS)
@@ -182,10 +185,20 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
     is numerically rank deficient (zero roll, as in _min_norm_torques) or A loses rank: the
     caller falls back to the minimum-norm path."""
     forward, is_x, axes, offsets = geo
-    (body, mass, com, inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol, joint_point,
-     con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body, act_axis, closed) = ne
     R, Pos, W, O = frames(forward, is_x, axes, offsets, q, root)
     omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    return _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args, ground_args,
+                          qd, gravity, rows, act, u, weights, rtol, flat_centre, toe_cx, o1_index, C_flat,
+                          b_flat, C_toe, b_toe)
+
+
+@njit(**_OPTS)
+def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args, ground_args, qd,
+                   gravity, rows, act, u, weights, rtol, flat_centre, toe_cx, o1_index, C_flat, b_flat,
+                   C_toe, b_toe):
+    """ds_problem at the chain's frames and rates (jit_kernels.frames, rates)."""
+    (body, mass, com, inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol, joint_point,
+     con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body, act_axis, closed) = ne
     Gm, K, A12 = newton_euler(R, Pos, W, O, omega, v_joint, wdot, alpha_b, qd, gravity, body, mass,
                               com, inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol,
                               joint_point, con_joint, con_body, con_axis, con_col, act_joint,
@@ -359,7 +372,8 @@ def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, a
 
 @njit(**_OPTS)
 def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u, weights, rtol,
-          flat_centre, toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe,
+          flat_centre, o1_index, C_flat, b_flat, sole_cx, C_toe, b_toe, toe_cx, pivot_foot, heel_local,
+          pivot_mode, heel_contact_height,
           entry_x, entry_share, exit_x, dt, rho, rate, exit_load, prev_lead, prev_trail):
     """ds_problem and the QP of contact_distribution in one call: min 1/2 z'Hz + g'z, G z <= h.
 
@@ -369,11 +383,28 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
     entry_share < 0: start from the minimum-norm split. Rows after the contact rows: the rate
     bound against the previous tick's loads (NaN: none) and the trailing foot's funnel
     f_trail <= exit_load + rate * (ticks left after this one), so it leaves with at most
-    exit_load. Returns (ok, T_mn, N, H, g, G, h, n_contact_rows,
-    load0 (2,), load_z (2, 6), entry_x, entry_share, progress, target)."""
-    ok, T_mn, N, w0, Wz, Gc, hc, o1 = ds_problem(geo, ne, moments_args, ground_args, q, qd, root,
-                                                 gravity, rows, act, u, weights, rtol, flat_centre,
-                                                 toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe)
+    exit_load. The pivoting foot (chain body pivot_foot) stands on its sole (rows C_flat, b_flat
+    about sole_cx from the toe joint) or its toe pad (C_toe, b_toe about toe_cx): pivot_mode 1 and
+    0 say which, 2 applies dynamics/contact.pivot_on_sole to its heel (heel_local in the foot's
+    frame) at this state. Returns (ok, T_mn, N, H, g, G, h, n_contact_rows,
+    load0 (2,), load_z (2, 6), entry_x, entry_share, progress, target, on_sole)."""
+    forward, is_x, axes, offsets = geo
+    R, Pos, W, O = frames(forward, is_x, axes, offsets, q, root)
+    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+    on_sole = pivot_mode == 1
+    if pivot_mode == 2:
+        mh = np.array([pivot_foot])
+        X = body_points(R, Pos, mh, heel_local.reshape(1, 3))
+        V = point_velocities(O, omega, v_joint, mh, X)
+        on_sole = _pivot_on_sole(X[0, 2], V[0, 2], heel_contact_height)
+    if on_sole:
+        cx, Cp, bp = sole_cx, C_flat, b_flat
+    else:
+        cx, Cp, bp = toe_cx, C_toe, b_toe
+    ok, T_mn, N, w0, Wz, Gc, hc, o1 = _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne,
+                                                     moments_args, ground_args, qd, gravity, rows, act,
+                                                     u, weights, rtol, flat_centre, cx, o1_index,
+                                                     C_flat, b_flat, Cp, bp)
     nz = 6
     m0 = Gc.shape[0]
     load0 = np.array([w0[0, 2], w0[1, 2]])
@@ -384,7 +415,7 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
     H = np.eye(nz)
     g = np.zeros(nz)
     if not ok:
-        return (False, T_mn, N, H, g, Gc, hc, m0, load0, load_z, entry_x, entry_share, 0.0, 0.0)
+        return (False, T_mn, N, H, g, Gc, hc, m0, load0, load_z, entry_x, entry_share, 0.0, 0.0, on_sole)
     x, xd = o1[0], o1[1]
     total = load0[0] + load0[1]
     if np.isnan(entry_x):
@@ -423,7 +454,7 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
         for c in range(nz):
             G[r, c] = load_z[1, c]
         h[r] = exit_load + rate * (left - 1.0) - load0[1]
-    return (True, T_mn, N, H, g, G, h, m0, load0, load_z, entry_x, entry_share, progress, target)
+    return (True, T_mn, N, H, g, G, h, m0, load0, load_z, entry_x, entry_share, progress, target, on_sole)
 
 
 @njit(**_OPTS)

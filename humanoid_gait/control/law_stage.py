@@ -9,6 +9,8 @@ finite values). stage.command_interface says what the command is (control/api.py
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import NumericalFailure
@@ -64,7 +66,9 @@ class LawStage:
         if cmd.shape != (12,):
             raise NumericalFailure(f"law {self.name}: update returned shape {cmd.shape}, expected (12,) "
                                    f"({self.command_interface})", tick, PHASES[ph])
-        if not np.isfinite(cmd).all():
+        # the sum is finite when every entry is (up to overflow, which the exact test then clears); a
+        # numpy reduction costs more than the list
+        if not math.isfinite(sum(cmd.tolist())) and not np.isfinite(cmd).all():
             bad = ", ".join(f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(cmd)))
             raise NumericalFailure(f"law {self.name}: non-finite {self.command_interface} command on {bad}",
                                    tick, PHASES[ph])

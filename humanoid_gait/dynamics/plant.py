@@ -325,7 +325,7 @@ class Plant:
         T = np.asarray(torques, dtype=float)
         if T.shape != (12,):
             self._fail(f"torques must have 12 entries, got shape {T.shape}")
-        if not math.isfinite(T.sum()):           # one reduction; the exact test only when it flags
+        if not math.isfinite(sum(T.tolist())):   # a numpy reduction costs more; the exact test when it flags
             bad = [f"theta{i + 2}" for i in np.flatnonzero(~np.isfinite(T))]
             if bad:
                 self._fail(f"non-finite torque on {', '.join(bad)}")
