@@ -217,29 +217,30 @@ class ContactModel:
         level (the pad's centre is measured from the heel, hence the shift by d10)."""
         return support_rectangle(kin.origin(toe), kin.rotation(toe), *self._toe_pad)
 
-    def rectangles(self, kin, phase) -> dict[str, SupportRectangle]:
+    def rectangles(self, kin, phase, pivot_heel=None) -> dict[str, SupportRectangle]:
         """The flat foot's sole and, in double support, the pivoting foot's: its whole sole while its
         heel rests on the ground, its toe pad once the heel is up (pivot_on_sole; `phase`: a
-        model.phases.Phase, `kin`: the kinematics of its chain, with velocities). The soles are read
-        from the kinematics' arrays (the plant's per-tick path; equal to `sole`)."""
+        model.phases.Phase, `kin`: the kinematics of its chain, with velocities; `pivot_heel`: the
+        pivoting heel's (height, vertical speed) when the caller has them, else pivot_heel_state).
+        The soles are read from the kinematics' arrays (the plant's per-tick path; equal to `sole`)."""
         R, P, index = kin.R, kin.P, kin.index
         a = -self.a_ankle
         i = index[phase.flat_foot]
         out = {phase.flat_side: _sole_rectangle(R[i], P[i], a, *self._sole)}
         if phase.double_support:
             i = index[phase.swing_foot]
+            heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
             out[phase.swing_side] = (_sole_rectangle(R[i], P[i], a, *self._sole)
-                                     if pivot_on_sole(*pivot_heel_state(kin, phase, self.a_ankle),
-                                                      self.heel_contact_height)
+                                     if pivot_on_sole(*heel, self.heel_contact_height)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
 
-    def evaluate(self, kin, phase, ground: dict) -> dict[str, ContactState]:
+    def evaluate(self, kin, phase, ground: dict, pivot_heel=None) -> dict[str, ContactState]:
         """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench) on its
         rectangle of `rectangles`."""
         mu, fmin = self.mu, self.min_normal_force
         out = {}
-        for side, rect in self.rectangles(kin, phase).items():
+        for side, rect in self.rectangles(kin, phase, pivot_heel).items():
             w = ground[side]
             out[side] = _contact_state(rect, w.force.tolist(), w.moment.tolist(), w.cop, w.cop.tolist(), mu, fmin)
         return out

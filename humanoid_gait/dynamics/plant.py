@@ -332,12 +332,17 @@ class Plant:
         tc = self._tick_constants(self.phase)
         chain = tc.chain
         T = T * chain.active_mask                 # a copy, zero on joints outside the chain
-        kin = self.kinematics() if self.contact is not None else None   # the state of tick k
+        kin = heel = None
+        if self.contact is not None:
+            kin = self.kinematics()                           # the state of tick k
+            if tc.phase.double_support:   # the pivoting heel is a key point: its height and speed are kept
+                i = tc.phase.swing_heel
+                heel = (float(self._held_kinematics[5][i, 2]), float(self._held_kinematics[6][i, 2]))
         out = self._compiled_step(tc, T) if self.compiled else None
         if out is None:
             out = self._reference_step(chain, T)
         if kin is not None:
-            out.contacts = self.contact.evaluate(kin, tc.phase, out.ground)
+            out.contacts = self.contact.evaluate(kin, tc.phase, out.ground, heel)
         return out
 
     def _tick_constants(self, phase: int) -> "_TickConstants":
