@@ -151,6 +151,7 @@ class OptimalPredictiveController(ControlLaw):
         for tag in ("ss", "ds"):
             self.weights[tag] = tuple(np.asarray(opc[f"{k}_{tag}"], dtype=float)
                                       for k in ("h", "r", "s"))
+        self._combined: dict = {}
         self.ds_mode = str(opc.get("ds_mode", "constrained"))
         if self.ds_mode not in ("constrained", "thesis"):
             raise ValueError(f"opc.ds_mode = {self.ds_mode!r}: expected 'constrained' or 'thesis'")
@@ -166,25 +167,35 @@ class OptimalPredictiveController(ControlLaw):
                               np.append(r, float(opc["r_ds_heel"])),
                               np.concatenate([s, np.asarray(opc["s_ds_pivot"], dtype=float)]))
 
+    def _combined_args(self, ph: int) -> tuple:
+        """The feasible gait's per-phase kernel arguments (active joints, geometry, output spec,
+        weights, double support), built once."""
+        args = self._combined.get(ph)
+        if args is None:
+            chain = self.model.chain(ph)
+            ds = is_double_support(ph)
+            args = self._combined[ph] = (
+                chain.active, chain_geometry(self.model, chain).args, combined_spec(self.model, chain),
+                self.weights["ds_zmp" if ds else "ss_zmp"], ds)
+        return args
+
     def command(self, phase, q, qd, ref: Reference, points) -> np.ndarray:
         ph = phase_id(phase)
-        ds = is_double_support(ph)
-        chain = self.model.chain(ph)
-        root = root_origin_from_points(self.model, ph, points)
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
         dt = ref.dt
         if ref.labels[0] == "com.x":                 # the feasible gait's outputs (gait/zmp_reference.py)
-            geo = chain_geometry(self.model, chain)
-            m, local, C = combined_spec(self.model, chain)
-            h, r, s = self.weights["ds_zmp" if ds else "ss_zmp"]
-            qdd = kernels.command_combined(geo.forward, geo.is_x, geo.axes, geo.offsets, q[chain.active],
-                                           qd[chain.active], root, m, local, C,
+            act, geo, (m, local, C), (h, r, s), ds = self._combined_args(ph)
+            root = root_origin_from_points(self.model, ph, points)
+            qdd = kernels.command_combined(*geo, q[act], qd[act], root, m, local, C,
                                            np.asarray(ref.p_des, dtype=float),
                                            np.asarray(ref.v_des, dtype=float), h, r, s, dt, ds, self.rtol)
             u = np.zeros(12)
-            u[chain.active] = qdd
+            u[act] = qdd
             return u
+        ds = is_double_support(ph)
+        chain = self.model.chain(ph)
+        root = root_origin_from_points(self.model, ph, points)
         h, r, s = self.weights["ds" if ds else "ss"]
         if not (ds and self.ds_mode == "thesis"):
             geo = chain_geometry(self.model, chain)
