@@ -24,24 +24,12 @@ import numpy as np
 from numba import njit
 
 from ..dynamics.contact import pivot_on_sole
-from ..dynamics.jit_kernels import (_column_scale, _norm1, _upper_inverse_norm1_estimate, _upper_solve,
-                                    body_points, frames, joint_moments, newton_euler, point_velocities, rates)
+from ..dynamics.jit_kernels import (_column_scale, _norm1, _null_basis, _reflect, _upper_inverse_norm1_estimate,
+                                    _upper_solve, body_points, frames, joint_moments, newton_euler, point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
 _pivot_on_sole = njit(**_OPTS)(pivot_on_sole)       # the plant's support rule, compiled
-
-
-@njit(**_OPTS)
-def _reflect(x, v0, vv, j, top, y):
-    """y <- (I - 2 v v' / vv) y on rows j..top, v = (v0, x[j+1..top]) a Householder vector."""
-    d = v0 * y[j]
-    for i in range(j + 1, top + 1):
-        d += x[i] * y[i]
-    f = 2.0 * d / vv
-    y[j] -= f * v0
-    for i in range(j + 1, top + 1):
-        y[i] -= f * x[i]
 
 
 @njit(**_OPTS)
@@ -84,47 +72,6 @@ def _householder_envelope(Mt, Bt):
         for k in range(Bt.shape[0]):
             _reflect(x, v0, vv, j, top, Bt[k])
     return True
-
-
-@njit(**_OPTS)
-def _null_basis(Mt):
-    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
-    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
-    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
-    k, n = Mt.shape
-    V = Mt.copy()
-    v0s = np.empty(k)
-    vvs = np.empty(k)
-    diag = np.empty(k)
-    for j in range(k):
-        x = V[j]
-        s = 0.0
-        for i in range(j, n):
-            s += x[i] * x[i]
-        alpha = -math.copysign(math.sqrt(s), x[j])
-        v0s[j] = x[j] - alpha
-        vvs[j] = s - x[j] * x[j] + v0s[j] * v0s[j]
-        diag[j] = alpha
-        if vvs[j] == 0.0:
-            continue
-        for c in range(j + 1, k):
-            _reflect(x, v0s[j], vvs[j], j, n - 1, V[c])
-    big = 0.0
-    for j in range(k):
-        big = max(big, abs(diag[j]))
-    Z = np.zeros((n, n - k))
-    for j in range(k):
-        if not abs(diag[j]) > 1e-12 * big:
-            return False, Z
-    for c in range(n - k):               # Z[:, c] = H_0 ... H_{k-1} e_{k+c}
-        z = np.zeros(n)
-        z[k + c] = 1.0
-        for j in range(k - 1, -1, -1):
-            if vvs[j] != 0.0:
-                _reflect(V[j], v0s[j], vvs[j], j, n - 1, z)
-        for i in range(n):
-            Z[i, c] = z[i]
-    return True, Z
 
 
 @njit(**_OPTS)

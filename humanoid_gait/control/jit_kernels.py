@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..dynamics.jit_kernels import body_points, frames, point_biases, point_jacobians, rates
+from ..dynamics.jit_kernels import (_apply_q, _householder_rows, body_points, frames, point_biases,
+                                    point_jacobians, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -56,6 +57,39 @@ def _minimise_constrained(G, K, Phi, rhs, rtol):
     N = np.ascontiguousarray(Vt[rank:].T)
     z = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ x_p + K))
     return x_p + N @ z
+
+
+@njit(**_OPTS)
+def _minimise_constrained_qr(G, K, Phi, rhs, rtol):
+    """_minimise_constrained by a Householder QR of Phi' (Phi' = Q R: x_p = Q1 R'^-1 rhs, N = Q2)
+    instead of an SVD (a 6 x 11 SVD costs as much as the rest of the command); the same minimum,
+    to rounding. A Phi that is not of full row rank by this QR's diagonal (relative rtol) takes the
+    SVD path, which decides its rank."""
+    k, n = Phi.shape
+    V = Phi.copy()
+    v0s, vvs, diag = _householder_rows(V)
+    big = 0.0
+    for j in range(k):
+        big = max(big, abs(diag[j]))
+    for j in range(k):
+        if not abs(diag[j]) > rtol * big:
+            return _minimise_constrained(G, K, Phi, rhs, rtol)
+    x_p = np.zeros(n)                    # R' y = rhs, R[i, j] = V[j, i] (i < j), R[j, j] = diag[j]
+    for j in range(k):
+        acc = rhs[j]
+        for i in range(j):
+            acc -= V[j, i] * x_p[i]
+        x_p[j] = acc / diag[j]
+    _apply_q(V, v0s, vvs, x_p)           # x_p = Q [y; 0]
+    N = np.zeros((n, n - k))
+    z = np.empty(n)
+    for c in range(n - k):
+        z[:] = 0.0
+        z[k + c] = 1.0
+        _apply_q(V, v0s, vvs, z)
+        N[:, c] = z
+    w = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ x_p + K))
+    return x_p + N @ w
 
 
 @njit(**_OPTS)
@@ -139,7 +173,7 @@ def command_combined(forward, is_x, axes, offsets, q, qd, root, m, local, C, p_d
         return _minimise(G, K)
     omega, v_joint, wdot, alpha_b = rates(W, O, qd)
     Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
-    return _minimise_constrained(G, K, Phi, rhs, rtol)
+    return _minimise_constrained_qr(G, K, Phi, rhs, rtol)
 
 
 def warm() -> None:

@@ -407,6 +407,77 @@ def project_loop(forward, is_x, axes, offsets, q, qd, root, anchor, tol, rtol, m
 
 
 @njit(**_OPTS)
+def _reflect(x, v0, vv, j, top, y):
+    """y <- (I - 2 v v' / vv) y on rows j..top, v = (v0, x[j+1..top]) a Householder vector."""
+    d = v0 * y[j]
+    for i in range(j + 1, top + 1):
+        d += x[i] * y[i]
+    f = 2.0 * d / vv
+    y[j] -= f * v0
+    for i in range(j + 1, top + 1):
+        y[i] -= f * x[i]
+
+
+@njit(**_OPTS)
+def _householder_rows(V):
+    """Householder QR, in place, of M (n x k) given as its columns V (k, n): afterwards row j of V
+    holds reflector j (entries j+1..n-1, with v0s[j]) and diag[j] = R[j, j], V[j, i] = R[i, j] for
+    i < j. Returns (v0s, vvs, diag); vvs[j] = |v_j|^2 is 0 for a zero column (no reflection)."""
+    k, n = V.shape
+    v0s = np.empty(k)
+    vvs = np.empty(k)
+    diag = np.empty(k)
+    for j in range(k):
+        x = V[j]
+        s = 0.0
+        for i in range(j, n):
+            s += x[i] * x[i]
+        alpha = -math.copysign(math.sqrt(s), x[j])
+        v0s[j] = x[j] - alpha
+        vvs[j] = s - x[j] * x[j] + v0s[j] * v0s[j]
+        diag[j] = alpha
+        if vvs[j] == 0.0:
+            continue
+        for c in range(j + 1, k):
+            _reflect(x, v0s[j], vvs[j], j, n - 1, V[c])
+    return v0s, vvs, diag
+
+
+@njit(**_OPTS)
+def _apply_q(V, v0s, vvs, z):
+    """z <- Q z, Q = H_0 ... H_{k-1} the reflectors of _householder_rows."""
+    n = z.shape[0]
+    for j in range(V.shape[0] - 1, -1, -1):
+        if vvs[j] != 0.0:
+            _reflect(V[j], v0s[j], vvs[j], j, n - 1, z)
+
+
+@njit(**_OPTS)
+def _null_basis(Mt):
+    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
+    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
+    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
+    k, n = Mt.shape
+    V = Mt.copy()
+    v0s, vvs, diag = _householder_rows(V)
+    big = 0.0
+    for j in range(k):
+        big = max(big, abs(diag[j]))
+    Z = np.zeros((n, n - k))
+    for j in range(k):
+        if not abs(diag[j]) > 1e-12 * big:
+            return False, Z
+    z = np.empty(n)
+    for c in range(n - k):               # Z[:, c] = Q e_{k+c}
+        z[:] = 0.0
+        z[k + c] = 1.0
+        _apply_q(V, v0s, vvs, z)
+        for i in range(n):
+            Z[i, c] = z[i]
+    return True, Z
+
+
+@njit(**_OPTS)
 def _column_scale(M):
     """Column 2-norms of M (1 for a zero column): the equilibration of the rank-revealing solves."""
     scale = np.empty(M.shape[1])
