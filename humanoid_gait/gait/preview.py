@@ -71,11 +71,12 @@ class CartTablePreview:
             plan = np.concatenate([plan, pad])
         # the preview terms of every step at once (a correlation of the plan with f), then the
         # closed loop x_{k+1} = Ac x_k + B w_k in closed form: x_k = Ac^k x0 + sum_j Ac^(k-1-j) B w_j
-        windows = np.lib.stride_tricks.sliding_window_view(plan[1:steps + self.N], self.N, axis=0)
-        w = windows @ self.f                                  # (steps, m)
+        # (np.correlate per axis: a sliding-window view costs ~0.1 ms to set up, the whole sum less)
+        w = np.stack([np.correlate(plan[1:steps + self.N, m], self.f, mode="valid")
+                      for m in range(plan.shape[1])], axis=1)  # (steps, m)
         powers, impulse = self._closed_loop(steps)
         x0 = np.asarray(x0, dtype=float)
-        out = np.einsum("kab,bm->kam", powers[:steps + 1], x0)
+        out = powers[:steps + 1] @ x0
         for a in range(3):
             for m in range(w.shape[1]):
                 out[1:, a, m] += np.convolve(impulse[:steps, a], w[:, m])[:steps]
