@@ -25,7 +25,8 @@ from numba import njit
 
 from ..dynamics.contact import pivot_on_sole
 from ..dynamics.jit_kernels import (_column_scale, _norm1, _null_basis, _reflect, _upper_inverse_norm1_estimate,
-                                    _upper_solve, body_points, frames, joint_moments, newton_euler, point_velocities, rates)
+                                    _upper_solve, body_points, frames, joint_moments, newton_euler,
+                                    point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -166,7 +167,8 @@ def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args
             A_T[i, j] = A12[i, act[j]]
         rhs[i] = acc
     # reactions eliminated as in _min_norm_torques: QR of the column-scaled Gamma_P (Householder on
-    # its sparse columns, Q applied to [A_T | rhs] instead of formed), its columns permuted so the toe joint's reactions come last: a null direction changes the
+    # its sparse columns, Q applied to [A_T | rhs] instead of formed), its columns permuted so the
+    # toe joint's reactions come last: a null direction changes the
     # toe's wrench through them alone (back substitution of the last rows), and the flat foot's by
     # the opposite (the total ground wrench is the motion's)
     (n_joints, con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..dynamics.jit_kernels import (_apply_q, _householder_rows, body_points, frames, point_biases,
-                                    point_jacobians, rates)
+from ..dynamics.jit_kernels import (_apply_q, _complement, _full_rank, _householder_rows, body_points, frames,
+                                    point_biases, point_jacobians, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -68,12 +68,8 @@ def _minimise_constrained_qr(G, K, Phi, rhs, rtol):
     k, n = Phi.shape
     V = Phi.copy()
     v0s, vvs, diag = _householder_rows(V)
-    big = 0.0
-    for j in range(k):
-        big = max(big, abs(diag[j]))
-    for j in range(k):
-        if not abs(diag[j]) > rtol * big:
-            return _minimise_constrained(G, K, Phi, rhs, rtol)
+    if not _full_rank(diag, rtol):
+        return _minimise_constrained(G, K, Phi, rhs, rtol)
     x_p = np.zeros(n)                    # R' y = rhs, R[i, j] = V[j, i] (i < j), R[j, j] = diag[j]
     for j in range(k):
         acc = rhs[j]
@@ -81,13 +77,7 @@ def _minimise_constrained_qr(G, K, Phi, rhs, rtol):
             acc -= V[j, i] * x_p[i]
         x_p[j] = acc / diag[j]
     _apply_q(V, v0s, vvs, x_p)           # x_p = Q [y; 0]
-    N = np.zeros((n, n - k))
-    z = np.empty(n)
-    for c in range(n - k):
-        z[:] = 0.0
-        z[k + c] = 1.0
-        _apply_q(V, v0s, vvs, z)
-        N[:, c] = z
+    N = _complement(V, v0s, vvs)
     w = -np.linalg.solve(N.T @ G @ N, N.T @ (G @ x_p + K))
     return x_p + N @ w
 

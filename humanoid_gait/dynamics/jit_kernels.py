@@ -453,20 +453,23 @@ def _apply_q(V, v0s, vvs, z):
 
 
 @njit(**_OPTS)
-def _null_basis(Mt):
-    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
-    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
-    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
-    k, n = Mt.shape
-    V = Mt.copy()
-    v0s, vvs, diag = _householder_rows(V)
+def _full_rank(diag, rtol):
+    """Whether every |R[j, j]| of a Householder QR is above rtol times the largest."""
     big = 0.0
-    for j in range(k):
+    for j in range(diag.shape[0]):
         big = max(big, abs(diag[j]))
+    for j in range(diag.shape[0]):
+        if not abs(diag[j]) > rtol * big:
+            return False
+    return True
+
+
+@njit(**_OPTS)
+def _complement(V, v0s, vvs):
+    """Z (n, n - k): the last n - k columns of Q = H_0 ... H_{k-1} (_householder_rows), an
+    orthonormal basis of the vectors orthogonal to M's columns."""
+    k, n = V.shape
     Z = np.zeros((n, n - k))
-    for j in range(k):
-        if not abs(diag[j]) > 1e-12 * big:
-            return False, Z
     z = np.empty(n)
     for c in range(n - k):               # Z[:, c] = Q e_{k+c}
         z[:] = 0.0
@@ -474,8 +477,19 @@ def _null_basis(Mt):
         _apply_q(V, v0s, vvs, z)
         for i in range(n):
             Z[i, c] = z[i]
-    return True, Z
+    return Z
 
+
+@njit(**_OPTS)
+def _null_basis(Mt):
+    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
+    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
+    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
+    V = Mt.copy()
+    v0s, vvs, diag = _householder_rows(V)
+    if not _full_rank(diag, 1e-12):
+        return False, np.zeros((Mt.shape[1], Mt.shape[1] - Mt.shape[0]))
+    return True, _complement(V, v0s, vvs)
 
 @njit(**_OPTS)
 def _column_scale(M):
