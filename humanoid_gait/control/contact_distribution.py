@@ -28,8 +28,9 @@ import math
 import numpy as np
 
 from ..dynamics.contact import FootGeometry
+from ..dynamics.newton_euler import chain_layout
 from ..model.phases import Phase
-from ..dynamics.solve import stage_kernel_args
+from ..dynamics.solve import ground_kernel_args, stage_kernel_args
 
 DISTRIBUTIONS = ("min_norm", "contact_qp")
 SOLVERS = ("daqp", "quadprog", "proxsuite", "osqp")
@@ -211,6 +212,45 @@ def make_solver(name: str):
                           f"package ({exc}); pinned: daqp==0.11.0 (requirements.txt)") from exc
 
 
+def toe_to_flat_order(model, chain) -> tuple:
+    """The body-by-body elimination of contact_kernels._toe_wrench_family for a double-support
+    chain (serial: every moving body between two joints): (order_rows (6,): each body's first
+    Newton-Euler row, from the pivoting toe's body to the flat foot's neighbour; order_cols (6, 6):
+    the unknowns of each body's joint nearer the flat foot, indices into x = [reactions; torques];
+    free_cols (6,): the toe joint's unknowns). A joint's unknowns are its force (3), its constraint
+    moments and its torques (3 together)."""
+    lay = chain_layout(model, chain)
+    r = lay.n_react
+    act_pos = {int(k): i for i, k in enumerate(chain.active)}
+
+    def unknowns(ij: int) -> list[int]:
+        jt = chain.joints[ij]
+        fs, ms = lay.slices[jt.name]
+        cols = list(range(fs.start, fs.stop)) + list(range(ms.start, ms.stop))
+        cols += [r + act_pos[k - 2] for k in jt.thetas]
+        if len(cols) != 6:
+            raise ValueError(f"joint {jt.name}: {len(cols)} unknowns, expected 6")
+        return cols
+
+    joints_of = {}
+    for r0, ij, _s, *_ in lay.incidence:
+        joints_of.setdefault(r0, []).append(ij)
+    toe = ground_kernel_args(model, chain, model.params.gravity)[4]
+    order_rows, order_cols, done = [], [], toe
+    remaining = dict(joints_of)
+    while remaining:
+        r0 = next((row for row, js in remaining.items() if done in js), None)
+        if r0 is None or len(remaining[r0]) != 2:
+            raise ValueError("the double-support chain is not serial")
+        nxt = [j for j in remaining.pop(r0) if j != done][0]
+        order_rows.append(r0)
+        order_cols.append(unknowns(nxt))
+        done = nxt
+    i64 = np.int64
+    return (np.array(order_rows, dtype=i64), np.array(order_cols, dtype=i64),
+            np.array(unknowns(toe), dtype=i64))
+
+
 class _ChainConstants:
     """What does not change between ticks for one double-support chain."""
 
@@ -236,6 +276,7 @@ class _ChainConstants:
         self.o1_index = int(chain.body_index[1])
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
+        self.order_rows, self.order_cols, self.free_cols = toe_to_flat_order(model, chain)
 
 
 class ContactDistribution:
@@ -307,7 +348,7 @@ class ContactDistribution:
         return cc, self._kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
                                 self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
                                 cc.flat_centre, toe_cx, cc.o1_index, cc.C_flat, cc.b_flat,
-                                C_toe, b_toe)
+                                C_toe, b_toe, cc.order_rows, cc.order_cols, cc.free_cols)
 
     def torques(self, chain, q_a, qd_a, u_a, w_a, rtol, pivot_on_sole: bool = False,
                 heel_contact_height: float | None = None):
@@ -338,7 +379,8 @@ class ContactDistribution:
                                             self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
                                             cc.flat_centre, cc.o1_index, cc.C_flat, cc.b_flat, cc.sole_cx,
                                             cc.C_toe, cc.b_toe, cc.toe_cx, cc.pivot_foot, cc.heel_local,
-                                            mode, height, entry_x, entry_share, self.exit_x, self.dt,
+                                            mode, height, cc.order_rows, cc.order_cols, cc.free_cols,
+                                            entry_x, entry_share, self.exit_x, self.dt,
                                             self.rho, self.rate, self.exit_load, prev_lead,
                                             loads.get(trail, math.nan))
         if not ok:

@@ -1,9 +1,8 @@
 """Compiled part of the double-support contact distribution (control/contact_distribution.py).
 
 One call per double-support tick builds, at (q, qd) for the command u, everything the QP needs:
-the weighted minimum-norm torques T_mn (3.135, the same elimination as
-dynamics/jit_kernels._min_norm_torques), a W-orthonormal basis N of the torques that leave the
-motion unchanged (A N = 0, N' W N = I), so every torque realising u is T = T_mn + N z, and the
+the weighted minimum-norm torques T_mn (3.135), a W-orthonormal basis N of the torques that leave
+the motion unchanged (A N = 0, N' W N = I), so every torque realising u is T = T_mn + N z, and the
 ground wrenches on both feet as affine functions of z:
 
     w_i(z) = w0_i + Wz_i z     (i = 0 the flat foot, 1 the pivoting toe; 6-vectors (f, tau) of the
@@ -12,6 +11,14 @@ ground wrenches on both feet as affine functions of z:
 
 and the contact rows G_i z <= h_i of both feet (G_i = C_i Wz_i, h_i = b_i - C_i w0_i) from the
 constant coefficient matrices C_i, b_i of contact_distribution.cone_rows.
+
+The family comes from the chain's structure rather than from an elimination of the whole system:
+the double-support chain is serial (flat foot, shank, thigh, HAT, thigh, shank, pivoting foot, toe),
+so once the toe joint's six unknowns y are fixed (force, constraint moments, torque), each body's six
+Newton-Euler rows give the six unknowns of its joint nearer the flat foot. Every reaction and torque
+is then affine in y (_toe_wrench_family), T = T0 + L y, and the weighted minimum norm over y is a
+6 x 6 Cholesky. This is the same set as the thesis's A T = C (3.123-3.135) and gives the same
+problem to ~1e-14, at about half the cost of the QR of Gamma_P.
 
 JIT only (numba, cached on disk); it is not part of the AOT module (kernel_backend.SOURCES), so a
 process that runs it needs numba. Called with the argument tuples of solve.stage_kernel_args.
@@ -24,55 +31,12 @@ import numpy as np
 from numba import njit
 
 from ..dynamics.contact import pivot_on_sole
-from ..dynamics.jit_kernels import (_column_scale, _norm1, _null_basis, _reflect, _upper_inverse_norm1_estimate,
-                                    _upper_solve, body_points, frames, joint_moments, newton_euler,
+from ..dynamics.jit_kernels import (_upper_solve, body_points, frames, joint_moments, newton_euler,
                                     point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 
 _pivot_on_sole = njit(**_OPTS)(pivot_on_sole)       # the plant's support rule, compiled
-
-
-@njit(**_OPTS)
-def _householder_envelope(Mt, Bt):
-    """Householder QR of M (m x r, given as its columns Mt (r, m)) applied to B (m x k, given as Bt
-    (k, m)), in place: afterwards R[i, j] = Mt[j, i] (i <= j) and Bt holds the columns of Q'B. Q is
-    never formed. Each column's nonzero rows are tracked as a range, so a reflector touches only
-    the columns it meets and only its own rows: M (the reactions' columns of the Newton-Euler
-    system) is sparse, a few rows per joint. Returns False when a column of R is exactly zero."""
-    r, m = Mt.shape
-    lo = np.empty(r, dtype=np.int64)
-    hi = np.empty(r, dtype=np.int64)
-    for k in range(r):
-        lo[k], hi[k] = m, -1
-        for i in range(m):
-            if Mt[k, i] != 0.0:
-                if lo[k] == m:
-                    lo[k] = i
-                hi[k] = i
-    for j in range(r):
-        x = Mt[j]
-        top = max(hi[j], j)
-        s = 0.0
-        for i in range(j, top + 1):
-            s += x[i] * x[i]
-        if s == 0.0:
-            return False
-        alpha = -math.copysign(math.sqrt(s), x[j])
-        v0 = x[j] - alpha
-        vv = s - x[j] * x[j] + v0 * v0            # |v|^2, v = (v0, x[j+1..top])
-        x[j] = alpha
-        if vv == 0.0:
-            continue
-        for k in range(j + 1, r):
-            if hi[k] < j or lo[k] > top:
-                continue
-            _reflect(x, v0, vv, j, top, Mt[k])
-            lo[k] = min(lo[k], j)
-            hi[k] = max(hi[k], top)
-        for k in range(Bt.shape[0]):
-            _reflect(x, v0, vv, j, top, Bt[k])
-    return True
 
 
 @njit(**_OPTS)
@@ -124,26 +88,92 @@ def _wrenches(R, Pos, reactions, torques, moments_args, ground_args, flat_centre
 
 
 @njit(**_OPTS)
+def _toe_wrench_family(Gm, K, A12, rows, act, u, order_rows, order_cols, free_cols):
+    """Every reaction and torque that realises u, as affine functions of the toe joint's six
+    unknowns (its force, constraint moments and torque): the Newton-Euler rows
+    [Gamma_P | -A_T] [P; T] = K - Gamma_q u of the serial chain solved body by body from the
+    welded toe to the flat foot, each body's 6 rows for the 6 unknowns of its joint nearer the
+    flat foot (order_rows: each body's first row; order_cols: those unknowns, indices into
+    x = [P; T]; free_cols: the toe joint's). Returns (ok, X (7, r + n)): X[0] at y = 0, X[1 + c]
+    the change per unit y_c; ok False when a body's 6 x 6 block is singular (relative 1e-12)."""
+    n = act.shape[0]
+    r = Gm.shape[1] - n
+    nx = r + n
+    Mx = np.empty((rows, nx))
+    b = np.empty(rows)
+    for i in range(rows):
+        acc = K[i]
+        for j in range(n):
+            acc -= Gm[i, j] * u[j]
+            Mx[i, r + j] = -A12[i, act[j]]
+        b[i] = acc
+        for j in range(r):
+            Mx[i, j] = Gm[i, n + j]
+    nz = free_cols.shape[0]
+    X = np.zeros((nz + 1, nx))
+    for c in range(nz):
+        X[1 + c, free_cols[c]] = 1.0
+    Aug = np.empty((6, 6 + nz + 1))              # a body's block and its nz + 1 right-hand sides
+    for s in range(order_rows.shape[0]):
+        r0 = order_rows[s]
+        cols = order_cols[s]
+        scale = 0.0
+        for i in range(6):
+            for j in range(6):
+                Aug[i, j] = Mx[r0 + i, cols[j]]
+                scale = max(scale, abs(Aug[i, j]))
+            for k in range(nz + 1):
+                acc = b[r0 + i] if k == 0 else 0.0
+                xk = X[k]
+                for j in range(nx):
+                    acc -= Mx[r0 + i, j] * xk[j]
+                Aug[i, 6 + k] = acc
+        # Gaussian elimination with partial pivoting on the 6 x 6 block
+        for c in range(6):
+            p = c
+            for i in range(c + 1, 6):
+                if abs(Aug[i, c]) > abs(Aug[p, c]):
+                    p = i
+            if not abs(Aug[p, c]) > 1e-12 * scale:
+                return False, X
+            if p != c:
+                for j in range(c, 7 + nz):
+                    Aug[c, j], Aug[p, j] = Aug[p, j], Aug[c, j]
+            for i in range(c + 1, 6):
+                f = Aug[i, c] / Aug[c, c]
+                for j in range(c + 1, 7 + nz):
+                    Aug[i, j] -= f * Aug[c, j]
+        for k in range(nz + 1):
+            for i in range(5, -1, -1):
+                acc = Aug[i, 6 + k]
+                for j in range(i + 1, 6):
+                    acc -= Aug[i, j] * X[k, cols[j]]
+                X[k, cols[i]] = acc / Aug[i, i]
+    return True, X
+
+
+@njit(**_OPTS)
 def ds_problem(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u, weights, rtol,
-               flat_centre, toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe):
+               flat_centre, toe_cx, o1_index, C_flat, b_flat, C_toe, b_toe, order_rows, order_cols, free_cols):
     """The double-support distribution problem at (q, qd) for the command u (chain order).
 
     Returns (ok, T_mn (n,), N (n, 6), w0 (2, 6), Wz (2, 6, 6), G (m, 6), h (m,), o1 (x, xdot)),
-    G z <= h the contact rows of both feet stacked (flat foot first). ok is False when Gamma_P
-    is numerically rank deficient (zero roll, as in _min_norm_torques) or A loses rank: the
-    caller falls back to the minimum-norm path."""
+    G z <= h the contact rows of both feet stacked (flat foot first). ok is False when a body's
+    block is singular or a direction of y changes no torque (L'WL singular relative to rtol: zero
+    roll, where the yaw moment's split is indeterminate): the caller falls back to the
+    minimum-norm path."""
     forward, is_x, axes, offsets = geo
     R, Pos, W, O = frames(forward, is_x, axes, offsets, q, root)
     omega, v_joint, wdot, alpha_b = rates(W, O, qd)
     return _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args, ground_args,
                           qd, gravity, rows, act, u, weights, rtol, flat_centre, toe_cx, o1_index, C_flat,
-                          b_flat, C_toe, b_toe)
+                          b_flat, C_toe, b_toe, order_rows, order_cols, free_cols)
 
 
 @njit(**_OPTS)
 def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args, ground_args, qd,
                    gravity, rows, act, u, weights, rtol, flat_centre, toe_cx, o1_index, C_flat, b_flat,
-                   C_toe, b_toe):
+                   C_toe, b_toe, order_rows, order_cols, free_cols):
     """ds_problem at the chain's frames and rates (jit_kernels.frames, rates)."""
     (body, mass, com, inertia, n_cols, inc_body, inc_joint, inc_sign, inc_fcol, joint_point,
      con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body, act_axis, closed) = ne
@@ -156,142 +186,65 @@ def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args
     m_rows = C_flat.shape[0] + C_toe.shape[0]
     bad = (False, np.zeros(n), np.zeros((n, nz)), np.zeros((2, 6)), np.zeros((2, 6, nz)),
            np.zeros((m_rows, nz)), np.zeros(m_rows), np.zeros(2))
-    Gp = np.ascontiguousarray(Gm[:rows, n:])
-    r = Gp.shape[1]
-    A_T = np.empty((rows, n))
-    rhs = np.empty(rows)
-    for i in range(rows):
-        acc = K[i]
-        for j in range(n):
-            acc -= Gm[i, j] * u[j]
-            A_T[i, j] = A12[i, act[j]]
-        rhs[i] = acc
-    # reactions eliminated as in _min_norm_torques: QR of the column-scaled Gamma_P (Householder on
-    # its sparse columns, Q applied to [A_T | rhs] instead of formed), its columns permuted so the
-    # toe joint's reactions come last: a null direction changes the
-    # toe's wrench through them alone (back substitution of the last rows), and the flat foot's by
-    # the opposite (the total ground wrench is the motion's)
-    (n_joints, con_joint, con_body, con_axis, con_col, act_joint, act_torque, act_body,
-     act_axis) = moments_args
-    toe = ground_args[4]
-    n_tail = 3
-    for i in range(con_joint.shape[0]):
-        if con_joint[i] == toe:
-            n_tail += 1
-    tail = np.empty(n_tail, dtype=np.int64)
-    tail[0], tail[1], tail[2] = 3 * toe, 3 * toe + 1, 3 * toe + 2
-    t = 3
-    for i in range(con_joint.shape[0]):
-        if con_joint[i] == toe:
-            tail[t] = con_col[i] - n
-            t += 1
-    perm = np.empty(r, dtype=np.int64)
-    is_tail = np.zeros(r, dtype=np.bool_)
-    for i in range(n_tail):
-        is_tail[tail[i]] = True
-    t = 0
-    for j in range(r):
-        if not is_tail[j]:
-            perm[t] = j
-            t += 1
-    for i in range(n_tail):
-        perm[r - n_tail + i] = tail[i]
-    scale = _column_scale(Gp)
-    Mt = np.empty((r, rows))                        # the permuted, scaled columns of Gamma_P
-    for j in range(r):
-        inv = 1.0 / scale[perm[j]]
-        for i in range(rows):
-            Mt[j, i] = Gp[i, perm[j]] * inv
-    Bt = np.empty((n + 1, rows))                    # [A_T | rhs] by columns: Q' of them below
-    for i in range(rows):
-        for j in range(n):
-            Bt[j, i] = A_T[i, j]
-        Bt[n, i] = rhs[i]
-    if not _householder_envelope(Mt, Bt):
+    r = Gm.shape[1] - n
+    ok, X = _toe_wrench_family(Gm, K, A12, rows, act, u, order_rows, order_cols, free_cols)
+    if not ok:
         return bad
-    Rr = np.zeros((r, r))
-    for j in range(r):
-        for i in range(j + 1):
-            Rr[i, j] = Mt[j, i]
-    if not 1.0 / (_norm1(Rr) * _upper_inverse_norm1_estimate(Rr)) > rtol:
-        return bad
-    k = rows - r
-    A = np.empty((k, n))                            # the thesis's A (5 x n), A T = C: the rows of
-    C = np.empty(k)                                 # Q'[A_T | rhs] below Gamma_P's range
-    for i in range(k):
-        for j in range(n):
-            A[i, j] = Bt[j, r + i]
-        C[i] = -Bt[n, r + i]
-    winv = 1.0 / weights
-    AWA = (A * winv) @ A.T
-    lam_val, lam_vec = np.linalg.eigh(AWA)
-    cut = lam_val.shape[0] * 2.220446049250313e-16 * max(abs(lam_val[0]), abs(lam_val[-1]))
-    y = lam_vec.T @ C
-    for i in range(k):
-        y[i] = y[i] / lam_val[i] if abs(lam_val[i]) > cut else 0.0
-    T_mn = winv * (A.T @ (lam_vec @ y))
-    # W-orthonormal null space of A: N = W^-1/2 Z, Z orthonormal and orthogonal to (A W^-1/2)'
-    ws = np.sqrt(winv)
-    M2t = np.empty((k, n))
-    for j in range(k):
+    # T = T0 + L y over the toe joint's six unknowns y; the weighted minimum norm and a
+    # W-orthonormal basis: L'WL = Rc'Rc (Cholesky), y = y_mn + Rc^-1 z, N = L Rc^-1, N'WN = I
+    T0 = X[0, r:].copy()
+    L = np.ascontiguousarray(X[1:, r:].T)                 # (n, 6)
+    H = np.zeros((nz, nz))
+    g0 = np.zeros(nz)
+    for a in range(nz):
         for i in range(n):
-            M2t[j, i] = A[j, i] * ws[i]
-    good, Z = _null_basis(M2t)
-    if not good:
-        return bad
+            wl = weights[i] * L[i, a]
+            g0[a] += wl * T0[i]
+            for c in range(nz):
+                H[a, c] += wl * L[i, c]
+    Rc = np.zeros((nz, nz))
+    big = 0.0
+    for a in range(nz):
+        big = max(big, H[a, a])
+    for j in range(nz):                                    # H = Rc'Rc
+        d = H[j, j]
+        for k in range(j):
+            d -= Rc[k, j] * Rc[k, j]
+        if not d > rtol * big:                             # a direction that changes no torque
+            return bad                                     # (zero roll): the min-norm path decides
+        Rc[j, j] = np.sqrt(d)
+        for c in range(j + 1, nz):
+            acc = H[j, c]
+            for k in range(j):
+                acc -= Rc[k, j] * Rc[k, c]
+            Rc[j, c] = acc / Rc[j, j]
+    y_mn = -_upper_solve(Rc, _upper_solve(Rc, g0, True), False)
+    T_mn = T0 + L @ y_mn
     N = np.empty((n, nz))
-    for i in range(n):
-        for j in range(nz):
-            N[i, j] = ws[i] * Z[i, j]
-    # reactions of T_mn (with the motion's known terms): both feet's wrenches
+    for i in range(n):                                     # N Rc = L, row by row
+        N[i] = _upper_solve(Rc, L[i].copy(), True)
+    # both feet's wrenches at T_mn (with the motion's known terms), and per toe unknown
     T12 = np.zeros(12)
     for j in range(n):
         T12[act[j]] = T_mn[j]
-    b0 = np.empty(r)
-    for i in range(r):
-        acc = Bt[n, i]
-        for j in range(n):
-            acc += Bt[j, i] * T_mn[j]
-        b0[i] = acc
-    y0 = _upper_solve(Rr, b0, False)
-    P0 = np.empty(r)
-    for j in range(r):
-        P0[perm[j]] = y0[j] / scale[perm[j]]
-    w0 = _wrenches(R, Pos, P0, T12, moments_args, ground_args, flat_centre, toe_cx, True)
-    # each null direction: the toe's reactions from the last n_tail rows of R, then its wrench
-    hx, hy = R[n, 0, 0], R[n, 1, 0]
-    hn = np.sqrt(hx * hx + hy * hy)
-    ch, sh = hx / hn, hy / hn
-    e0 = Pos[n, 0] + toe_cx * ch - flat_centre[0]          # toe centre - flat centre
-    e1 = Pos[n, 1] + toe_cx * sh - flat_centre[1]
-    e2 = -flat_centre[2]
-    Rt = np.ascontiguousarray(Rr[r - n_tail:, r - n_tail:])
-    Wz = np.empty((2, 6, nz))
-    Pc = np.zeros(r)
-    bt = np.empty(n_tail)
+    P_mn = X[0, :r].copy()
     for c in range(nz):
-        for i in range(n_tail):                          # the tail rows of Q' A_T N[:, c]
-            acc = 0.0
-            for j in range(n):
-                acc += Bt[j, r - n_tail + i] * N[j, c]
-            bt[i] = acc
-        yt = _upper_solve(Rt, bt, False)
-        for i in range(n_tail):
-            Pc[tail[i]] = yt[i] / scale[tail[i]]
+        for i in range(r):
+            P_mn[i] += X[1 + c, i] * y_mn[c]
+    w0 = _wrenches(R, Pos, P_mn, T12, moments_args, ground_args, flat_centre, toe_cx, True)
+    Wy = np.empty((2, 6, nz))
+    for c in range(nz):
         for j in range(n):
-            T12[act[j]] = N[j, c]
-        wc = _wrenches(R, Pos, Pc, T12, moments_args, ground_args, flat_centre, toe_cx, False)
+            T12[act[j]] = L[j, c]
+        wc = _wrenches(R, Pos, X[1 + c, :r].copy(), T12, moments_args, ground_args, flat_centre, toe_cx,
+                       False)
+        for f in range(2):
+            for a in range(6):
+                Wy[f, a, c] = wc[f, a]
+    Wz = np.empty((2, 6, nz))                              # Wz Rc = Wy
+    for f in range(2):
         for a in range(6):
-            Wz[1, a, c] = wc[1, a]
-        # the flat foot: minus the toe's change, in the earth frame about the flat centre
-        f0 = ch * wc[1, 0] - sh * wc[1, 1]
-        f1 = sh * wc[1, 0] + ch * wc[1, 1]
-        f2 = wc[1, 2]
-        m0 = ch * wc[1, 3] - sh * wc[1, 4] + e1 * f2 - e2 * f1
-        m1 = sh * wc[1, 3] + ch * wc[1, 4] + e2 * f0 - e0 * f2
-        m2 = wc[1, 5] + e0 * f1 - e1 * f0
-        Wz[0, 0, c], Wz[0, 1, c], Wz[0, 2, c] = -f0, -f1, -f2
-        Wz[0, 3, c], Wz[0, 4, c], Wz[0, 5, c] = -m0, -m1, -m2
+            Wz[f, a] = _upper_solve(Rc, Wy[f, a].copy(), True)
     # contact rows: C_i (w0_i + Wz_i z) <= b_i
     G = np.empty((m_rows, nz))
     h = np.empty(m_rows)
@@ -322,7 +275,7 @@ def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args
 @njit(**_OPTS)
 def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u, weights, rtol,
           flat_centre, o1_index, C_flat, b_flat, sole_cx, C_toe, b_toe, toe_cx, pivot_foot, heel_local,
-          pivot_mode, heel_contact_height,
+          pivot_mode, heel_contact_height, order_rows, order_cols, free_cols,
           entry_x, entry_share, exit_x, dt, rho, rate, exit_load, prev_lead, prev_trail):
     """ds_problem and the QP of contact_distribution in one call: min 1/2 z'Hz + g'z, G z <= h.
 
@@ -353,7 +306,7 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
     ok, T_mn, N, w0, Wz, Gc, hc, o1 = _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne,
                                                      moments_args, ground_args, qd, gravity, rows, act,
                                                      u, weights, rtol, flat_centre, cx, o1_index,
-                                                     C_flat, b_flat, Cp, bp)
+                                                     C_flat, b_flat, Cp, bp, order_rows, order_cols, free_cols)
     nz = 6
     m0 = Gc.shape[0]
     load0 = np.array([w0[0, 2], w0[1, 2]])
