@@ -74,16 +74,17 @@ class CartTablePreview:
         # (np.correlate per axis: a sliding-window view costs ~0.1 ms to set up, the whole sum less)
         w = np.stack([np.correlate(plan[1:steps + self.N, m], self.f, mode="valid")
                       for m in range(plan.shape[1])], axis=1)  # (steps, m)
-        powers, impulse = self._closed_loop(steps)
+        powers, toeplitz = self._closed_loop(steps)
         x0 = np.asarray(x0, dtype=float)
         out = powers[:steps + 1] @ x0
-        for a in range(3):
-            for m in range(w.shape[1]):
-                out[1:, a, m] += np.convolve(impulse[:steps, a], w[:, m])[:steps]
+        # the forced response sum_j Ac^(k-1-j) B w_j of every k at once: one product with the
+        # impulse response's lower-triangular Toeplitz matrix per state component
+        out[1:] += np.transpose(toeplitz[:, :steps, :steps] @ w, (1, 0, 2))
         return out
 
     def _closed_loop(self, steps: int):
-        """Ac^k (k = 0..steps) and Ac^k B (k = 0..steps - 1), cached for the longest run so far."""
+        """Ac^k (k = 0..steps) and, per state component a, the Toeplitz matrix T_a[k, j] = (Ac^(k-j) B)_a
+        (j <= k < steps, else 0), cached for the longest run so far."""
         cached = getattr(self, "_powers", None)
         if cached is None or cached[0].shape[0] < steps + 1:
             Ac = self.A - np.outer(self.B, self.K)
@@ -91,7 +92,10 @@ class CartTablePreview:
             powers[0] = np.eye(3)
             for k in range(steps):
                 powers[k + 1] = Ac @ powers[k]
-            self._powers = cached = (powers, powers[:steps] @ self.B)
+            impulse = powers[:steps] @ self.B                  # (steps, 3)
+            lag = np.arange(steps)[:, None] - np.arange(steps)[None, :]
+            toeplitz = np.where(lag >= 0, impulse[np.clip(lag, 0, None)].transpose(2, 0, 1), 0.0)
+            self._powers = cached = (powers, np.ascontiguousarray(toeplitz))
         return cached
 
 
