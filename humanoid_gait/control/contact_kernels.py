@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from ..dynamics.contact import pivot_on_sole
-from ..dynamics.jit_kernels import (_upper_solve, body_points, frames, joint_moments, newton_euler,
+from ..dynamics.jit_kernels import (_motion_rows, _upper_solve, body_points, frames, joint_moments, newton_euler,
                                     point_velocities, rates)
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
@@ -99,16 +99,13 @@ def _toe_wrench_family(Gm, K, A12, rows, act, u, order_rows, order_cols, free_co
     n = act.shape[0]
     r = Gm.shape[1] - n
     nx = r + n
-    Mx = np.empty((rows, nx))
-    b = np.empty(rows)
+    A_T, b = _motion_rows(Gm, K, A12, rows, act, u)
+    Mx = np.empty((rows, nx))                      # [Gamma_P | -A_T]
     for i in range(rows):
-        acc = K[i]
-        for j in range(n):
-            acc -= Gm[i, j] * u[j]
-            Mx[i, r + j] = -A12[i, act[j]]
-        b[i] = acc
         for j in range(r):
             Mx[i, j] = Gm[i, n + j]
+        for j in range(n):
+            Mx[i, r + j] = -A_T[i, j]
     nz = free_cols.shape[0]
     X = np.zeros((nz + 1, nx))
     for c in range(nz):

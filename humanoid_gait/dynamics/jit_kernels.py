@@ -626,12 +626,10 @@ def _solve_torques_and_reactions(A_T, Gp, rhs):
 
 
 @njit(**_OPTS)
-def inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed):
-    """Computed torque from an assembled system (solve.inverse_dynamics): rhs = K - Gamma_q u
-    over the Newton-Euler rows; SS: [-A_T | Gamma_P][T; P] = rhs; DS: _min_norm_torques.
-    Returns (ok, T over the chain's joints, P); ok False: DS with Gamma_P rank deficient."""
+def _motion_rows(G, K, A, rows, act, u):
+    """(A_T (rows, n), rhs (rows,)) of the Newton-Euler rows at the command u: A_T the torque map
+    over the chain's joints, rhs = K - Gamma_q u."""
     n = act.shape[0]
-    Gp = np.ascontiguousarray(G[:rows, n:])
     A_T = np.empty((rows, n))
     rhs = np.empty(rows)
     for i in range(rows):
@@ -640,6 +638,17 @@ def inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed):
             acc -= G[i, j] * u[j]
             A_T[i, j] = A[i, act[j]]
         rhs[i] = acc
+    return A_T, rhs
+
+
+@njit(**_OPTS)
+def inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed):
+    """Computed torque from an assembled system (solve.inverse_dynamics): rhs = K - Gamma_q u
+    over the Newton-Euler rows; SS: [-A_T | Gamma_P][T; P] = rhs; DS: _min_norm_torques.
+    Returns (ok, T over the chain's joints, P); ok False: DS with Gamma_P rank deficient."""
+    n = act.shape[0]
+    Gp = np.ascontiguousarray(G[:rows, n:])
+    A_T, rhs = _motion_rows(G, K, A, rows, act, u)
     if not closed:
         y = _solve_torques_and_reactions(A_T, Gp, rhs)
         return True, y[:n].copy(), y[n:].copy()
