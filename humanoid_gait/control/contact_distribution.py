@@ -29,8 +29,8 @@ import numpy as np
 
 from ..dynamics.contact import FootGeometry
 from ..dynamics.newton_euler import chain_layout
+from ..dynamics.solve import stage_kernel_args
 from ..model.phases import Phase
-from ..dynamics.solve import ground_kernel_args, stage_kernel_args
 
 DISTRIBUTIONS = ("min_norm", "contact_qp")
 SOLVERS = ("daqp", "quadprog", "proxsuite", "osqp")
@@ -235,7 +235,7 @@ def toe_to_flat_order(model, chain) -> tuple:
     joints_of = {}
     for r0, ij, _s, *_ in lay.incidence:
         joints_of.setdefault(r0, []).append(ij)
-    toe = ground_kernel_args(model, chain, model.params.gravity)[4]
+    toe = stage_kernel_args(model, chain)[3][4]                 # ground_args: the toe joint
     order_rows, order_cols, done = [], [], toe
     remaining = dict(joints_of)
     while remaining:

@@ -25,8 +25,6 @@ process that runs it needs numba. Called with the argument tuples of solve.stage
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 

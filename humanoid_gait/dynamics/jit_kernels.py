@@ -481,17 +481,6 @@ def _complement(V, v0s, vvs):
 
 
 @njit(**_OPTS)
-def _null_basis(Mt):
-    """(ok, Z (n, n - k)): an orthonormal basis of the vectors orthogonal to the k columns of M
-    (n x k, given as Mt (k, n)), from M's Householder reflectors; ok False when a column is
-    numerically dependent on the ones before it (relative 1e-12, as the rank test it replaces)."""
-    V = Mt.copy()
-    v0s, vvs, diag = _householder_rows(V)
-    if not _full_rank(diag, 1e-12):
-        return False, np.zeros((Mt.shape[1], Mt.shape[1] - Mt.shape[0]))
-    return True, _complement(V, v0s, vvs)
-
-@njit(**_OPTS)
 def _column_scale(M):
     """Column 2-norms of M (1 for a zero column): the equilibration of the rank-revealing solves."""
     scale = np.empty(M.shape[1])
