@@ -20,7 +20,6 @@ from .control.parameters import load_run_config
 from .errors import GaitError, NumericalFailure
 from .model.phases import PHASES
 from .options import OneLineParser, whole_number
-from .dynamics.contact import contact_rows
 from .runner.metrics import contact_lines, run_summary
 from .runner.run_rule import RunRule
 from .runner.signals import REF_LABELS, Record, actual_outputs, ground_rows, padded_reference  # noqa: F401
@@ -131,7 +130,7 @@ class Simulation:
                            torques=T, reactions=out.reactions, ground=ground_rows(out.ground), points=pts,
                            point_velocities=vel, ref_p=ref_p, ref_v=ref_v, ref_dt=ref.dt,
                            loop_error=out.loop_error, loop_orientation_error=out.loop_orientation_error,
-                           conditioning=out.conditioning, contact=contact_rows(out.contacts),
+                           conditioning=out.conditioning, contact=out.contact_rows,
                            accel_residual=residual, loop_violation=loop_violation, law=st.switcher.index)
                 self.contract.law = st.controller.name          # the law that computed this tick
                 self.contract.check(tick, phase, residual, loop_violation)

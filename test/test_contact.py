@@ -121,6 +121,33 @@ def test_every_foot_in_contact_is_checked_every_tick(cfg):
     assert again.cop_margin == pytest.approx(row[3], abs=1e-12)
 
 
+@pytest.mark.parametrize("preset", ["walker", "thesis"])
+def test_the_plants_compiled_contact_rows_are_the_definitions(preset):
+    """The rows the plant records come from one kernel (kernels.contact_rows); they equal
+    contact_rows(ContactModel.evaluate(...)), the definition, over SS, DS on the pivot's whole sole
+    and on its toe pad, to the last bits (math.hypot may differ in one ulp), violations included."""
+    from humanoid_gait.config import load_config
+    from humanoid_gait.dynamics.contact import FIELDS, contact_rows
+    from humanoid_gait.model.phases import is_double_support
+    from humanoid_gait.sim import build_stages, tick_once
+    st = build_stages(load_config(REPO / "config" / f"{preset}.yaml"))
+    width = FIELDS.index("area_half_length")
+    seen, codes = set(), set()
+    for _ in range(500):
+        phase, *_rest, T = tick_once(st)
+        out = st.plant.step(T)
+        got, want = out.contact_rows, contact_rows(out.contacts)
+        assert got.shape == want.shape and np.array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-15)
+        assert np.array_equal(got[:, 6], want[:, 6], equal_nan=True)
+        if is_double_support(phase):
+            seen.add(tuple(np.round(got[:, width][~np.isnan(got[:, width])], 6)))
+        codes.update(got[:, 6][~np.isnan(got[:, 6])].tolist())
+    assert len({x for pair in seen for x in pair}) == 2 or preset == "thesis"   # soles and toe pads
+    if preset == "thesis":
+        assert len(codes) > 1                           # feasible and violated rows both compared
+
+
 def test_check_fail_stops_at_the_first_violation_with_the_record_complete():
     from humanoid_gait.config import load_config
     from humanoid_gait.dynamics.contact import CONDITIONS

@@ -35,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.phases import SIDES
+from . import kernels
 
 # Why a contact is not feasible, in the order they are checked (the first one is named).
 CONDITIONS = ("normal_force", "cop", "friction", "yaw")
@@ -207,6 +208,7 @@ class ContactModel:
         self._sole = self.geometry.sole()
         cx, X, Y = self.geometry.toe_pad()
         self._toe_pad = (cx - self.geometry.heel_to_toe_joint, X, Y)   # from the toe joint
+        self._row_args: dict = {}      # (phase id, pivot on its sole) -> the kernel's feet
 
     def sole(self, kin, foot: int) -> SupportRectangle:
         """The whole sole of foot body `foot` (10, 11) as it stands."""
@@ -234,6 +236,39 @@ class ContactModel:
                                      if pivot_on_sole(*heel, self.heel_contact_height)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
+
+    def rows(self, kin, phase, ground: np.ndarray, shift: np.ndarray, pivot_heel=None) -> np.ndarray:
+        """contact_rows(evaluate(...)) in one kernel call (kernels.contact_rows; the plant's per-tick
+        path): `ground` (2, 9) the ground's (force, moment about the CoP, CoP) on the flat foot and,
+        in double support, on the pivoting foot, the CoPs to be moved by `shift` (3,) [m];
+        `pivot_heel` as in `rectangles`."""
+        on_sole = False
+        if phase.double_support:
+            heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
+            on_sole = pivot_on_sole(*heel, self.heel_contact_height)
+        args = self._row_args.get((phase.id, on_sole))
+        if args is None:
+            args = self._row_args[(phase.id, on_sole)] = self._kernel_feet(kin, phase, on_sole)
+        out = np.empty((2, len(FIELDS)))
+        kernels.contact_rows(kin.R, kin.P, *args, ground, shift, self.mu, self.min_normal_force, out)
+        return out
+
+    def _kernel_feet(self, kin, phase, on_sole: bool) -> tuple:
+        """(bodies, heel offsets, rectangles, rows) of kernels.contact_rows for a phase's chain: the
+        flat foot's sole, then (double support) the pivoting foot's sole or toe pad, as `rectangles`."""
+        index, a = kin.index, -self.a_ankle
+        bodies, offsets, rects, rows = [index[phase.flat_foot], -1], [a, 0.0], [self._sole, self._sole], \
+            [SIDES.index(phase.flat_side), 0]
+        if phase.double_support:
+            rows[1] = SIDES.index(phase.swing_side)
+            if on_sole:
+                bodies[1] = index[phase.swing_foot]
+                offsets[1] = a
+            else:                      # the toe's frame sits at the toe joint on the sole: no offset
+                bodies[1] = index[phase.swing_toe]
+                rects[1] = self._toe_pad
+        return (np.array(bodies, dtype=np.int64), np.array(offsets, dtype=float), np.array(rects, dtype=float),
+                np.array(rows, dtype=np.int64))
 
     def evaluate(self, kin, phase, ground: dict, pivot_heel=None) -> dict[str, ContactState]:
         """side -> ContactState of every foot in contact (`ground`: side -> GroundWrench) on its

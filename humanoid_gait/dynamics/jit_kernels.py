@@ -688,6 +688,63 @@ def ground_wrenches(R, P, reactions, moments, ankle, ankle_point, foot_com, foot
     return out
 
 
+# --- contact conditions (dynamics/contact.py is the definition) --------------------------------
+@njit(**_OPTS)
+def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, shift, mu, min_normal_force, out):
+    """The recorded contact rows (2, len(contact.FIELDS)) of the feet in contact, into `out`: as
+    contact.contact_rows(ContactModel.evaluate(...)), the same operations in the same order.
+
+    Foot j (0 the flat foot, 1 the pivoting one; bodies[j] < 0: none) stands on the rectangle
+    rectangles[j] = (centre x, X, Y) ahead of the point P[b] + heel_offsets[j] R[b][:, 2] of chain body
+    b = bodies[j] along the body's x axis; ground[j] = (force, moment about the CoP, CoP) of the
+    ground on it, the CoP shifted by `shift`; its row is out[rows_of[j]]. Rows of no foot are NaN."""
+    out[:] = np.nan
+    for j in range(2):
+        b = bodies[j]
+        if b < 0:
+            continue
+        a = heel_offsets[j]
+        cx, X, Y = rectangles[j, 0], rectangles[j, 1], rectangles[j, 2]
+        c, s = R[b, 0, 0], R[b, 1, 0]
+        norm = math.hypot(c, s)
+        c, s = c / norm, s / norm
+        k0 = (P[b, 0] + R[b, 0, 2] * a) + cx * c          # the rectangle's centre (z = 0)
+        k1 = (P[b, 1] + R[b, 1, 2] * a) + cx * s
+        f0, f1, f2 = ground[j, 0], ground[j, 1], ground[j, 2]
+        p0, p1, p2 = ground[j, 6] + shift[0], ground[j, 7] + shift[1], ground[j, 8] + shift[2]
+        r0, r1, r2 = p0 - k0, p1 - k1, p2 - 0.0
+        m0 = ground[j, 3] + r1 * f2 - r2 * f1
+        m1 = ground[j, 4] + r2 * f0 - r0 * f2
+        m2 = ground[j, 5] + r0 * f1 - r1 * f0
+        fx, fy, fz = c * f0 + s * f1, -s * f0 + c * f1, f2
+        tx, ty, tz = c * m0 + s * m1, -s * m0 + c * m1, m2
+        if fz > 0.0:
+            px, py = -ty / fz, tx / fz
+            margin = min(X - abs(px), Y - abs(py))
+            friction = math.hypot(fx, fy) / (mu * fz)
+        else:
+            margin, friction = -np.inf, np.inf
+        tau_min = -mu * (X + Y) * fz + abs(Y * fx - mu * tx) + abs(X * fy - mu * ty)
+        tau_max = mu * (X + Y) * fz - abs(Y * fx + mu * tx) - abs(X * fy + mu * ty)
+        if tz >= 0.0:
+            yaw = tz / tau_max if tau_max > 0.0 else (0.0 if tz == 0.0 else np.inf)
+        else:
+            yaw = tz / tau_min if tau_min < 0.0 else np.inf
+        if fz < min_normal_force:
+            code = 1.0
+        elif margin < 0.0:
+            code = 2.0
+        elif friction > 1.0:
+            code = 3.0
+        elif yaw > 1.0:
+            code = 4.0
+        else:
+            code = 0.0
+        row = out[rows_of[j]]
+        row[0], row[1], row[2], row[3], row[4], row[5] = fz, p0, p1, margin, friction, yaw
+        row[6], row[7], row[8], row[9], row[10], row[11] = code, k0, k1, math.atan2(s, c), X, Y
+
+
 # --- LU with a condition estimate (the double-support direct solve) ----------------------------
 def _getrf(a, ipiv):
     """LAPACK getrf on the Fortran-ordered square `a` in place (overloaded below for nopython)."""
@@ -953,6 +1010,8 @@ def warm() -> None:
     inverse_from_system(np.eye(2), np.ones(2), np.eye(2), 2, act, np.ones(1), np.ones(1), 1e-9, False)
     inverse_from_system(np.eye(3)[:, :2].copy(), np.ones(3), np.eye(3), 3, act, np.ones(1), np.ones(1), 1e-9, True)
     ground_wrenches(R, P, np.ones(6), np.ones((2, 3)), 0, 1, np.zeros(3), 1.0, 1)
+    contact_rows(R, P, np.array([1, -1], dtype=np.int64), np.zeros(2), np.ones((2, 3)), np.zeros(2, dtype=np.int64),
+                 np.ones((2, 9)), np.zeros(3), 0.6, 1.0, np.empty((2, 12)))
     equilibrated_lu_solve(np.eye(3) + 0.1, np.ones(3), 1e-9)
     direct_rhs(np.ones(2), np.eye(2), np.ones(2))
     _solve_torques_and_reactions(np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]]), np.ones(2))

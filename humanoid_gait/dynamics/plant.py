@@ -15,10 +15,10 @@ import numpy as np
 
 from ..errors import ContactViolation, NumericalFailure, StartPostureError
 from ..model.names import joint_index
-from ..model.phases import PHASES, Phase, phase_id
+from ..model.phases import PHASES, SIDES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
-from .contact import ContactModel, describe_violation
+from .contact import CONDITIONS, FIELDS, ContactModel, contact_rows, describe_violation
 from .impact import kinetic_energy, plastic_impact
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
@@ -68,7 +68,14 @@ class StepOutput:
     rank: int = 0
     conditioning: float = 1.0
     joint_wrench_source: object = None    # () -> (names, forces, moments, points), see `joints`
-    contacts: dict = field(default_factory=dict)   # side -> contact.ContactState (feet in contact)
+    contact_rows: np.ndarray | None = None   # (2, len(contact.FIELDS)): the recorded contact rows
+    contact_source: object = None         # () -> side -> contact.ContactState, see `contacts`
+
+    @cached_property
+    def contacts(self) -> dict:
+        """side -> contact.ContactState of every foot in contact (dynamics/contact.py's definition of
+        the rows in contact_rows), built on first use."""
+        return {} if self.contact_source is None else self.contact_source()
 
     @cached_property
     def joint_wrench_arrays(self) -> tuple | None:
@@ -293,10 +300,11 @@ class Plant:
         (called once the tick's results are recorded, so the record is complete up to it)."""
         if self.contact_check != "fail":
             return
-        for side in ("left", "right"):
-            c = out.contacts.get(side)
-            if c is not None and c.violated:
-                raise ContactViolation(out.tick, PHASES[out.phase], side, c.violated,
+        codes = out.contact_rows[:, FIELDS.index("violation")].tolist()
+        for side, code in zip(SIDES, codes):
+            if code > 0:                  # NaN (off the ground) is not
+                c = out.contacts[side]
+                raise ContactViolation(out.tick, PHASES[out.phase], side, CONDITIONS[int(code) - 1],
                                        describe_violation(c, self.contact.mu, self.contact.min_normal_force))
 
     # -- integration ------------------------------------------------------------------
@@ -338,11 +346,16 @@ class Plant:
             if tc.phase.double_support:   # the pivoting heel is a key point: its height and speed are kept
                 i = tc.phase.swing_heel
                 heel = (float(self.key_points()[i, 2]), float(self.key_point_velocities()[i, 2]))
-        out = self._compiled_step(tc, T) if self.compiled else None
+        out = self._compiled_step(tc, T, kin, heel) if self.compiled else None
         if out is None:
             out = self._reference_step(chain, T)
-        if kin is not None:
-            out.contacts = self.contact.evaluate(kin, tc.phase, out.ground, heel)
+        if kin is None:
+            out.contact_rows = np.full((2, len(FIELDS)), np.nan)
+        else:
+            contact, phase, ground = self.contact, tc.phase, out.ground
+            out.contact_source = lambda: contact.evaluate(kin, phase, ground, heel)
+            if out.contact_rows is None:          # the reference path: from the definition
+                out.contact_rows = contact_rows(out.contacts)
         return out
 
     def _tick_constants(self, phase: int) -> "_TickConstants":
@@ -351,9 +364,11 @@ class Plant:
             tc = self._tick_cache[phase] = _TickConstants(self.model, phase)
         return tc
 
-    def _compiled_step(self, tc, T) -> StepOutput | None:
-        """The tick in one kernel call (kernels.plant_step); None when it hands the tick to the
-        reference path (a rank-deficient double-support system or a non-finite result)."""
+    def _compiled_step(self, tc, T, kin=None, heel=None) -> StepOutput | None:
+        """The tick in one kernel call (kernels.plant_step), and the contact rows in another when
+        `kin` (the state's kinematics; `heel`: the pivoting heel's height and speed) is given; None
+        when it hands the tick to the reference path (a rank-deficient double-support system or a
+        non-finite result)."""
         act = tc.act
         out = np.empty(tc.out_size)
         ok, rcond, pos_err, ori_err, fastest, finite = kernels.plant_step(
@@ -381,7 +396,8 @@ class Plant:
         out = StepOutput(self.t, self.tick, self.phase, qdd, T, fixed, ground_out, pos_err, ori_err,
                          tc.n_x, float(rcond),
                          lambda: (tc.joint_names, reactions[:tc.n_joint_forces].reshape(-1, 3), moments,
-                                  P[tc.joint_point_index] + shift))
+                                  P[tc.joint_point_index] + shift),
+                         None if kin is None else self.contact.rows(kin, tc.phase, ground, shift, heel))
         self._advance(q, qd, pos_err)
         return out
 

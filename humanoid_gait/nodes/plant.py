@@ -30,7 +30,6 @@ import numpy as np
 
 from .. import topics as T
 from ..bag import cdr
-from ..dynamics.contact import contact_rows
 from ..control.contract import ContractMonitor
 from ..control.registry import law_identity
 from ..errors import ContactViolation, ContractViolation
@@ -317,7 +316,7 @@ class PlantNode(GraphNode):
         self.publish_cdr(T.GROUND_COP.name, self.cop_out.cdr(tick, t, cop))
         points = self._publish_wrenches(tick, self._joint_topics, out.joints, "point")
         self.publish_cdr(T.JOINT_POINTS.name, self.joint_points_out.cdr(tick, t, points))
-        self.publish_cdr(T.CONTACT.name, self.contact_out.cdr(tick, t, contact_rows(out.contacts)))
+        self.publish_cdr(T.CONTACT.name, self.contact_out.cdr(tick, t, out.contact_rows))
 
     def _publish_wrenches(self, tick: int, topics, wrenches: dict, where: str) -> np.ndarray:
         """A WrenchStamped for each (name, topic, layout) of `topics` that `wrenches` holds; returns
