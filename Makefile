@@ -11,7 +11,7 @@ STAMP  := $(VENV)/.installed-$(DEPS_HASH)
 ROS_ENV := ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
 # The core's kernels compiled ahead of time (numba.pycc): rebuilt when their source changes.
-AOT_SRC   := humanoid_gait/dynamics/jit_kernels.py humanoid_gait/control/jit_kernels.py
+AOT_SRC   := humanoid_gait/dynamics/jit_kernels.py humanoid_gait/control/jit_kernels.py humanoid_gait/gait/jit_kernels.py
 AOT_STAMP := humanoid_gait/_aot_kernels.sha256
 
 .PHONY: run test test-fast venv kernels clean-venv

@@ -111,7 +111,10 @@ def _core_pass(cfg: dict, cycles: int, collect_states: bool, clock=time.perf_cou
                 timer.begin()
             t0 = clock()
             phase, _pts, _vel, _ref, _u, torques = tick_once(st)
-            t1 = clock()
+            # without states to copy, one clock read less on each side: the cycle count between
+            # the two calls is a few comparisons, a clock read ~0.1 us (perf_counter) or ~1.5 us
+            # (thread_time) here
+            t1 = clock() if collect_states else 0.0
             if phase == start_phase and previous != start_phase:
                 completed += 1
                 if completed >= cycles:
@@ -120,7 +123,7 @@ def _core_pass(cfg: dict, cycles: int, collect_states: bool, clock=time.perf_cou
             if collect_states:
                 state = (int(phase), plant.q.copy(), plant.qd.copy(), plant.root_origin.copy(),
                          np.array(torques, dtype=float))
-            t2 = clock()
+            t2 = clock() if collect_states else 0.0
             st.plant.step(torques)
             t3 = clock()
             kind = support_kind(phase)

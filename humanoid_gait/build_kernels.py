@@ -1,6 +1,6 @@
 """Ahead-of-time build of the core's kernels: `python -m humanoid_gait.build_kernels [--out DIR]`.
 
-Compiles the numba source (dynamics/jit_kernels.py, control/jit_kernels.py) with numba.pycc into
+Compiles the numba source (dynamics/, control/ and gait/jit_kernels.py) with numba.pycc into
 the CPython extension `_aot_kernels` (one exported function per kernel, for the argument types a
 run uses: those compiled.warm() leaves in the JIT dispatchers) and writes `_aot_kernels.sha256`,
 the hash of the source it was built from (kernel_backend refuses a stale module). Needs numba and a

@@ -20,9 +20,10 @@ import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
-SOURCES = ("dynamics/jit_kernels.py", "control/jit_kernels.py")
+SOURCES = ("dynamics/jit_kernels.py", "control/jit_kernels.py", "gait/jit_kernels.py")
 HASH_FILE = "_aot_kernels.sha256"
-MODULES = {"dynamics": "humanoid_gait.dynamics.jit_kernels", "control": "humanoid_gait.control.jit_kernels"}
+MODULES = {"dynamics": "humanoid_gait.dynamics.jit_kernels", "control": "humanoid_gait.control.jit_kernels",
+           "gait": "humanoid_gait.gait.jit_kernels"}
 
 
 def source_hash() -> str:
@@ -79,7 +80,7 @@ def prime() -> None:
 
 
 def functions(part: str) -> dict:
-    """name -> callable of the kernels of `part` ("dynamics" or "control") on the chosen backend."""
+    """name -> callable of the kernels of `part` ("dynamics", "control" or "gait") on the chosen backend."""
     if BACKEND == "aot":
         prefix = f"{part}__"
         return {name[len(prefix):]: getattr(_AOT, name) for name in dir(_AOT) if name.startswith(prefix)}

@@ -28,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from . import kernels
+
 
 class CartTablePreview:
     """Gains of the LQ preview controller of one cart-table axis."""
@@ -55,7 +57,8 @@ class CartTablePreview:
         # tail (0.75 % of the distance from the origin at N = 1.6 s, 1 cm after 1.5 m)
         f[-1] += self.K[0] - f.sum()
         self.f = f
-        self.A, self.B, self.C = A, B[:, 0], C[0]
+        self.A, self.B, self.C = A, np.ascontiguousarray(B[:, 0]), C[0]
+        self.Ac = np.ascontiguousarray(A - np.outer(self.B, self.K))      # the closed loop
 
     def zmp(self, x: np.ndarray) -> np.ndarray:
         """p = C x for states (..., 3)."""
@@ -64,63 +67,30 @@ class CartTablePreview:
     def run(self, x0: np.ndarray, plan: np.ndarray, steps: int) -> np.ndarray:
         """States (steps + 1, 3, m) from x0 (3, m) (m axes at once) under the preview control
         over `plan` (steps + N, m): plan[k] is p_ref at sample k (k = 0 the current one); the
-        last N samples of the plan only serve the preview."""
+        last N samples of the plan only serve the preview. The closed loop
+        x_{k+1} = (A - B K) x_k + B sum_j f_j p_ref_{k+j} in one kernel call (kernels.preview_run)."""
         plan = np.asarray(plan, float)
         if plan.shape[0] < steps + self.N + 1:
             pad = np.repeat(plan[-1:], steps + self.N + 1 - plan.shape[0], axis=0)
             plan = np.concatenate([plan, pad])
-        # the preview terms of every step at once (a correlation of the plan with f), then the
-        # closed loop x_{k+1} = Ac x_k + B w_k in closed form: x_k = Ac^k x0 + sum_j Ac^(k-1-j) B w_j
-        # (np.correlate per axis: a sliding-window view costs ~0.1 ms to set up, the whole sum less)
-        w = np.stack([np.correlate(plan[1:steps + self.N, m], self.f, mode="valid")
-                      for m in range(plan.shape[1])], axis=1)  # (steps, m)
-        powers, toeplitz = self._closed_loop(steps)
-        x0 = np.asarray(x0, dtype=float)
-        out = powers[:steps + 1] @ x0
-        # the forced response sum_j Ac^(k-1-j) B w_j of every k at once: one product with the
-        # impulse response's lower-triangular Toeplitz matrix per state component
-        out[1:] += np.transpose(toeplitz[:, :steps, :steps] @ w, (1, 0, 2))
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        out = np.empty((steps + 1, 3, x0.shape[1]))
+        kernels.preview_run(x0, np.ascontiguousarray(plan), self.f, self.Ac, self.B, int(steps), out)
         return out
-
-    def _closed_loop(self, steps: int):
-        """Ac^k (k = 0..steps) and, per state component a, the Toeplitz matrix T_a[k, j] = (Ac^(k-j) B)_a
-        (j <= k < steps, else 0), cached for the longest run so far."""
-        cached = getattr(self, "_powers", None)
-        if cached is None or cached[0].shape[0] < steps + 1:
-            Ac = self.A - np.outer(self.B, self.K)
-            powers = np.empty((steps + 1, 3, 3))
-            powers[0] = np.eye(3)
-            for k in range(steps):
-                powers[k + 1] = Ac @ powers[k]
-            impulse = powers[:steps] @ self.B                  # (steps, 3)
-            lag = np.arange(steps)[:, None] - np.arange(steps)[None, :]
-            toeplitz = np.where(lag >= 0, impulse[np.clip(lag, 0, None)].transpose(2, 0, 1), 0.0)
-            self._powers = cached = (powers, np.ascontiguousarray(toeplitz))
-        return cached
-
-
-def smoothstep(s):
-    s = np.clip(s, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s * s)
 
 
 def zmp_plan(times: np.ndarray, segments: list) -> np.ndarray:
     """ZMP (len(times), 2) of a plan given as segments (t_start, t_end, p_start (2,), p_end (2,),
     kind, settle): kind "linear" (single support) or "smooth" (double support, sigma over the first
     `settle` of the segment); before the first segment the plan holds its start, after the last one
-    its end point."""
-    times = np.asarray(times, float)
-    t0 = np.array([sg[0] for sg in segments])
-    t1 = np.array([sg[1] for sg in segments])
-    p0 = np.array([sg[2] for sg in segments], dtype=float)
-    p1 = np.array([sg[3] for sg in segments], dtype=float)
-    linear = np.array([sg[4] == "linear" for sg in segments])
-    settle = np.array([sg[5] for sg in segments], dtype=float)
-    i = np.clip(np.searchsorted(t1, times, side="right"), 0, len(segments) - 1)
-    s = np.clip((times - t0[i]) / (t1[i] - t0[i]), 0.0, 1.0)
-    w = np.where(linear[i], s, smoothstep(s / settle[i]))
-    w[times >= t1[-1]] = 1.0
-    return p0[i] + w[:, None] * (p1[i] - p0[i])
+    its end point. `times` ascending (one kernel call, kernels.zmp_plan)."""
+    times = np.ascontiguousarray(times, dtype=float)
+    t0, t1, p0, p1, kind, settle = zip(*segments)
+    out = np.empty((times.shape[0], 2))
+    kernels.zmp_plan(times, np.array(t0, dtype=float), np.array(t1, dtype=float), np.array(p0, dtype=float),
+                     np.array(p1, dtype=float), np.array([k == "linear" for k in kind]),
+                     np.array(settle, dtype=float), out)
+    return out
 
 
 def nominal_segments(first_flat_heel, other_heel, t_start, phase_is_ds, zmp_start, p: dict,
