@@ -76,12 +76,14 @@ def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: floa
     return qd_plus, 0.5 * float(qd_plus @ M @ qd_plus)
 
 
-def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
-    """argmin (qd - qd_chain)' M (qd - qd_chain) subject to Phi qd = 0 (the double-support loop)."""
+def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9,
+                 M: np.ndarray | None = None) -> np.ndarray:
+    """argmin (qd - qd_chain)' M (qd - qd_chain) subject to Phi qd = 0 (the double-support loop);
+    M: the chain's mass matrix at kin's posture when the caller has it."""
     # over a basis N of null(Phi): qd = N z, z = (N'MN)^-1 N'M qd_chain. (M itself is singular: the
     # massless toe's column is zero; N'MN is not, as no loop motion is free of kinetic energy.)
     Phi = closure_jacobian(kin)
-    M = mass_matrix(model, kin)
+    M = mass_matrix(model, kin) if M is None else M
     _, sv, Vt = np.linalg.svd(Phi)
     rank = int(np.sum(sv > rtol * sv[0]))
     N = Vt[rank:].T
@@ -89,7 +91,9 @@ def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float 
     return N @ np.linalg.solve(N.T @ MN, MN.T @ qd_chain)
 
 
-def energy_capped(model, kin: ChainKinematics, qd_chain: np.ndarray, cap: float) -> np.ndarray:
-    """qd_chain scaled down so that 1/2 qd' M qd <= cap (unchanged when it already is)."""
-    e = kinetic_energy(model, kin, qd_chain)
+def energy_capped(model, kin: ChainKinematics, qd_chain: np.ndarray, cap: float,
+                  M: np.ndarray | None = None) -> np.ndarray:
+    """qd_chain scaled down so that 1/2 qd' M qd <= cap (unchanged when it already is; M as in
+    loop_tangent)."""
+    e = kinetic_energy(model, kin, qd_chain) if M is None else 0.5 * float(qd_chain @ M @ qd_chain)
     return qd_chain * np.sqrt(cap / e) if e > cap > 0.0 else qd_chain

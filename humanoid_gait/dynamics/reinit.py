@@ -22,7 +22,7 @@ import numpy as np
 from ..model.names import joint_index
 from ..model.phases import Phase
 from ..model.tree import WalkerModel
-from .impact import energy_capped, loop_tangent
+from .impact import energy_capped, loop_tangent, mass_matrix
 from .kinematics import ChainKinematics
 from .loop import closure_jacobian, pinv, project
 
@@ -95,21 +95,24 @@ def reinitialise(model: WalkerModel, phase, o1, roll, flat_heel, pivot_heel, v_o
     q = double_support_posture(model, ph, o1, roll, flat_heel, pivot_heel)
     root_origin = np.asarray(flat_heel, float) + np.array([0.0, 0.0, p.a_ankle])
     toe_anchor = np.asarray(pivot_heel, float) + np.array([p.d_foot, 0.0, 0.0])
-    kin = ChainKinematics(model, chain, q, None, root_origin)
-    # HAT twist Jacobian (angular; linear at O1) uses the flat leg's five joints only
-    J_hat = np.vstack([kin.angular_jacobian(1), kin.point_jacobian(1, kin.origin(1))])[:, :5]
-    V = np.concatenate([np.asarray(omega1, float), np.asarray(v_o1, float)])
     qd = np.zeros(12)
     idx = chain.active
-    qd_chain = np.zeros(chain.n)
-    qd_chain[:5] = pinv(J_hat, rtol) @ V
-    Phi = closure_jacobian(kin)
-    qd_chain[5:] = -pinv(Phi[:, 5:], rtol) @ (Phi[:, :5] @ qd_chain[:5])
-    qd[idx] = qd_chain
+    if joint_rates is None:
+        kin = ChainKinematics(model, chain, q, None, root_origin)
+        # HAT twist Jacobian (angular; linear at O1) uses the flat leg's five joints only
+        J_hat = np.vstack([kin.angular_jacobian(1), kin.point_jacobian(1, kin.origin(1))])[:, :5]
+        V = np.concatenate([np.asarray(omega1, float), np.asarray(v_o1, float)])
+        qd_chain = np.zeros(chain.n)
+        qd_chain[:5] = pinv(J_hat, rtol) @ V
+        Phi = closure_jacobian(kin)
+        qd_chain[5:] = -pinv(Phi[:, 5:], rtol) @ (Phi[:, :5] @ qd_chain[:5])
+        qd[idx] = qd_chain
+    # the projected posture does not depend on the rates (only their tangent projection does)
     q, qd, err, _ = project(model, chain, q, qd, root_origin, toe_anchor, tol, rtol)
     if joint_rates is not None:                 # the plastic impact's rates, M-weighted onto the loop
         rates, energy = joint_rates
         qd = np.array(rates, dtype=float)
         kin_new = ChainKinematics(model, chain, q, None, root_origin)
-        qd[idx] = energy_capped(model, kin_new, loop_tangent(model, kin_new, qd[idx], rtol), energy)
+        M = mass_matrix(model, kin_new)
+        qd[idx] = energy_capped(model, kin_new, loop_tangent(model, kin_new, qd[idx], rtol, M), energy, M)
     return q, qd, root_origin, toe_anchor, err
