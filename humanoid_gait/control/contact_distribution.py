@@ -90,22 +90,34 @@ class DaqpSolver:
 
     def __init__(self):
         import daqp
+        self._daqp = daqp
         self._solve = daqp.solve
         self._bounds = {}                               # (n_pos, m) -> (upper, lower) buffers
+        self._models = {}                               # G's shape -> a daqp.Model, warm
 
     def solve(self, H, g, G, h, n_pos=0):
-        if n_pos:                                       # simple bounds s >= 0 come first
-            m = h.shape[0]
-            bounds = self._bounds.get((n_pos, m))
-            if bounds is None:
-                bounds = self._bounds[(n_pos, m)] = (
-                    np.concatenate([np.full(n_pos, _INF), np.zeros(m)]),
-                    np.concatenate([np.zeros(n_pos), np.full(m, -_INF)]))
-            bu, bl = bounds
-            bu[n_pos:] = h
-            x, _, flag, info = self._solve(H, g, G, bu, bl)
-        else:                                           # blower defaults to -inf
-            x, _, flag, info = self._solve(H, g, G, h)
+        if not n_pos:
+            # one workspace per problem shape, started from the last solve's active set: the next
+            # tick's problem is nearly the same (about half the iterations of a cold start)
+            model = self._models.get(G.shape)
+            if model is None:
+                model = self._models[G.shape] = self._daqp.Model()
+                model.setup(H, g, G, h)
+            else:
+                model.update(H=H, f=g, A=G, bupper=h)
+            x, _, flag, info = model.solve()
+            if flag < 1:
+                del self._models[G.shape]                   # a failed solve's state is not reused
+            return flag >= 1, np.asarray(x), int(info["iterations"])
+        m = h.shape[0]                                  # simple bounds s >= 0 come first
+        bounds = self._bounds.get((n_pos, m))
+        if bounds is None:
+            bounds = self._bounds[(n_pos, m)] = (
+                np.concatenate([np.full(n_pos, _INF), np.zeros(m)]),
+                np.concatenate([np.zeros(n_pos), np.full(m, -_INF)]))
+        bu, bl = bounds
+        bu[n_pos:] = h
+        x, _, flag, info = self._solve(H, g, G, bu, bl)
         return flag >= 1, np.asarray(x), int(info["iterations"])
 
 
