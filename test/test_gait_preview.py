@@ -9,6 +9,7 @@ from humanoid_gait.config import load_config
 from humanoid_gait.gait.preview import CartTablePreview, nominal_segments, zmp_plan
 from humanoid_gait.gait.reference import ReferenceGenerator
 from humanoid_gait.gait.zmp_reference import DS_LABELS, SS_LABELS, PreviewReferenceGenerator
+from humanoid_gait.model.phases import Phase
 from humanoid_gait.sim import build_stage
 
 REPO = Path(__file__).resolve().parents[1]
@@ -207,3 +208,33 @@ def test_feasible_gait_single_support_contact_and_flat_landing():
     for joint_jump, point_jump, d_energy in entries[1:]:     # after the starting posture
         assert joint_jump <= 0.05 and point_jump <= 0.01     # the swing foot landed flat
         assert d_energy <= 0.0                                # heel strike only dissipates
+
+
+def test_preview_reference_rates_are_the_paths_derivatives():
+    """The references the compiled kernels give (kernels.ss_reference, ds_reference): the swing heel's
+    and foot pitch's rates, and the pivoting heel's, are the derivatives of their paths in phase time
+    (a central difference), the swing heel starts where it lifted off and the foot lands flat."""
+    cfg = load_config()
+    ref = build_stage(cfg, "reference")
+    plant = build_stage(cfg, "plant")
+    pts, vel = plant.key_points(), plant.key_point_velocities()
+    ref.update(0.0, 1, pts, vel)
+    start, start_v = ref.start, ref.start_velocity
+    h = 1e-6
+    t_ds, t_ss = ref.plan["t_ds"], ref.plan["t_ss"]
+    cases = ((1, SS_LABELS[5:9], np.linspace(0.0, 0.8 * t_ss, 15)),
+             (0, DS_LABELS[5:], np.linspace(0.0, t_ds - 2 * ref.dt_ds, 9)))
+    for phase, labels, taus in cases:
+        labels_all = SS_LABELS if phase == 1 else DS_LABELS
+        cols = [labels_all.index(lab) for lab in labels]
+        for tau in taus:
+            lo, mid, hi = (ref.evaluate(t, phase, start, start_v) for t in (tau - h, tau, tau + h))
+            assert mid.labels == labels_all
+            rate = (hi.p_des - lo.p_des)[cols] / (2 * h)
+            np.testing.assert_allclose(rate, mid.v_des[cols], rtol=1e-5, atol=1e-6)
+            assert np.abs(mid.v_des[cols]).max() < 5.0
+    first = ref.evaluate(-ref.dt_ss, 1, start, start_v)                   # s = 0: lift-off
+    heel = [SS_LABELS.index(f"heel.{a}") for a in "xyz"]
+    np.testing.assert_array_equal(first.p_des[heel], start[Phase.of(1).swing_heel])
+    late = ref.evaluate(0.95 * t_ss, 1, start, start_v)
+    assert late.p_des[SS_LABELS.index("foot.pitch")] == 0.0 and late.v_des[SS_LABELS.index("foot.pitch")] == 0.0

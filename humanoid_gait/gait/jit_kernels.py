@@ -2,14 +2,26 @@
 the cart-table preview run and the ZMP plan of gait/preview.py, which re-plans at every phase switch."""
 from __future__ import annotations
 
+import types
+
 import numpy as np
 from numba import njit
 
-from .swing import smoothstep
+from . import swing
 
 _OPTS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
-_smoothstep = njit(**_OPTS)(smoothstep)       # sigma and its derivative (gait/swing.py), compiled
+
+def _compiled(fn, **calls):
+    """A scalar function of gait/swing.py compiled, the functions of that module it calls (`calls`)
+    replaced by their compiled versions: the path keeps one definition, which Python calls too."""
+    scope = dict(fn.__globals__, **calls)
+    return njit(**_OPTS)(types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__))
+
+
+_smoothstep = _compiled(swing.smoothstep)      # sigma and its derivative
+_rise = _compiled(swing.rise, smoothstep=_smoothstep)
+_reach = _compiled(swing.reach, smoothstep=_smoothstep)
 
 
 @njit(**_OPTS)
@@ -55,8 +67,60 @@ def zmp_plan(times, t0, t1, p0, p1, linear, settle, out):
         out[k, 1] = p0[i, 1] + w * (p1[i, 1] - p0[i, 1])
 
 
+@njit(**_OPTS)
+def ds_reference(traj, k, o1_height, tp, t_ds, heel_rise_delay, heel_rise, z0, p, v):
+    """Double support's references (PreviewReferenceGenerator.evaluate, DS_LABELS) into p, v (6,):
+    the cart state traj[k] (x, y), O1 height, zero HAT tilt, and the pivoting heel, which rests
+    until heel_rise_delay (its sole carries load only at rest: dynamics/contact.pivot_on_sole) and
+    then rises from z0 by sigma to heel_rise at t_ds (tp: the time the reference is for)."""
+    p[0], p[1], p[2], p[3], p[4] = traj[k, 0, 0], traj[k, 0, 1], o1_height, 0.0, 0.0
+    v[0], v[1], v[2], v[3], v[4] = traj[k, 1, 0], traj[k, 1, 1], 0.0, 0.0, 0.0
+    span = t_ds - heel_rise_delay
+    sr = min(max((tp - heel_rise_delay) / span, 0.0), 1.0)
+    sig, dsig = _smoothstep(sr)
+    p[5] = z0 + (heel_rise - z0) * sig
+    v[5] = (heel_rise - z0) * dsig / span if heel_rise_delay <= tp < t_ds else 0.0
+
+
+@njit(**_OPTS)
+def ss_reference(traj, k, o1_height, tp, rate, h0, hv0, L, pitch0, rate0, ramp, H, depth, flat_by, p, v):
+    """Single support's references (PreviewReferenceGenerator.evaluate, SS_LABELS) into p, v (10,):
+    the cart state traj[k] (x, y), O1 height, zero HAT tilt, then the swing heel on its path
+    (gait/swing.py) at s = tp rate from its lift-off position h0 and velocity hv0 (in d/ds) over the
+    travel L, peak H / BUMP_MAX = H, landing depth `depth`, and the swing foot's pitch, from its
+    lift-off value pitch0 and rate rate0 (d/ds) to flat by s = flat_by, and roll 0."""
+    p[0], p[1], p[2], p[3], p[4] = traj[k, 0, 0], traj[k, 0, 1], o1_height, 0.0, 0.0
+    v[0], v[1], v[2], v[3], v[4] = traj[k, 1, 0], traj[k, 1, 1], 0.0, 0.0, 0.0
+    s_raw = tp * rate
+    s = min(max(s_raw, 0.0), 1.0)
+    ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
+    sig, dsig = _reach(s, ramp)
+    R, dR = _rise(s)
+    fade, dfade = s * (1 - R), (1 - R) - s * dR
+    keep, dkeep = 1 - R, -dR
+    bump, dbump = R * (1 - s) ** 4, dR * (1 - s) ** 4 - 4 * R * (1 - s) ** 3
+    p[5] = h0[0] + L * sig + hv0[0] * fade
+    p[6] = h0[1] + hv0[1] * fade
+    p[7] = h0[2] * keep + hv0[2] * fade + H * bump - depth * sig
+    v[5] = ds_dt * (L * dsig + hv0[0] * dfade)
+    v[6] = ds_dt * (hv0[1] * dfade)
+    v[7] = ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - depth * dsig)
+    # the swing foot turns flat by s = flat_by and stays flat (it lands flat), from its lift-off
+    # value and rate (in d/ds, so the foot's turning does not stop in one tick)
+    sf = min(s / flat_by, 1.0)
+    w, dw = _smoothstep(sf)
+    dw = dw / flat_by if s < flat_by else 0.0
+    base = pitch0 + rate0 * s
+    p[8], p[9] = base * (1.0 - w), 0.0
+    v[8], v[9] = ds_dt * (rate0 * (1.0 - w) - base * dw), 0.0
+
+
 def warm() -> None:
     """Compile (or load from the cache) every kernel."""
+    traj = np.zeros((3, 3, 2))
+    ds_reference(traj, 1, 0.8, 0.05, 0.1, 0.02, 0.03, 0.0, np.empty(6), np.empty(6))
+    ss_reference(traj, 1, 0.8, 0.05, 2.0, np.zeros(3), np.zeros(3), 0.4, 0.0, 0.0, 0.3, 0.06, 0.001, 0.5,
+                 np.empty(10), np.empty(10))
     x0 = np.zeros((3, 2))
     plan = np.zeros((6, 2))
     preview_run(x0, plan, np.ones(3), np.eye(3), np.ones(3), 2, np.empty((3, 3, 2)))

@@ -44,6 +44,30 @@ def rise(s):
     return sig, dsig / RISE_END
 
 
+def reach(s: float, ramp: float):
+    """Forward travel of the swing heel, a fraction of the step, and its d/ds: complete by
+    s = REACH_END (the heel then comes straight down). Its speed rises by sigma over the first `ramp`
+    of the travel, holds, and falls by sigma over the last `ramp`. The peak speed is 1 / (1 - ramp)
+    times the mean, against 1.875 for sigma alone (ramp = 0.5), which swings the leg, and so the
+    pelvis against the CoM, hardest. Zero speed and acceleration at both ends."""
+    u = min(max(s / REACH_END, 0.0), 1.0)
+    if u >= 1.0:
+        return 1.0, 0.0
+    a = min(max(ramp, 1e-6), 0.5)
+    c = 1.0 / (1.0 - a)
+
+    def ramp_area(v):                      # integral of sigma(t / a) dt from 0 to v (v <= a)
+        w = v / a
+        return a * w ** 4 * (2.5 - 3.0 * w + w * w)
+    if u < a:
+        x, v = c * ramp_area(u), c * smoothstep(u / a)[0]
+    elif u <= 1.0 - a:
+        x, v = c * (0.5 * a + (u - a)), c
+    else:
+        x, v = 1.0 - c * ramp_area(1.0 - u), c * smoothstep((1.0 - u) / a)[0]
+    return x, v / REACH_END
+
+
 def _bump_max():
     grid = np.linspace(0.0, 1.0, 2001)
     return max(rise(g)[0] * (1 - g) ** 4 for g in grid)

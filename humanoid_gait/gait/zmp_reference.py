@@ -25,11 +25,12 @@ import numpy as np
 
 from ..model.names import KEY_POINTS
 from ..model.phases import Phase, is_double_support, phase_id
+from . import kernels
 from .phase_selector import PhaseSelector
 from .preview import CartTablePreview, nominal_segments, zmp_plan
 from .reference import Reference
 from .scaling import scaled_gait
-from .swing import BUMP_MAX, REACH_END, RISE_END, rise, smoothstep
+from .swing import BUMP_MAX, RISE_END, reach
 
 SS_LABELS = ("com.x", "com.y", "O1.z", "hat.x", "hat.y", "heel.x", "heel.y", "heel.z",
              "foot.pitch", "foot.roll")
@@ -53,30 +54,6 @@ def start_mass_centre(model, simulation: dict, gait: dict):
             v += body.mass * kin.point_velocity(b, x)
             M += body.mass
     return c / M, v / M
-
-
-def reach(s: float, ramp: float):
-    """Forward travel of the swing heel, a fraction of the step, and its d/ds: complete by
-    s = REACH_END (the heel then comes straight down). Its speed rises by sigma over the first `ramp`
-    of the travel, holds, and falls by sigma over the last `ramp`. The peak speed is 1 / (1 - ramp)
-    times the mean, against 1.875 for sigma alone (ramp = 0.5), which swings the leg, and so the
-    pelvis against the CoM, hardest. Zero speed and acceleration at both ends."""
-    u = min(max(s / REACH_END, 0.0), 1.0)
-    if u >= 1.0:
-        return 1.0, 0.0
-    a = min(max(ramp, 1e-6), 0.5)
-    c = 1.0 / (1.0 - a)
-
-    def ramp_area(v):                      # integral of sigma(t / a) dt from 0 to v (v <= a)
-        w = v / a
-        return a * w ** 4 * (2.5 - 3.0 * w + w * w)
-    if u < a:
-        x, v = c * ramp_area(u), c * smoothstep(u / a)[0]
-    elif u <= 1.0 - a:
-        x, v = c * (0.5 * a + (u - a)), c
-    else:
-        x, v = 1.0 - c * ramp_area(1.0 - u), c * smoothstep((1.0 - u) / a)[0]
-    return x, v / REACH_END
 
 
 class PreviewReferenceGenerator:
@@ -193,26 +170,18 @@ class PreviewReferenceGenerator:
         return self.zmp_plan[k]
 
     def evaluate(self, tau: float, phase: int, start: np.ndarray, start_velocity: np.ndarray) -> Reference:
+        """The references at phase time tau + dt (kernels.ds_reference, kernels.ss_reference: the
+        cart state, then the pivoting heel's rise or the swing heel's path and foot pitch)."""
         ph = Phase.of(phase)
         ds = ph.double_support
         dt = self.dt_ds if ds else self.dt_ss
         tp = tau + dt
         k = min(max(int(round(tp / self.dt)), 0), self.traj.shape[0] - 1)
-        (cx, cy), (vx, vy) = self.traj[k, :2].tolist()
-        common_p = [cx, cy, self.o1_height, 0.0, 0.0]
-        common_v = [vx, vy, 0.0, 0.0, 0.0]
         if ds:
-            # the pivoting heel rests until heel_rise_delay (its sole carries load only at rest:
-            # dynamics/contact.pivot_on_sole), then rises by sigma to heel_rise at t_ds
-            T = self.plan["t_ds"]
-            span = T - self.heel_rise_delay
-            sr = min(max((tp - self.heel_rise_delay) / span, 0.0), 1.0)
-            sig, dsig = smoothstep(sr)
-            z0 = float(start[ph.swing_heel, 2])
-            heel_z = z0 + (self.heel_rise - z0) * sig
-            heel_vz = (self.heel_rise - z0) * dsig / span if self.heel_rise_delay <= tp < T else 0.0
-            return Reference(phase, DS_LABELS, np.array(common_p + [heel_z]),
-                             np.array(common_v + [heel_vz]), dt)
+            p, v = np.empty(len(DS_LABELS)), np.empty(len(DS_LABELS))
+            kernels.ds_reference(self.traj, k, self.o1_height, tp, self.plan["t_ds"], self.heel_rise_delay,
+                                 self.heel_rise, float(start[ph.swing_heel, 2]), p, v)
+            return Reference(phase, DS_LABELS, p, v, dt)
         # the path's duration T: the selector sees touchdown when the heel passes the contact height,
         # at s = s_td (about 0.74), and the heel follows the path in time (the OPC reaches p(t + dt)
         # at t + dt), so T = t_ss / s_td lands it at t_ss, as the ZMP plan has it (T = t_ss: 13
@@ -220,40 +189,17 @@ class PreviewReferenceGenerator:
         if self._swing is None or self._swing[0] is not start:
             T = self.plan["t_ss"] / self.s_touchdown
             rate = 1.0 / T                                    # ds/dt
-            h0 = start[ph.swing_heel].tolist()
+            h0 = np.array(start[ph.swing_heel], dtype=float)
             self._swing = (start, rate, h0,
-                           [v / rate for v in start_velocity[ph.swing_heel].tolist()],  # in d/ds
-                           float(start[ph.flat_heel, 0]) + self.plan["step_length"] - h0[0],
+                           np.array(start_velocity[ph.swing_heel], dtype=float) / rate,  # in d/ds
+                           float(start[ph.flat_heel, 0]) + self.plan["step_length"] - float(h0[0]),
                            float(start[ph.swing_toe_point, 2] - start[ph.swing_heel, 2]),
                            float(start_velocity[ph.swing_toe_point, 2] - start_velocity[ph.swing_heel, 2]) / rate)
         _, rate, h0, hv0, L, pitch0, rate0 = self._swing    # per swing: lift-off state, travel
-        s_raw = tp * rate
-        s = min(max(s_raw, 0.0), 1.0)
-        ds_dt = rate if 0.0 <= s_raw < 1.0 else 0.0
-        sig, dsig = reach(s, self.swing_ramp)
-        R, dR = rise(s)
-        fade, dfade = s * (1 - R), (1 - R) - s * dR
-        keep, dkeep = 1 - R, -dR
-        H = self.swing_height / BUMP_MAX
-        bump, dbump = R * (1 - s) ** 4, dR * (1 - s) ** 4 - 4 * R * (1 - s) ** 3
-        d = self.touchdown_depth
-        heel = (h0[0] + L * sig + hv0[0] * fade,
-                h0[1] + hv0[1] * fade,
-                h0[2] * keep + hv0[2] * fade + H * bump - d * sig)
-        heel_v = (ds_dt * (L * dsig + hv0[0] * dfade),
-                  ds_dt * (hv0[1] * dfade),
-                  ds_dt * (h0[2] * dkeep + hv0[2] * dfade + H * dbump - d * dsig))
-        # the swing foot turns flat by s = flat_by and stays flat (it lands flat)
-        # from its lift-off value and rate (in d/ds, so the foot's turning does not stop in one tick)
-        sf = min(s / self.flat_by, 1.0)
-        w, dw = smoothstep(sf)
-        dw = dw / self.flat_by if s < self.flat_by else 0.0
-        base = pitch0 + rate0 * s
-        pitch = base * (1.0 - w)
-        dpitch = ds_dt * (rate0 * (1.0 - w) - base * dw)
-        return Reference(phase, SS_LABELS,
-                         np.array(common_p + list(heel) + [pitch, 0.0]),
-                         np.array(common_v + list(heel_v) + [dpitch, 0.0]), dt)
+        p, v = np.empty(len(SS_LABELS)), np.empty(len(SS_LABELS))
+        kernels.ss_reference(self.traj, k, self.o1_height, tp, rate, h0, hv0, L, pitch0, rate0, self.swing_ramp,
+                             self.swing_height / BUMP_MAX, self.touchdown_depth, self.flat_by, p, v)
+        return Reference(phase, SS_LABELS, p, v, dt)
 
 
 def preview_selector(cfg: dict, model) -> PhaseSelector:
