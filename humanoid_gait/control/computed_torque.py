@@ -51,7 +51,7 @@ class ComputedTorque:
         chain = self.model.chain(phase_id(phase))
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        w = self.weighting(qd)
+        w = self.weights if self.power_weight == 0.0 else self.weighting(qd)   # only read here
         if chain.closed and not (self._weights_positive if self.power_weight == 0.0 else (w > 0).all()):
             raise ValueError("computed-torque weights must be > 0")
         # dynamics are translation invariant: evaluated with the welded heel at the origin

@@ -109,6 +109,7 @@ def _toe_wrench_family(Gm, K, A12, rows, act, u, order_rows, order_cols, free_co
     for c in range(nz):
         X[1 + c, free_cols[c]] = 1.0
     Aug = np.empty((6, 6 + nz + 1))              # a body's block and its nz + 1 right-hand sides
+    nonzero = np.empty(nx, dtype=np.int64)       # a row's nonzero columns: a body touches few unknowns
     for s in range(order_rows.shape[0]):
         r0 = order_rows[s]
         cols = order_cols[s]
@@ -117,10 +118,16 @@ def _toe_wrench_family(Gm, K, A12, rows, act, u, order_rows, order_cols, free_co
             for j in range(6):
                 Aug[i, j] = Mx[r0 + i, cols[j]]
                 scale = max(scale, abs(Aug[i, j]))
+            count = 0
+            for j in range(nx):
+                if Mx[r0 + i, j] != 0.0:
+                    nonzero[count] = j
+                    count += 1
             for k in range(nz + 1):
                 acc = b[r0 + i] if k == 0 else 0.0
                 xk = X[k]
-                for j in range(nx):
+                for t in range(count):
+                    j = nonzero[t]
                     acc -= Mx[r0 + i, j] * xk[j]
                 Aug[i, 6 + k] = acc
         # Gaussian elimination with partial pivoting on the 6 x 6 block

@@ -345,7 +345,8 @@ class Plant:
             kin = self.kinematics()                           # the state of tick k
             if tc.phase.double_support:   # the pivoting heel is a key point: its height and speed are kept
                 i = tc.phase.swing_heel
-                heel = (float(self.key_points()[i, 2]), float(self.key_point_velocities()[i, 2]))
+                points, velocities = self._held_kinematics[5:7]
+                heel = (float(points[i, 2]), float(velocities[i, 2]))
         out = self._compiled_step(tc, T, kin, heel) if self.compiled else None
         if out is None:
             out = self._reference_step(chain, T)
