@@ -4,6 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from humanoid_gait.dynamics.impact import mass_matrix
 from humanoid_gait.dynamics.kinematics import ChainKinematics
 from humanoid_gait.dynamics.solve import direct_dynamics, inverse_dynamics
 from pinocchio_reference import build_chain, constrained_dynamics
@@ -51,6 +52,7 @@ def test_single_support_matches_pinocchio(model, rng, phase):
         M_ours = np.column_stack([
             inverse_dynamics(model, kin0, np.eye(12)[i], 0.0)[0][idx] for i in idx])
         assert rel(M_ours, M_pin) < RTOL
+        assert rel(mass_matrix(model, kin), M_pin) < RTOL      # the impact's compiled mass matrix
         assert rel(b_ours, pin.rnea(pm, pd, q[idx], qd[idx], np.zeros(len(idx)))) < RTOL
         # ground wrench on the welded foot: Pinocchio's first joint wrench plus the foot weight
         pin.rnea(pm, pd, q[idx], qd[idx], a[idx])

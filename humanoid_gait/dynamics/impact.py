@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import kernels
 from .kinematics import ChainKinematics
-from .loop import closure_jacobian
+from .loop import closure_jacobian, pinv
 
 
 def _mass_spec(model, chain) -> tuple:
-    """(chain body indices (B,), mass centres (B, 3), masses (B,), sqrt of the principal inertias
-    (B, 3)) of the chain's massive bodies, kept in the chain's cache."""
+    """(chain body indices (B,), mass centres (B, 3), masses (B,), principal inertias (B, 3)) of the
+    chain's massive bodies, kept in the chain's cache."""
     return chain.cache.get("mass_spec", lambda: _build_mass_spec(model, chain))
 
 
@@ -40,22 +41,13 @@ def _build_mass_spec(model, chain) -> tuple:
     return (np.array([chain.body_index[b] for b in bodies], dtype=np.int64),
             np.array([model.bodies[b].com for b in bodies], dtype=float),
             np.array([model.bodies[b].mass for b in bodies], dtype=float),
-            np.sqrt(np.array([model.bodies[b].inertia for b in bodies], dtype=float)))
+            np.array([model.bodies[b].inertia for b in bodies], dtype=float))
 
 
 def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
-    """M (n x n) of the chain: sum over bodies of m Jv' Jv + Jw' R I R' Jw (at the mass centres),
-    stacked as one product L'L: rows sqrt(m) Jv and diag(sqrt(I)) R' Jw of every body."""
-    n = kin.chain.n
-    m, com, mass, root_inertia = _mass_spec(model, kin.chain)
-    Jv, _ = kin.batch_jacobians(m, kin.points(m, com))           # (B, 3, n)
-    Jw = np.zeros((m.shape[0], 3, n))                          # omega_b = sum of the axes up to b
-    for i, k in enumerate(m.tolist()):
-        Jw[i, :, :k] = kin.W[:k].T
-    RtJw = np.einsum("bji,bjn->bin", kin.R[m], Jw)               # body-frame angular Jacobians
-    L = np.concatenate([(np.sqrt(mass)[:, None, None] * Jv).reshape(-1, n),
-                        (root_inertia[:, :, None] * RtJw).reshape(-1, n)])
-    return L.T @ L
+    """M (n x n) of the chain: sum over bodies of m Jv' Jv + Jw' R I R' Jw (at the mass centres;
+    one kernel call, kernels.mass_matrix)."""
+    return kernels.mass_matrix(kin.R, kin.P, kin.W, kin.O, *_mass_spec(model, kin.chain))
 
 
 def kinetic_energy(model, kin: ChainKinematics, qd_chain: np.ndarray) -> float:
@@ -71,7 +63,7 @@ def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: floa
     J = np.vstack([kin.angular_jacobian(foot), kin.point_jacobian(foot, heel)])
     M = mass_matrix(model, kin)
     Minv_Jt = np.linalg.solve(M, J.T)
-    impulse = np.linalg.pinv(J @ Minv_Jt, rcond=rtol) @ (J @ qd_chain)
+    impulse = pinv(J @ Minv_Jt, rtol) @ (J @ qd_chain)
     qd_plus = qd_chain - Minv_Jt @ impulse
     return qd_plus, 0.5 * float(qd_plus @ M @ qd_plus)
 

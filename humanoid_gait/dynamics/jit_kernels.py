@@ -688,6 +688,35 @@ def ground_wrenches(R, P, reactions, moments, ankle, ankle_point, foot_com, foot
     return out
 
 
+@njit(**_OPTS)
+def mass_matrix(R, P, W, O, m, com, mass, inertia):
+    """Joint-space mass matrix M (n, n) of a chain (impact.mass_matrix): the sum over its massive
+    bodies m (B,) of mass J_v' J_v at their mass centres com (B, 3, body frame) and J_w' R I R' J_w,
+    I = diag(inertia) (B, 3: the principal inertias, body frame); J_w's columns are the joint axes
+    up to the body, J_v's the point Jacobian's (point_jacobians)."""
+    n = W.shape[0]
+    X = body_points(R, P, m, com)
+    J = point_jacobians(W, O, m, X)
+    M = np.zeros((n, n))
+    Wb = np.empty((n, 3))                       # the joint axes in the body's frame: R' w_j
+    for b in range(m.shape[0]):
+        k = m[b]
+        mb = mass[b]
+        for j in range(k):
+            for a in range(3):
+                Wb[j, a] = R[k, 0, a] * W[j, 0] + R[k, 1, a] * W[j, 1] + R[k, 2, a] * W[j, 2]
+        for i in range(k):
+            for j in range(i, k):
+                lin = J[b, 0, i] * J[b, 0, j] + J[b, 1, i] * J[b, 1, j] + J[b, 2, i] * J[b, 2, j]
+                ang = (inertia[b, 0] * Wb[i, 0] * Wb[j, 0] + inertia[b, 1] * Wb[i, 1] * Wb[j, 1]
+                       + inertia[b, 2] * Wb[i, 2] * Wb[j, 2])
+                M[i, j] += mb * lin + ang
+    for i in range(n):
+        for j in range(i):
+            M[i, j] = M[j, i]
+    return M
+
+
 # --- contact conditions (dynamics/contact.py is the definition) --------------------------------
 @njit(**_OPTS)
 def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, shift, mu, min_normal_force, out):
@@ -1010,6 +1039,7 @@ def warm() -> None:
     inverse_from_system(np.eye(2), np.ones(2), np.eye(2), 2, act, np.ones(1), np.ones(1), 1e-9, False)
     inverse_from_system(np.eye(3)[:, :2].copy(), np.ones(3), np.eye(3), 3, act, np.ones(1), np.ones(1), 1e-9, True)
     ground_wrenches(R, P, np.ones(6), np.ones((2, 3)), 0, 1, np.zeros(3), 1.0, 1)
+    mass_matrix(R, P, W, O, m, X, np.ones(2), np.ones((2, 3)))
     contact_rows(R, P, np.array([1, -1], dtype=np.int64), np.zeros(2), np.ones((2, 3)), np.zeros(2, dtype=np.int64),
                  np.ones((2, 9)), np.zeros(3), 0.6, 1.0, np.empty((2, 12)))
     equilibrated_lu_solve(np.eye(3) + 0.1, np.ones(3), 1e-9)
