@@ -36,6 +36,7 @@ class ComputedTorque:
         mode = str(ct.get("distribution", "min_norm"))
         if mode not in DISTRIBUTIONS:
             raise ValueError(f"computed_torque.distribution: expected one of {DISTRIBUTIONS}, got {mode!r}")
+        self._by_phase: dict = {}                 # phase id -> _phase_args
         self.distribution = None                  # min_norm: the thesis's, unchanged
         if mode == "contact_qp":
             if contact is None:
@@ -47,8 +48,17 @@ class ComputedTorque:
             return self.weights.copy()
         return self.weights * (1.0 + self.power_weight * np.asarray(qd, float) ** 2)
 
+    def _phase_args(self, ph: int) -> tuple:
+        """(chain, its kernel arguments (solve.stage_kernel_args), its Newton-Euler row count) of a
+        phase, looked up once."""
+        args = self._by_phase.get(ph)
+        if args is None:
+            chain = self.model.chain(ph)
+            args = self._by_phase[ph] = (chain, stage_kernel_args(self.model, chain), 6 * len(chain.moving_bodies))
+        return args
+
     def compute(self, phase, q, qd, u) -> np.ndarray:
-        chain = self.model.chain(phase_id(phase))
+        chain, (geo, ne, _, ground_args, sides, origin), rows = self._phase_args(phase_id(phase))
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         w = self.weights if self.power_weight == 0.0 else self.weighting(qd)   # only read here
@@ -57,7 +67,6 @@ class ComputedTorque:
         # dynamics are translation invariant: evaluated with the welded heel at the origin
         act = chain.active
         q_a, qd_a, u_a, w_a = q[act], qd[act], np.asarray(u, dtype=float)[act], w[act]
-        geo, ne, _, ground_args, sides, origin = stage_kernel_args(self.model, chain)
         if chain.closed and self.distribution is not None:
             # the pivoting foot's support (sole or toe pad) by the plant's rule at this state
             T_a = self.distribution.torques(chain, q_a, qd_a, u_a, w_a, self.rtol,
@@ -67,7 +76,7 @@ class ComputedTorque:
                 T[act] = T_a
                 return T
         ok, T_a, P = kernels.computed_torque(geo, ne, q_a, qd_a, origin, self.model.params.gravity,
-                                             6 * len(chain.moving_bodies), act, u_a, w_a, self.rtol)
+                                             rows, act, u_a, w_a, self.rtol)
         if ok:
             if self.distribution is not None and not chain.closed:   # the stance foot's load
                 i = ground_args[0]

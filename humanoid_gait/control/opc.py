@@ -23,6 +23,8 @@ accelerations follow from the acceleration-level loop closure Phi qdd = -gamma.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..dynamics.kinematics import ChainKinematics, chain_geometry, chain_kinematics
@@ -35,7 +37,15 @@ from .api import ACCELERATION, ControlLaw
 
 def root_origin_from_points(model: WalkerModel, phase, points: np.ndarray) -> np.ndarray:
     """The welded foot's frame origin (its ankle) from its heel among the key points."""
-    return np.asarray(points, float)[Phase.of(phase).flat_heel] + np.array([0.0, 0.0, model.params.a_ankle])
+    return np.asarray(points, float)[Phase.of(phase).flat_heel] + _above(model.params.a_ankle)
+
+
+@functools.lru_cache(maxsize=16)
+def _above(height: float) -> np.ndarray:
+    """(0, 0, height), read-only: built once per walker (a small array costs ~0.5 us each tick)."""
+    offset = np.array([0.0, 0.0, height])
+    offset.setflags(write=False)
+    return offset
 
 
 def controlled_spec(model: WalkerModel, chain) -> tuple:
