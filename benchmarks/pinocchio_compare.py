@@ -29,9 +29,11 @@ def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, dt: floa
     qd = np.asarray(qd, dtype=float)
     n, n_x, n_joints = step_sizes(model, chain)
     out = np.empty(step_output_size(n, n_x, n_joints))
+    full = np.zeros(12)                  # the 12-vector and fixed-layout outputs are not read here
     ok, rcond, *_ = kernels.plant_step(geo, ne, moments_args, ground_args, q[act], qd[act], origin, origin,
                                        origin, model.params.gravity, np.asarray(torques, dtype=float),
-                                       dt, 0, False, 1e-12, rtol, 20, out)
+                                       dt, 0, False, 1e-12, rtol, 20, act, np.zeros(0, dtype=np.int64), out,
+                                       full, full, full, full)
     qdd, x, moments, ground, *_ = step_outputs(out, n, n_x, n_joints)
     return ok, qdd, x, rcond, moments, ground
 

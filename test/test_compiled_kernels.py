@@ -184,14 +184,20 @@ def test_aot_and_jit_kernels_agree_on_a_plant_tick_and_a_computed_torque():
         chain = model.chain(phase)
         geo, ne, moments_args, ground_args, _, origin = stage_kernel_args(model, chain)
         act = chain.active
+        tc = plant._tick_constants(phase)
         args = (geo, ne, moments_args, ground_args, plant.q[act], plant.qd[act], origin, plant.root_origin,
-                plant.toe_anchor, model.params.gravity, T, plant.dt, 1, False, plant.loop_tol, plant.rtol, 20)
-        size = plant._tick_constants(phase).out_size
-        out_a, out_b = np.full(size, np.nan), np.full(size, np.nan)
-        a, b = aot.dynamics__plant_step(*args, out_a), jit_kernels.plant_step(*args, out_b)
+                plant.toe_anchor, model.params.gravity, T, plant.dt, 1, False, plant.loop_tol, plant.rtol, 20,
+                act, tc.reaction_slots(plant))
+        outs = []
+        for kernel in (aot.dynamics__plant_step, jit_kernels.plant_step):
+            arrays = (np.full(tc.out_size, np.nan), plant.q.copy(), plant.qd.copy(), np.zeros(12),
+                      np.zeros(len(plant.reaction_labels)))
+            outs.append((kernel(*args, *arrays), arrays))
+        (a, arrays_a), (b, arrays_b) = outs
         assert a[0] and b[0] and a[5] and b[5]
-        assert np.isfinite(out_a).all()              # every entry written
-        np.testing.assert_allclose(out_a, out_b, rtol=1e-11, atol=1e-11)
+        assert np.isfinite(arrays_a[0]).all()        # every entry written
+        for x, y in zip(arrays_a, arrays_b):
+            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11)
         np.testing.assert_allclose(a[1:5], b[1:5], rtol=1e-11, atol=1e-11)
 
 

@@ -237,11 +237,10 @@ class ContactModel:
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
 
-    def rows(self, kin, phase, ground: np.ndarray, shift: np.ndarray, pivot_heel=None) -> np.ndarray:
+    def rows(self, kin, phase, ground: np.ndarray, pivot_heel=None) -> np.ndarray:
         """contact_rows(evaluate(...)) in one kernel call (kernels.contact_rows; the plant's per-tick
-        path): `ground` (2, 9) the ground's (force, moment about the CoP, CoP) on the flat foot and,
-        in double support, on the pivoting foot, the CoPs to be moved by `shift` (3,) [m];
-        `pivot_heel` as in `rectangles`."""
+        path): `ground` (2, 9) the ground's (force, moment about the CoP, CoP; world) on the flat
+        foot and, in double support, on the pivoting foot; `pivot_heel` as in `rectangles`."""
         on_sole = False
         if phase.double_support:
             heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
@@ -250,7 +249,7 @@ class ContactModel:
         if args is None:
             args = self._row_args[(phase.id, on_sole)] = self._kernel_feet(kin, phase, on_sole)
         out = np.empty((2, len(FIELDS)))
-        kernels.contact_rows(kin.R, kin.P, *args, ground, shift, self.mu, self.min_normal_force, out)
+        kernels.contact_rows(kin.R, kin.P, *args, ground, self.mu, self.min_normal_force, out)
         return out
 
     def _kernel_feet(self, kin, phase, on_sole: bool) -> tuple:

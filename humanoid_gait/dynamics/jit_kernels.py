@@ -719,14 +719,14 @@ def mass_matrix(R, P, W, O, m, com, mass, inertia):
 
 # --- contact conditions (dynamics/contact.py is the definition) --------------------------------
 @njit(**_OPTS)
-def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, shift, mu, min_normal_force, out):
+def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, mu, min_normal_force, out):
     """The recorded contact rows (2, len(contact.FIELDS)) of the feet in contact, into `out`: as
     contact.contact_rows(ContactModel.evaluate(...)), the same operations in the same order.
 
     Foot j (0 the flat foot, 1 the pivoting one; bodies[j] < 0: none) stands on the rectangle
     rectangles[j] = (centre x, X, Y) ahead of the point P[b] + heel_offsets[j] R[b][:, 2] of chain body
     b = bodies[j] along the body's x axis; ground[j] = (force, moment about the CoP, CoP) of the
-    ground on it, the CoP shifted by `shift`; its row is out[rows_of[j]]. Rows of no foot are NaN."""
+    ground on it (world); its row is out[rows_of[j]]. Rows of no foot are NaN."""
     out[:] = np.nan
     for j in range(2):
         b = bodies[j]
@@ -740,7 +740,7 @@ def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, shift,
         k0 = (P[b, 0] + R[b, 0, 2] * a) + cx * c          # the rectangle's centre (z = 0)
         k1 = (P[b, 1] + R[b, 1, 2] * a) + cx * s
         f0, f1, f2 = ground[j, 0], ground[j, 1], ground[j, 2]
-        p0, p1, p2 = ground[j, 6] + shift[0], ground[j, 7] + shift[1], ground[j, 8] + shift[2]
+        p0, p1, p2 = ground[j, 6], ground[j, 7], ground[j, 8]
         r0, r1, r2 = p0 - k0, p1 - k1, p2 - 0.0
         m0 = ground[j, 3] + r1 * f2 - r2 * f1
         m1 = ground[j, 4] + r2 * f0 - r0 * f2
@@ -929,15 +929,19 @@ def _direct(geo, ne, q, qd, root, gravity, torques, rtol):
 
 @njit(**_OPTS)
 def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor, gravity, torques,
-               dt, substeps, rk4, loop_tol, rtol, max_iter, out):
+               dt, substeps, rk4, loop_tol, rtol, max_iter, act, slots, out, q_full, qd_full, qdd_full,
+               reactions_full):
     """One plant tick (plant.Plant.step): every reaction at the tick's state, then `substeps`
     explicit Euler or RK4 steps with the torques held, each followed in double support by the
     loop projection. Writes qdd (n), [qdd; reactions] (n_x), joint moments (n_joints, 3), ground
-    rows (2, 9), the new q (n) and qd (n) and the joint positions P (n + 1, 3) one after another
-    into `out` (plant.step_outputs reads them: one array the caller allocates costs less than
-    seven handed back) and returns (ok, rcond, position error, orientation error, largest |qd|
-    of the new state, whether the new q and qd are finite); ok False hands the tick to the
-    reference path (singular or non-finite), which reports it."""
+    rows (2, 9; the CoPs moved from the dynamics' origin root_dyn to the plant's root), the new q
+    (n) and qd (n) and the joint positions P (n + 1, 3, about root_dyn) one after another into
+    `out` (plant.step_outputs reads them: one array the caller allocates costs less than seven
+    handed back); the new q, qd and qdd also into the 12-vectors q_full, qd_full, qdd_full at the
+    chain's joints `act`, and the reactions into reactions_full at `slots` (the plant's fixed
+    layout). Returns (ok, rcond, position error, orientation error, largest |qd| of the new
+    state, whether the new q and qd are finite); ok False hands the tick to the reference path
+    (singular or non-finite), which reports it."""
     n = q.shape[0]
     closed = ne[-1]
     ok, x, rcond, R, P = _direct(geo, ne, q, qd, root_dyn, gravity, torques, rtol)
@@ -948,6 +952,11 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
     M = joint_moments(R, n, x[n:], torques, n_joints, con_joint, con_body, con_axis, con_col,
                       act_joint, act_torque, act_body, act_axis)
     ground = ground_wrenches(R, P, x[n:], M, ankle, ankle_point, foot_com, foot_mg, toe)
+    for a in range(3):                 # translation invariance: the CoPs where the feet are
+        shift = root[a] - root_dyn[a]
+        ground[0, 6 + a] += shift
+        if toe >= 0:
+            ground[1, 6 + a] += shift
     qc = q.copy()
     vc = qd.copy()
     pos_err = 0.0
@@ -989,6 +998,12 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
         for i in range(arr.shape[0]):
             out[k + i] = arr[i]
         k += arr.shape[0]
+    for i in range(n):
+        q_full[act[i]] = qc[i]
+        qd_full[act[i]] = vc[i]
+        qdd_full[act[i]] = qdd[i]
+    for i in range(slots.shape[0]):
+        reactions_full[slots[i]] = x[n + i]
     fastest = 0.0
     finite = True
     for i in range(n):
@@ -1041,7 +1056,7 @@ def warm() -> None:
     ground_wrenches(R, P, np.ones(6), np.ones((2, 3)), 0, 1, np.zeros(3), 1.0, 1)
     mass_matrix(R, P, W, O, m, X, np.ones(2), np.ones((2, 3)))
     contact_rows(R, P, np.array([1, -1], dtype=np.int64), np.zeros(2), np.ones((2, 3)), np.zeros(2, dtype=np.int64),
-                 np.ones((2, 9)), np.zeros(3), 0.6, 1.0, np.empty((2, 12)))
+                 np.ones((2, 9)), 0.6, 1.0, np.empty((2, 12)))
     equilibrated_lu_solve(np.eye(3) + 0.1, np.ones(3), 1e-9)
     direct_rhs(np.ones(2), np.eye(2), np.ones(2))
     _solve_torques_and_reactions(np.array([[1.0], [0.0]]), np.array([[0.0], [1.0]]), np.ones(2))

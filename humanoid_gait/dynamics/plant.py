@@ -110,6 +110,14 @@ def step_output_size(n: int, n_x: int, n_joints: int) -> int:
     return 3 * n + n_x + 3 * n_joints + 18 + 3 * (n + 1)
 
 
+def _joint_wrench_arrays(tc: "_TickConstants", out: np.ndarray, root: np.ndarray) -> tuple:
+    """StepOutput.joint_wrench_arrays of a compiled tick from its packed output (the joint points
+    moved from the dynamics' origin to the plant's root)."""
+    _, x, moments, _, _, _, P = step_outputs(out, tc.n, tc.n_x, tc.n_joints)
+    return (tc.joint_names, x[tc.n:tc.n + tc.n_joint_forces].reshape(-1, 3), moments,
+            P[tc.joint_point_index] + (root - tc.origin))
+
+
 def step_outputs(out: np.ndarray, n: int, n_x: int, n_joints: int) -> tuple:
     """kernels.plant_step's packed output as (qdd (n,), [qdd; reactions] (n_x,), joint moments
     (n_joints, 3), ground rows (2, 9), q (n,), qd (n,), joint positions P (n + 1, 3)): views."""
@@ -137,6 +145,7 @@ class _TickConstants:
         self.joint_point_index = lay.joint_point_index
         _, self.n_x, self.n_joints = step_sizes(model, chain)
         self.out_size = step_output_size(self.n, self.n_x, self.n_joints)
+        self.ground_at = self.n + self.n_x + 3 * self.n_joints      # where step_outputs' ground rows start
         self._slots = None
 
     def reaction_slots(self, plant: "Plant") -> np.ndarray:
@@ -372,35 +381,27 @@ class Plant:
         non-finite result)."""
         act = tc.act
         out = np.empty(tc.out_size)
+        q, qd, qdd = self.q.copy(), self.qd.copy(), np.zeros(12)       # the kernel fills the chain's joints
+        reactions = np.zeros(len(self.reaction_labels))
         ok, rcond, pos_err, ori_err, fastest, finite = kernels.plant_step(
             tc.geo, tc.ne, tc.moments_args, tc.ground_args, self.q[act], self.qd[act], tc.origin,
             self.root_origin, self.toe_anchor, self.model.params.gravity, T, self.dt, self.substeps,
-            self.integrator == "rk4", self.loop_tol, self.rtol, 20, out)
+            self.integrator == "rk4", self.loop_tol, self.rtol, 20, act, tc.reaction_slots(self), out,
+            q, qd, qdd, reactions)
         if not ok:
             return None
-        qdd_a, x, moments, ground, q_a, qd_a, P = step_outputs(out, tc.n, tc.n_x, tc.n_joints)
-        q = self.q.copy()
-        qd = self.qd.copy()
-        q[act] = q_a
-        qd[act] = qd_a
         self._check_state(tc.chain, q, qd, pos_err, (fastest, finite))
-        qdd = np.zeros(12)
-        qdd[act] = qdd_a
-        reactions = x[tc.n:]
-        shift = self.root_origin - tc.origin
+        ground = out[tc.ground_at:tc.ground_at + 18].reshape(2, 9)   # the CoPs where the feet are
         sides = tc.sides
-        ground_out = {sides[0]: GroundWrench(ground[0, :3], ground[0, 3:6], ground[0, 6:] + shift)}
+        ground_out = {sides[0]: GroundWrench(ground[0, :3], ground[0, 3:6], ground[0, 6:])}
         if sides[1] is not None:
-            ground_out[sides[1]] = GroundWrench(ground[1, :3], ground[1, 3:6], ground[1, 6:] + shift)
-        fixed = np.zeros(len(self.reaction_labels))
-        fixed[tc.reaction_slots(self)] = reactions
-        out = StepOutput(self.t, self.tick, self.phase, qdd, T, fixed, ground_out, pos_err, ori_err,
-                         tc.n_x, float(rcond),
-                         lambda: (tc.joint_names, reactions[:tc.n_joint_forces].reshape(-1, 3), moments,
-                                  P[tc.joint_point_index] + shift),
-                         None if kin is None else self.contact.rows(kin, tc.phase, ground, shift, heel))
+            ground_out[sides[1]] = GroundWrench(ground[1, :3], ground[1, 3:6], ground[1, 6:])
+        root = self.root_origin
+        step = StepOutput(self.t, self.tick, self.phase, qdd, T, reactions, ground_out, pos_err, ori_err,
+                          tc.n_x, float(rcond), lambda: _joint_wrench_arrays(tc, out, root),
+                          None if kin is None else self.contact.rows(kin, tc.phase, ground, heel))
         self._advance(q, qd, pos_err)
-        return out
+        return step
 
     def _check_state(self, chain, q, qd, pos_err, measured=None) -> None:
         """`measured`: (largest |qd|, all finite) of the chain's joints, when the kernel has them
