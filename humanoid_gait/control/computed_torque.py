@@ -75,14 +75,13 @@ class ComputedTorque:
                 T = np.zeros(12)
                 T[act] = T_a
                 return T
-        ok, T_a, P = kernels.computed_torque(geo, ne, q_a, qd_a, origin, self.model.params.gravity,
-                                             rows, act, u_a, w_a, self.rtol)
+        T = np.zeros(12)
+        stance = self.distribution is not None and not chain.closed   # the contact QP wants its load
+        ok, ankle_fz = kernels.computed_torque(geo, ne, q_a, qd_a, origin, self.model.params.gravity, rows, act,
+                                               u_a, w_a, self.rtol, T, 3 * ground_args[0] + 2 if stance else -1)
         if ok:
-            if self.distribution is not None and not chain.closed:   # the stance foot's load
-                i = ground_args[0]
-                self.distribution.single_support(sides[0], ground_args[3] - P[3 * i + 2])
-            T = np.zeros(12)
-            T[act] = T_a
+            if stance:
+                self.distribution.single_support(sides[0], ground_args[3] - ankle_fz)
             return T
         # rank-deficient double support (zero roll): the general path decides by SVD
         kin = chain_kinematics(self.model, chain, q, qd, origin)

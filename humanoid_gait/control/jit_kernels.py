@@ -151,19 +151,23 @@ def _combined_outputs(R, P, W, O, m, local, C):
 
 @njit(**_OPTS)
 def command_combined(forward, is_x, axes, offsets, q, qd, root, m, local, C, p_des, v_des,
-                     h, r, s, dt, closed, rtol):
+                     h, r, s, dt, closed, rtol, act, u_full):
     """As `command`, for outputs that are linear combinations C x of point coordinates (the
-    feasible gait's whole-body mass centre, HAT tilt, swing-foot pitch and roll; control/opc.py)."""
+    feasible gait's whole-body mass centre, HAT tilt, swing-foot pitch and roll; control/opc.py);
+    the command written into the 12-vector u_full at the chain's joints `act`."""
     R, P, W, O = frames(forward, is_x, axes, offsets, q, root)
     p_now, J = _combined_outputs(R, P, W, O, m, local, C)
     Rp, Pp, Wp, Op = frames(forward, is_x, axes, offsets, q + qd * dt, root)
     _, Jp = _combined_outputs(Rp, Pp, Wp, Op, m, local, C)
     G, K = _predictive_normal_equations(J, Jp, p_now, p_des, v_des, qd, h, r, s, dt)
     if not closed:
-        return _minimise(G, K)
-    omega, v_joint, wdot, alpha_b = rates(W, O, qd)
-    Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
-    return _minimise_constrained_qr(G, K, Phi, rhs, rtol)
+        qdd = _minimise(G, K)
+    else:
+        omega, v_joint, wdot, alpha_b = rates(W, O, qd)
+        Phi, rhs = _loop_terms(W, O, P, omega, v_joint, wdot, alpha_b, qd)
+        qdd = _minimise_constrained_qr(G, K, Phi, rhs, rtol)
+    for i in range(act.shape[0]):
+        u_full[act[i]] = qdd[i]
 
 
 def warm() -> None:
@@ -182,6 +186,8 @@ def warm() -> None:
         command(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1), np.zeros(3),
                 m, np.zeros((3, 3)), rows, np.zeros(7), np.zeros(7), np.ones(7), np.ones(7), np.ones(n),
                 0.01, closed, 1e-9)
+        act = np.arange(n, dtype=np.int64)
+        act.setflags(write=False)         # as PhaseChain.active
         command_combined(forward, is_x, axes, np.full((n, 3), 0.1), np.full(n, 0.1), np.full(n, 0.1),
                          np.zeros(3), m, np.zeros((3, 3)), np.ones((2, 9)), np.zeros(2), np.zeros(2),
-                         np.ones(2), np.ones(2), np.ones(n), 0.01, closed, 1e-9)
+                         np.ones(2), np.ones(2), np.ones(n), 0.01, closed, 1e-9, act, np.zeros(12))

@@ -197,11 +197,9 @@ class OptimalPredictiveController(ControlLaw):
         if ref.labels[0] == "com.x":                 # the feasible gait's outputs (gait/zmp_reference.py)
             act, geo, (m, local, C), (h, r, s), ds = self._combined_args(ph)
             root = root_origin_from_points(self.model, ph, points)
-            qdd = kernels.command_combined(*geo, q[act], qd[act], root, m, local, C,
-                                           np.asarray(ref.p_des, dtype=float),
-                                           np.asarray(ref.v_des, dtype=float), h, r, s, dt, ds, self.rtol)
             u = np.zeros(12)
-            u[act] = qdd
+            kernels.command_combined(*geo, q[act], qd[act], root, m, local, C, np.asarray(ref.p_des, dtype=float),
+                                     np.asarray(ref.v_des, dtype=float), h, r, s, dt, ds, self.rtol, act, u)
             return u
         ds = is_double_support(ph)
         chain = self.model.chain(ph)

@@ -1013,10 +1013,16 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
 
 
 @njit(**_OPTS)
-def computed_torque(geo, ne, q, qd, root, gravity, rows, act, u, weights, rtol):
-    """Computed torque at (q, qd) for the command u (solve.inverse_dynamics): (ok, T, P)."""
+def computed_torque(geo, ne, q, qd, root, gravity, rows, act, u, weights, rtol, T_full, reaction):
+    """Computed torque at (q, qd) for the command u (solve.inverse_dynamics), written into the
+    12-vector T_full at the chain's joints `act`. Returns (ok, the reaction P[reaction] the caller
+    reads (NaN for reaction < 0): the single-support stance ankle's vertical force, the contact
+    QP's load)."""
     G, K, A, R, P, closed = _system(geo, ne, q, qd, root, gravity)
-    return inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed)
+    ok, T, reactions = inverse_from_system(G, K, A, rows, act, u, weights, rtol, closed)
+    for i in range(act.shape[0]):
+        T_full[act[i]] = T[i]
+    return ok, (reactions[reaction] if reaction >= 0 else np.nan)
 
 
 def warm() -> None:
