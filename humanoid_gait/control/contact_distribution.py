@@ -289,6 +289,11 @@ class _ChainConstants:
         self.rows = 6 * len(chain.moving_bodies)
         self.act = chain.active
         self.order_rows, self.order_cols, self.free_cols = toe_to_flat_order(model, chain)
+        # ds_qp's outputs, filled each tick: T_mn, N, H, g, G, h (room for the most rows: both
+        # feet's, the rate bounds and the trailing foot's funnel), load0, load_z
+        n, m = chain.n, self.C_flat.shape[0] + max(self.C_flat.shape[0], self.C_toe.shape[0]) + 5
+        self.qp_out = (np.empty(n), np.empty((n, 6)), np.empty((6, 6)), np.empty(6), np.empty((m, 6)),
+                       np.empty(m), np.empty(2), np.empty((2, 6)))
 
 
 class ContactDistribution:
@@ -386,7 +391,7 @@ class ContactDistribution:
         else:
             prev_lead = loads.get(lead, math.nan)
             entry_x, entry_share = self._entry_x, self._entry_share
-        (ok, T_mn, N, H, g, G, h, n_cone, load0, load_z, entry_x, entry_share, progress,
+        (ok, m, n_cone, entry_x, entry_share, progress,
          target, on_sole) = self._qp_kernel(geo, ne, moments_args, ground_args, q_a, qd_a, origin,
                                             self.model.params.gravity, cc.rows, cc.act, u_a, w_a, rtol,
                                             cc.flat_centre, cc.o1_index, cc.C_flat, cc.b_flat, cc.sole_cx,
@@ -394,7 +399,9 @@ class ContactDistribution:
                                             mode, height, cc.order_rows, cc.order_cols, cc.free_cols,
                                             entry_x, entry_share, self.exit_x, self.dt,
                                             self.rho, self.rate, self.exit_load, prev_lead,
-                                            loads.get(trail, math.nan))
+                                            loads.get(trail, math.nan), *cc.qp_out)
+        T_mn, N, H, g, G, h, load0, load_z = cc.qp_out
+        G, h = G[:m], h[:m]
         if not ok:
             self.info = {"status": "singular"}
             self._loads = {}

@@ -278,7 +278,8 @@ def _ds_problem_at(R, Pos, W, O, omega, v_joint, wdot, alpha_b, ne, moments_args
 def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u, weights, rtol,
           flat_centre, o1_index, C_flat, b_flat, sole_cx, C_toe, b_toe, toe_cx, pivot_foot, heel_local,
           pivot_mode, heel_contact_height, order_rows, order_cols, free_cols,
-          entry_x, entry_share, exit_x, dt, rho, rate, exit_load, prev_lead, prev_trail):
+          entry_x, entry_share, exit_x, dt, rho, rate, exit_load, prev_lead, prev_trail,
+          T_mn_out, N_out, H_out, g_out, G_out, h_out, load0_out, load_z_out):
     """ds_problem and the QP of contact_distribution in one call: min 1/2 z'Hz + g'z, G z <= h.
 
     The leading (flat) foot's share of the total normal force follows the ramp
@@ -290,8 +291,10 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
     exit_load. The pivoting foot (chain body pivot_foot) stands on its sole (rows C_flat, b_flat
     about sole_cx from the toe joint) or its toe pad (C_toe, b_toe about toe_cx): pivot_mode 1 and
     0 say which, 2 applies dynamics/contact.pivot_on_sole to its heel (heel_local in the foot's
-    frame) at this state. Returns (ok, T_mn, N, H, g, G, h, n_contact_rows,
-    load0 (2,), load_z (2, 6), entry_x, entry_share, progress, target, on_sole)."""
+    frame) at this state. Writes T_mn (n), N (n, 6), H (6, 6), g (6), the rows G (m, 6), h (m) (the
+    buffers have room for the most rows; m is returned), load0 (2) and load_z (2, 6) into the *_out
+    arrays (arrays passed in cost less than arrays handed back) and returns (ok, m, n_contact_rows,
+    entry_x, entry_share, progress, target, on_sole)."""
     forward, is_x, axes, offsets = geo
     R, Pos, W, O = frames(forward, is_x, axes, offsets, q, root)
     omega, v_joint, wdot, alpha_b = rates(W, O, qd)
@@ -311,15 +314,19 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
                                                      C_flat, b_flat, Cp, bp, order_rows, order_cols, free_cols)
     nz = 6
     m0 = Gc.shape[0]
-    load0 = np.array([w0[0, 2], w0[1, 2]])
-    load_z = np.empty((2, nz))
+    load0, load_z, H, g = load0_out, load_z_out, H_out, g_out
+    load0[0], load0[1] = w0[0, 2], w0[1, 2]
     for f in range(2):
         for c in range(nz):
             load_z[f, c] = Wz[f, 2, c]
-    H = np.eye(nz)
-    g = np.zeros(nz)
+    H[:] = 0.0
+    for i in range(nz):
+        H[i, i] = 1.0
+    g[:] = 0.0
+    T_mn_out[:] = T_mn
+    N_out[:] = N
     if not ok:
-        return (False, T_mn, N, H, g, Gc, hc, m0, load0, load_z, entry_x, entry_share, 0.0, 0.0, on_sole)
+        return False, m0, m0, entry_x, entry_share, 0.0, 0.0, on_sole
     x, xd = o1[0], o1[1]
     total = load0[0] + load0[1]
     if np.isnan(entry_x):
@@ -337,9 +344,7 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
         g[i] = rho * b * load_z[0, i]
         for j in range(nz):
             H[i, j] += rho * load_z[0, i] * load_z[0, j]
-    n_extra = (0 if np.isnan(prev_lead) else 2) + (0 if np.isnan(prev_trail) else 2) + (1 if xd > 1e-6 else 0)
-    G = np.empty((m0 + n_extra, nz))
-    h = np.empty(m0 + n_extra)
+    G, h = G_out, h_out
     G[:m0] = Gc
     h[:m0] = hc
     r = m0
@@ -358,7 +363,8 @@ def ds_qp(geo, ne, moments_args, ground_args, q, qd, root, gravity, rows, act, u
         for c in range(nz):
             G[r, c] = load_z[1, c]
         h[r] = exit_load + rate * (left - 1.0) - load0[1]
-    return (True, T_mn, N, H, g, G, h, m0, load0, load_z, entry_x, entry_share, progress, target, on_sole)
+        r += 1
+    return True, r, m0, entry_x, entry_share, progress, target, on_sole
 
 
 @njit(**_OPTS)
