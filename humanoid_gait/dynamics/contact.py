@@ -35,7 +35,6 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.phases import SIDES
-from . import kernels
 
 # Why a contact is not feasible, in the order they are checked (the first one is named).
 CONDITIONS = ("normal_force", "cop", "friction", "yaw")
@@ -150,9 +149,10 @@ def contact_state(rect: SupportRectangle, force, moment_about_cop, cop, mu: floa
                           min_normal_force)
 
 
-def _contact_state(rect, force, moment, cop, cop_floats, mu, min_normal_force) -> ContactState:
-    fx, fy, fz, tx, ty, tz = _local_wrench(rect, *force, *moment, *cop_floats)
-    X, Y = rect.half_length, rect.half_width
+def wrench_conditions(fx, fy, fz, tx, ty, tz, X, Y, mu, min_normal_force):
+    """The conditions of the local wrench (f, tau) at the centre of a rectangle X x Y: (CoP margin
+    [m], friction demand, yaw demand, tau_min, tau_max, violation code: 0 feasible, else 1 + the
+    index in CONDITIONS of the first that fails). Scalars only: kernels.contact_rows compiles it."""
     # CoP in the rectangle's frame from the wrench at the centre (tau_x = y f_z, tau_y = -x f_z)
     if fz > 0.0:
         px, py = -ty / fz, tx / fz
@@ -166,16 +166,24 @@ def _contact_state(rect, force, moment, cop, cop_floats, mu, min_normal_force) -
     else:
         yaw = tz / tau_min if tau_min < 0.0 else math.inf
     if fz < min_normal_force:
-        violated = "normal_force"
+        code = 1
     elif margin < 0.0:
-        violated = "cop"
+        code = 2
     elif friction > 1.0:
-        violated = "friction"
+        code = 3
     elif yaw > 1.0:
-        violated = "yaw"
+        code = 4
     else:
-        violated = ""
-    return ContactState(fz, cop, margin, friction, yaw, (tau_min, tau_max), violated, rect)
+        code = 0
+    return margin, friction, yaw, tau_min, tau_max, code
+
+
+def _contact_state(rect, force, moment, cop, cop_floats, mu, min_normal_force) -> ContactState:
+    fx, fy, fz, tx, ty, tz = _local_wrench(rect, *force, *moment, *cop_floats)
+    margin, friction, yaw, tau_min, tau_max, code = wrench_conditions(fx, fy, fz, tx, ty, tz, rect.half_length,
+                                                                      rect.half_width, mu, min_normal_force)
+    return ContactState(fz, cop, margin, friction, yaw, (tau_min, tau_max), CONDITIONS[code - 1] if code else "",
+                        rect)
 
 
 def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
@@ -209,6 +217,8 @@ class ContactModel:
         cx, X, Y = self.geometry.toe_pad()
         self._toe_pad = (cx - self.geometry.heel_to_toe_joint, X, Y)   # from the toe joint
         self._row_args: dict = {}      # (phase id, pivot on its sole) -> the kernel's feet
+        from . import kernels          # here, not at the top: the JIT kernels compile this module's wrench_conditions
+        self._rows_kernel = kernels.contact_rows
 
     def sole(self, kin, foot: int) -> SupportRectangle:
         """The whole sole of foot body `foot` (10, 11) as it stands."""
@@ -249,7 +259,7 @@ class ContactModel:
         if args is None:
             args = self._row_args[(phase.id, on_sole)] = self._kernel_feet(kin, phase, on_sole)
         out = np.empty((2, len(FIELDS)))
-        kernels.contact_rows(kin.R, kin.P, *args, ground, self.mu, self.min_normal_force, out)
+        self._rows_kernel(kin.R, kin.P, *args, ground, self.mu, self.min_normal_force, out)
         return out
 
     def _kernel_feet(self, kin, phase, on_sole: bool) -> tuple:

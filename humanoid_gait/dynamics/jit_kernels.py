@@ -17,11 +17,14 @@ Conventions of every kernel (see kinematics.py for the recursion):
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit
 from numba.extending import overload
 from numba.np.linalg import _LAPACK, F_INT_nptype, get_blas_kind
+
+from . import contact
 
 _OPTS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -718,6 +721,16 @@ def mass_matrix(R, P, W, O, m, com, mass, inertia):
 
 
 # --- contact conditions (dynamics/contact.py is the definition) --------------------------------
+def compile_scalar(fn, **calls):
+    """A plain scalar function of the core compiled, the module functions it calls (`calls`) replaced
+    by their compiled versions: the formula keeps one definition, which Python calls too."""
+    scope = dict(fn.__globals__, **calls)
+    return njit(**_OPTS)(types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__))
+
+
+_wrench_conditions = compile_scalar(contact.wrench_conditions, _yaw_bounds=compile_scalar(contact._yaw_bounds))
+
+
 @njit(**_OPTS)
 def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, mu, min_normal_force, out):
     """The recorded contact rows (2, len(contact.FIELDS)) of the feet in contact, into `out`: as
@@ -747,31 +760,10 @@ def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, mu, mi
         m2 = ground[j, 5] + r0 * f1 - r1 * f0
         fx, fy, fz = c * f0 + s * f1, -s * f0 + c * f1, f2
         tx, ty, tz = c * m0 + s * m1, -s * m0 + c * m1, m2
-        if fz > 0.0:
-            px, py = -ty / fz, tx / fz
-            margin = min(X - abs(px), Y - abs(py))
-            friction = math.hypot(fx, fy) / (mu * fz)
-        else:
-            margin, friction = -np.inf, np.inf
-        tau_min = -mu * (X + Y) * fz + abs(Y * fx - mu * tx) + abs(X * fy - mu * ty)
-        tau_max = mu * (X + Y) * fz - abs(Y * fx + mu * tx) - abs(X * fy + mu * ty)
-        if tz >= 0.0:
-            yaw = tz / tau_max if tau_max > 0.0 else (0.0 if tz == 0.0 else np.inf)
-        else:
-            yaw = tz / tau_min if tau_min < 0.0 else np.inf
-        if fz < min_normal_force:
-            code = 1.0
-        elif margin < 0.0:
-            code = 2.0
-        elif friction > 1.0:
-            code = 3.0
-        elif yaw > 1.0:
-            code = 4.0
-        else:
-            code = 0.0
+        margin, friction, yaw, _, _, code = _wrench_conditions(fx, fy, fz, tx, ty, tz, X, Y, mu, min_normal_force)
         row = out[rows_of[j]]
         row[0], row[1], row[2], row[3], row[4], row[5] = fz, p0, p1, margin, friction, yaw
-        row[6], row[7], row[8], row[9], row[10], row[11] = code, k0, k1, math.atan2(s, c), X, Y
+        row[6], row[7], row[8], row[9], row[10], row[11] = float(code), k0, k1, math.atan2(s, c), X, Y
 
 
 # --- LU with a condition estimate (the double-support direct solve) ----------------------------

@@ -1,27 +1,20 @@
 """Compiled inner loops of the gait's references (numba, cached on disk; see dynamics/kernels.py):
-the cart-table preview run and the ZMP plan of gait/preview.py, which re-plans at every phase switch."""
+the cart-table preview run and the ZMP plan of gait/preview.py, which re-plans at every phase switch,
+and the preview references' evaluation each tick (gait/zmp_reference.py), on the swing path's
+functions of gait/swing.py compiled from their Python definitions."""
 from __future__ import annotations
-
-import types
 
 import numpy as np
 from numba import njit
 
+from ..dynamics.jit_kernels import compile_scalar
 from . import swing
 
 _OPTS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
-
-def _compiled(fn, **calls):
-    """A scalar function of gait/swing.py compiled, the functions of that module it calls (`calls`)
-    replaced by their compiled versions: the path keeps one definition, which Python calls too."""
-    scope = dict(fn.__globals__, **calls)
-    return njit(**_OPTS)(types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__))
-
-
-_smoothstep = _compiled(swing.smoothstep)      # sigma and its derivative
-_rise = _compiled(swing.rise, smoothstep=_smoothstep)
-_reach = _compiled(swing.reach, smoothstep=_smoothstep)
+_smoothstep = compile_scalar(swing.smoothstep)      # sigma and its derivative
+_rise = compile_scalar(swing.rise, smoothstep=_smoothstep)
+_reach = compile_scalar(swing.reach, smoothstep=_smoothstep)
 
 
 @njit(**_OPTS)
