@@ -265,3 +265,33 @@ def test_the_pivoting_foot_stands_on_its_sole_while_its_heel_is_down(heel_down_c
         assert status == "ok" and not any(violations.values()), (status, violations)
     else:
         assert status == "slack" and any(violations.values()), (status, violations)
+
+
+def test_the_warm_daqp_workspace_solves_as_a_cold_start_and_drops_a_failed_state(rng):
+    """DaqpSolver keeps one daqp.Model per problem shape, started from the last solve: along a
+    drifting sequence of problems it finds what a cold solve finds; after an infeasible problem its
+    workspace is replaced, and the next feasible problem is solved right."""
+    import daqp
+    from humanoid_gait.control.contact_distribution import DaqpSolver
+    solver = DaqpSolver()
+    n, m = 6, 30
+    base_G = rng.normal(size=(m, n))
+    L = rng.normal(size=(n, n))
+    for k in range(40):
+        drift = 0.02 * k
+        G = base_G + drift * np.eye(m, n)
+        H = L @ L.T + (1.0 + drift) * np.eye(n)
+        g = rng.normal(size=n)
+        h = rng.uniform(0.1, 1.0, m) - 0.05 * drift
+        solved, x, _ = solver.solve(H, g, G, h)
+        x_cold, _, flag, _ = daqp.solve(H, g, G, h)
+        assert solved == (flag >= 1)
+        if solved:
+            np.testing.assert_allclose(x, x_cold, rtol=1e-9, atol=1e-9)
+            assert (G @ x <= h + 1e-9).all()
+    assert (m, n) in solver._models
+    G = np.vstack([np.eye(n)[:1], -np.eye(n)[:1]])          # x0 <= -1 and -x0 <= -1: infeasible
+    solved, _, _ = solver.solve(np.eye(n), np.zeros(n), G, np.array([-1.0, -1.0]))
+    assert not solved and (2, n) not in solver._models
+    solved, x, _ = solver.solve(np.eye(n), np.zeros(n), G, np.array([1.0, 1.0]))
+    assert solved and np.allclose(x, 0.0)
