@@ -81,13 +81,20 @@ class SupportRectangle(NamedTuple):
         return np.array([c - ex - ey, c + ex - ey, c + ex + ey, c - ex + ey])
 
 
+def rectangle_frame(x0, y0, r00, r10, centre_x):
+    """(centre x, centre y, cos, sin) of the rectangle `centre_x` ahead of the ground point (x0, y0)
+    along a body's x axis, whose world direction starts (r00, r10, ...): the heading is its
+    horizontal part, normalised. Scalars only: kernels.contact_rows compiles it."""
+    norm = math.hypot(r00, r10)
+    c, s = r00 / norm, r10 / norm
+    return x0 + centre_x * c, y0 + centre_x * s, c, s
+
+
 def support_rectangle(origin, rotation, centre_x: float, half_length: float, half_width: float) -> SupportRectangle:
     """The rectangle `centre_x` ahead of `origin` along the body's x axis (`rotation`: body to world)."""
-    c, s = float(rotation[0][0]), float(rotation[1][0])
-    norm = math.hypot(c, s)
-    c, s = c / norm, s / norm
-    return SupportRectangle((float(origin[0]) + centre_x * c, float(origin[1]) + centre_x * s, 0.0), (c, s),
-                            float(half_length), float(half_width))
+    x, y, c, s = rectangle_frame(float(origin[0]), float(origin[1]), float(rotation[0][0]), float(rotation[1][0]),
+                                 centre_x)
+    return SupportRectangle((x, y, 0.0), (c, s), float(half_length), float(half_width))
 
 
 class ContactState(NamedTuple):
@@ -107,16 +114,22 @@ class ContactState(NamedTuple):
         return not self.violated
 
 
-def _local_wrench(rect: SupportRectangle, f0, f1, f2, m_cop0, m_cop1, m_cop2, p0, p1, p2) -> tuple:
-    """(fx, fy, fz, tx, ty, tz) from the world force, moment about the CoP and CoP as floats: the
-    hot path of contact_state (one call per foot and tick)."""
-    centre = rect.centre
-    r0, r1, r2 = p0 - centre[0], p1 - centre[1], p2 - centre[2]
+def wrench_at_centre(k0, k1, k2, c, s, f0, f1, f2, m_cop0, m_cop1, m_cop2, p0, p1, p2):
+    """(fx, fy, fz, tx, ty, tz): the world force f, moment about the CoP and CoP p moved to the
+    centre k and turned into the frame of heading (c, s): tau = m_cop + (p - k) x f. Scalars only:
+    kernels.contact_rows compiles it."""
+    r0, r1, r2 = p0 - k0, p1 - k1, p2 - k2
     m0 = m_cop0 + r1 * f2 - r2 * f1
     m1 = m_cop1 + r2 * f0 - r0 * f2
     m2 = m_cop2 + r0 * f1 - r1 * f0
-    c, s = rect.heading
     return c * f0 + s * f1, -s * f0 + c * f1, f2, c * m0 + s * m1, -s * m0 + c * m1, m2
+
+
+def _local_wrench(rect: SupportRectangle, f0, f1, f2, m_cop0, m_cop1, m_cop2, p0, p1, p2) -> tuple:
+    """wrench_at_centre on `rect` from floats: the hot path of contact_state (one call per foot and tick)."""
+    centre = rect.centre
+    c, s = rect.heading
+    return wrench_at_centre(centre[0], centre[1], centre[2], c, s, f0, f1, f2, m_cop0, m_cop1, m_cop2, p0, p1, p2)
 
 
 def _floats(v) -> list:
@@ -182,8 +195,12 @@ def _contact_state(rect, force, moment, cop, cop_floats, mu, min_normal_force) -
     fx, fy, fz, tx, ty, tz = _local_wrench(rect, *force, *moment, *cop_floats)
     margin, friction, yaw, tau_min, tau_max, code = wrench_conditions(fx, fy, fz, tx, ty, tz, rect.half_length,
                                                                       rect.half_width, mu, min_normal_force)
-    return ContactState(fz, cop, margin, friction, yaw, (tau_min, tau_max), CONDITIONS[code - 1] if code else "",
-                        rect)
+    return ContactState(fz, cop, margin, friction, yaw, (tau_min, tau_max), violation_name(code), rect)
+
+
+def violation_name(code) -> str:
+    """The condition of a violation code (wrench_conditions, the recorded rows): "" for 0 (feasible)."""
+    return CONDITIONS[int(code) - 1] if code else ""
 
 
 def describe_violation(state: ContactState, mu: float, min_normal_force: float) -> str:
@@ -241,20 +258,22 @@ class ContactModel:
         out = {phase.flat_side: _sole_rectangle(R[i], P[i], a, *self._sole)}
         if phase.double_support:
             i = index[phase.swing_foot]
-            heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
             out[phase.swing_side] = (_sole_rectangle(R[i], P[i], a, *self._sole)
-                                     if pivot_on_sole(*heel, self.heel_contact_height)
+                                     if self._pivot_on_sole(kin, phase, pivot_heel)
                                      else self.toe_pad(kin, phase.swing_toe))
         return out
+
+    def _pivot_on_sole(self, kin, phase, pivot_heel=None) -> bool:
+        """pivot_on_sole for double support's pivoting heel (its (height, vertical speed) given, or
+        read from `kin`)."""
+        heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
+        return pivot_on_sole(*heel, self.heel_contact_height)
 
     def rows(self, kin, phase, ground: np.ndarray, pivot_heel=None) -> np.ndarray:
         """contact_rows(evaluate(...)) in one kernel call (kernels.contact_rows; the plant's per-tick
         path): `ground` (2, 9) the ground's (force, moment about the CoP, CoP; world) on the flat
         foot and, in double support, on the pivoting foot; `pivot_heel` as in `rectangles`."""
-        on_sole = False
-        if phase.double_support:
-            heel = pivot_heel_state(kin, phase, self.a_ankle) if pivot_heel is None else pivot_heel
-            on_sole = pivot_on_sole(*heel, self.heel_contact_height)
+        on_sole = phase.double_support and self._pivot_on_sole(kin, phase, pivot_heel)
         args = self._row_args.get((phase.id, on_sole))
         if args is None:
             args = self._row_args[(phase.id, on_sole)] = self._kernel_feet(kin, phase, on_sole)

@@ -729,6 +729,8 @@ def compile_scalar(fn, **calls):
 
 
 _wrench_conditions = compile_scalar(contact.wrench_conditions, _yaw_bounds=compile_scalar(contact._yaw_bounds))
+_rectangle_frame = compile_scalar(contact.rectangle_frame)
+_wrench_at_centre = compile_scalar(contact.wrench_at_centre)
 
 
 @njit(**_OPTS)
@@ -747,19 +749,12 @@ def contact_rows(R, P, bodies, heel_offsets, rectangles, rows_of, ground, mu, mi
             continue
         a = heel_offsets[j]
         cx, X, Y = rectangles[j, 0], rectangles[j, 1], rectangles[j, 2]
-        c, s = R[b, 0, 0], R[b, 1, 0]
-        norm = math.hypot(c, s)
-        c, s = c / norm, s / norm
-        k0 = (P[b, 0] + R[b, 0, 2] * a) + cx * c          # the rectangle's centre (z = 0)
-        k1 = (P[b, 1] + R[b, 1, 2] * a) + cx * s
-        f0, f1, f2 = ground[j, 0], ground[j, 1], ground[j, 2]
+        # the rectangle's centre (z = 0) ahead of the point P[b] + a R[b][:, 2] (the heel, or the toe joint)
+        k0, k1, c, s = _rectangle_frame(P[b, 0] + R[b, 0, 2] * a, P[b, 1] + R[b, 1, 2] * a, R[b, 0, 0], R[b, 1, 0],
+                                        cx)
         p0, p1, p2 = ground[j, 6], ground[j, 7], ground[j, 8]
-        r0, r1, r2 = p0 - k0, p1 - k1, p2 - 0.0
-        m0 = ground[j, 3] + r1 * f2 - r2 * f1
-        m1 = ground[j, 4] + r2 * f0 - r0 * f2
-        m2 = ground[j, 5] + r0 * f1 - r1 * f0
-        fx, fy, fz = c * f0 + s * f1, -s * f0 + c * f1, f2
-        tx, ty, tz = c * m0 + s * m1, -s * m0 + c * m1, m2
+        fx, fy, fz, tx, ty, tz = _wrench_at_centre(k0, k1, 0.0, c, s, ground[j, 0], ground[j, 1], ground[j, 2],
+                                                   ground[j, 3], ground[j, 4], ground[j, 5], p0, p1, p2)
         margin, friction, yaw, _, _, code = _wrench_conditions(fx, fy, fz, tx, ty, tz, X, Y, mu, min_normal_force)
         row = out[rows_of[j]]
         row[0], row[1], row[2], row[3], row[4], row[5] = fz, p0, p1, margin, friction, yaw

@@ -18,7 +18,7 @@ from ..model.names import joint_index
 from ..model.phases import PHASES, SIDES, Phase, phase_id
 from ..model.tree import WalkerModel
 from . import kernels
-from .contact import CONDITIONS, FIELDS, ContactModel, contact_rows, describe_violation
+from .contact import FIELDS, ContactModel, contact_rows, describe_violation, violation_name
 from .impact import kinetic_energy, plastic_impact
 from .kinematics import ChainKinematics, chain_kinematics
 from .loop import project
@@ -313,7 +313,7 @@ class Plant:
         for side, code in zip(SIDES, codes):
             if code > 0:                  # NaN (off the ground) is not
                 c = out.contacts[side]
-                raise ContactViolation(out.tick, PHASES[out.phase], side, CONDITIONS[int(code) - 1],
+                raise ContactViolation(out.tick, PHASES[out.phase], side, violation_name(code),
                                        describe_violation(c, self.contact.mu, self.contact.min_normal_force))
 
     # -- integration ------------------------------------------------------------------
@@ -354,8 +354,7 @@ class Plant:
             kin = self.kinematics()                           # the state of tick k
             if tc.phase.double_support:   # the pivoting heel is a key point: its height and speed are kept
                 i = tc.phase.swing_heel
-                points, velocities = self._held_kinematics[5:7]
-                heel = (float(points[i, 2]), float(velocities[i, 2]))
+                heel = (float(self.key_points()[i, 2]), float(self.key_point_velocities()[i, 2]))
         out = self._compiled_step(tc, T, kin, heel) if self.compiled else None
         if out is None:
             out = self._reference_step(chain, T)
