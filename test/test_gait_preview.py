@@ -58,6 +58,8 @@ def test_zmp_plan_stays_on_the_feet():
     rel = z[ss, 0] - foot_x[ss]
     assert rel.min() >= 0.3 * 0.2432 - 1e-12 and rel.max() <= 1.05 * 0.2432 + 1e-12
     assert np.allclose(np.abs(z[ss, 1]), 0.08)
+    order = np.random.default_rng(1).permutation(t.size)         # any order of the times
+    np.testing.assert_array_equal(zmp_plan(t[order], segs), z[order])
 
 
 def test_selector_fits_the_planned_phase_durations():

@@ -50,9 +50,11 @@ def mass_matrix(model, kin: ChainKinematics) -> np.ndarray:
     return kernels.mass_matrix(kin.R, kin.P, kin.W, kin.O, *_mass_spec(model, kin.chain))
 
 
-def kinetic_energy(model, kin: ChainKinematics, qd_chain: np.ndarray) -> float:
-    """1/2 qd' M qd [J] of the chain at the posture of `kin` (qd over the chain's joints)."""
-    return 0.5 * float(qd_chain @ mass_matrix(model, kin) @ qd_chain)
+def kinetic_energy(model, kin: ChainKinematics, qd_chain: np.ndarray, M: np.ndarray | None = None) -> float:
+    """1/2 qd' M qd [J] of the chain at the posture of `kin` (qd over the chain's joints; M: its mass
+    matrix there when the caller has it)."""
+    M = mass_matrix(model, kin) if M is None else M
+    return 0.5 * float(qd_chain @ M @ qd_chain)
 
 
 def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9):
@@ -65,7 +67,7 @@ def plastic_impact(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: floa
     Minv_Jt = np.linalg.solve(M, J.T)
     impulse = pinv(J @ Minv_Jt, rtol) @ (J @ qd_chain)
     qd_plus = qd_chain - Minv_Jt @ impulse
-    return qd_plus, 0.5 * float(qd_plus @ M @ qd_plus)
+    return qd_plus, kinetic_energy(model, kin, qd_plus, M)
 
 
 def loop_tangent(model, kin: ChainKinematics, qd_chain: np.ndarray, rtol: float = 1e-9,
@@ -87,5 +89,5 @@ def energy_capped(model, kin: ChainKinematics, qd_chain: np.ndarray, cap: float,
                   M: np.ndarray | None = None) -> np.ndarray:
     """qd_chain scaled down so that 1/2 qd' M qd <= cap (unchanged when it already is; M as in
     loop_tangent)."""
-    e = kinetic_energy(model, kin, qd_chain) if M is None else 0.5 * float(qd_chain @ M @ qd_chain)
+    e = kinetic_energy(model, kin, qd_chain, M)
     return qd_chain * np.sqrt(cap / e) if e > cap > 0.0 else qd_chain

@@ -15,6 +15,7 @@ _OPTS = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 _smoothstep = compile_scalar(swing.smoothstep)      # sigma and its derivative
 _rise = compile_scalar(swing.rise, smoothstep=_smoothstep)
 _reach = compile_scalar(swing.reach, smoothstep=_smoothstep)
+_pivot_heel_rise = compile_scalar(swing.pivot_heel_rise, smoothstep=_smoothstep)
 
 
 @njit(**_OPTS)
@@ -50,8 +51,12 @@ def zmp_plan(times, t0, t1, p0, p1, linear, settle, out):
     i = 0
     for k in range(times.shape[0]):
         t = times[k]
-        while i < n_seg - 1 and t1[i] <= t:        # searchsorted(t1, t, "right"); times ascend
+        # i = searchsorted(t1, t, "right") clipped to the last segment, found from the previous
+        # sample's (one step for ascending times, which the re-plan passes)
+        while i < n_seg - 1 and t1[i] <= t:
             i += 1
+        while i > 0 and t1[i - 1] > t:
+            i -= 1
         s = min(max((t - t0[i]) / (t1[i] - t0[i]), 0.0), 1.0)
         w = s if linear[i] else _smoothstep(min(max(s / settle[i], 0.0), 1.0))[0]
         if t >= t1[n_seg - 1]:
@@ -68,11 +73,7 @@ def ds_reference(traj, k, o1_height, tp, t_ds, heel_rise_delay, heel_rise, z0, p
     then rises from z0 by sigma to heel_rise at t_ds (tp: the time the reference is for)."""
     p[0], p[1], p[2], p[3], p[4] = traj[k, 0, 0], traj[k, 0, 1], o1_height, 0.0, 0.0
     v[0], v[1], v[2], v[3], v[4] = traj[k, 1, 0], traj[k, 1, 1], 0.0, 0.0, 0.0
-    span = t_ds - heel_rise_delay
-    sr = min(max((tp - heel_rise_delay) / span, 0.0), 1.0)
-    sig, dsig = _smoothstep(sr)
-    p[5] = z0 + (heel_rise - z0) * sig
-    v[5] = (heel_rise - z0) * dsig / span if heel_rise_delay <= tp < t_ds else 0.0
+    p[5], v[5] = _pivot_heel_rise(tp - heel_rise_delay, z0, heel_rise, t_ds - heel_rise_delay)
 
 
 @njit(**_OPTS)
@@ -80,7 +81,7 @@ def ss_reference(traj, k, o1_height, tp, rate, h0, hv0, L, pitch0, rate0, ramp, 
     """Single support's references (PreviewReferenceGenerator.evaluate, SS_LABELS) into p, v (10,):
     the cart state traj[k] (x, y), O1 height, zero HAT tilt, then the swing heel on its path
     (gait/swing.py) at s = tp rate from its lift-off position h0 and velocity hv0 (in d/ds) over the
-    travel L, peak H / BUMP_MAX = H, landing depth `depth`, and the swing foot's pitch, from its
+    travel L, bump height H (swing_height / BUMP_MAX), landing depth `depth`, and the swing foot's pitch, from its
     lift-off value pitch0 and rate rate0 (d/ds) to flat by s = flat_by, and roll 0."""
     p[0], p[1], p[2], p[3], p[4] = traj[k, 0, 0], traj[k, 0, 1], o1_height, 0.0, 0.0
     v[0], v[1], v[2], v[3], v[4] = traj[k, 1, 0], traj[k, 1, 1], 0.0, 0.0, 0.0

@@ -83,7 +83,7 @@ def zmp_plan(times: np.ndarray, segments: list) -> np.ndarray:
     """ZMP (len(times), 2) of a plan given as segments (t_start, t_end, p_start (2,), p_end (2,),
     kind, settle): kind "linear" (single support) or "smooth" (double support, sigma over the first
     `settle` of the segment); before the first segment the plan holds its start, after the last one
-    its end point. `times` ascending (one kernel call, kernels.zmp_plan)."""
+    its end point (one kernel call, kernels.zmp_plan)."""
     times = np.ascontiguousarray(times, dtype=float)
     t0, t1, p0, p1, kind, settle = zip(*segments)
     out = np.empty((times.shape[0], 2))
