@@ -34,8 +34,8 @@ def compiled_direct_dynamics(model: WalkerModel, phase, q, qd, torques, dt: floa
                                        origin, model.params.gravity, np.asarray(torques, dtype=float),
                                        dt, 0, False, 1e-12, rtol, 20, act, np.zeros(0, dtype=np.int64), out,
                                        full, full, full, full)
-    qdd, x, moments, ground, *_ = step_outputs(out, n, n_x, n_joints)
-    return ok, qdd, x, rcond, moments, ground
+    x, moments, ground, _ = step_outputs(out, n, n_x, n_joints)
+    return ok, x[:n], x, rcond, moments, ground
 
 
 class PinocchioPhase:

@@ -720,14 +720,15 @@ def mass_matrix(R, P, W, O, m, com, mass, inertia):
     return M
 
 
-# --- contact conditions (dynamics/contact.py is the definition) --------------------------------
 def compile_scalar(fn, **calls):
     """A plain scalar function of the core compiled, the module functions it calls (`calls`) replaced
-    by their compiled versions: the formula keeps one definition, which Python calls too."""
+    by their compiled versions (compiled code cannot call a Python function): the formula keeps one
+    definition, which Python calls too."""
     scope = dict(fn.__globals__, **calls)
     return njit(**_OPTS)(types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__))
 
 
+# --- contact conditions (dynamics/contact.py is the definition) --------------------------------
 _wrench_conditions = compile_scalar(contact.wrench_conditions, _yaw_bounds=compile_scalar(contact._yaw_bounds))
 _rectangle_frame = compile_scalar(contact.rectangle_frame)
 _wrench_at_centre = compile_scalar(contact.wrench_at_centre)
@@ -920,13 +921,12 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
                reactions_full):
     """One plant tick (plant.Plant.step): every reaction at the tick's state, then `substeps`
     explicit Euler or RK4 steps with the torques held, each followed in double support by the
-    loop projection. Writes qdd (n), [qdd; reactions] (n_x), joint moments (n_joints, 3), ground
-    rows (2, 9; the CoPs moved from the dynamics' origin root_dyn to the plant's root), the new q
-    (n) and qd (n) and the joint positions P (n + 1, 3, about root_dyn) one after another into
-    `out` (plant.step_outputs reads them: one array the caller allocates costs less than seven
-    handed back); the new q, qd and qdd also into the 12-vectors q_full, qd_full, qdd_full at the
-    chain's joints `act`, and the reactions into reactions_full at `slots` (the plant's fixed
-    layout). Returns (ok, rcond, position error, orientation error, largest |qd| of the new
+    loop projection. Writes [qdd; reactions] (n_x), joint moments (n_joints, 3), ground rows (2, 9;
+    the CoPs moved from the dynamics' origin root_dyn to the plant's root) and the joint positions
+    P (n + 1, 3, about root_dyn) one after another into `out` (plant.step_outputs reads them: one
+    array the caller allocates costs less than several handed back); the new q, qd and qdd into the
+    12-vectors q_full, qd_full, qdd_full at the chain's joints `act`, and the reactions into
+    reactions_full at `slots` (the plant's fixed layout). Returns (ok, rcond, position error, orientation error, largest |qd| of the new
     state, whether the new q and qd are finite); ok False hands the tick to the reference path
     (singular or non-finite), which reports it."""
     n = q.shape[0]
@@ -981,7 +981,7 @@ def plant_step(geo, ne, moments_args, ground_args, q, qd, root_dyn, root, anchor
             qc, vc, pos_err, ori_err = project_loop(forward, is_x, axes, offsets, qc, vc, root, anchor,
                                                     loop_tol, rtol, max_iter)
     k = 0
-    for arr in (qdd, x, M.ravel(), ground.ravel(), qc, vc, P.ravel()):
+    for arr in (x, M.ravel(), ground.ravel(), P.ravel()):
         for i in range(arr.shape[0]):
             out[k + i] = arr[i]
         k += arr.shape[0]

@@ -107,25 +107,22 @@ def step_sizes(model: WalkerModel, chain) -> tuple[int, int, int]:
 
 def step_output_size(n: int, n_x: int, n_joints: int) -> int:
     """Length of kernels.plant_step's packed output (sizes as step_sizes)."""
-    return 3 * n + n_x + 3 * n_joints + 18 + 3 * (n + 1)
+    return n_x + 3 * n_joints + 18 + 3 * (n + 1)
 
 
 def _joint_wrench_arrays(tc: "_TickConstants", out: np.ndarray, root: np.ndarray) -> tuple:
     """StepOutput.joint_wrench_arrays of a compiled tick from its packed output (the joint points
     moved from the dynamics' origin to the plant's root)."""
-    _, x, moments, _, _, _, P = step_outputs(out, tc.n, tc.n_x, tc.n_joints)
+    x, moments, _, P = step_outputs(out, tc.n, tc.n_x, tc.n_joints)
     return (tc.joint_names, x[tc.n:tc.n + tc.n_joint_forces].reshape(-1, 3), moments,
             P[tc.joint_point_index] + (root - tc.origin))
 
 
 def step_outputs(out: np.ndarray, n: int, n_x: int, n_joints: int) -> tuple:
-    """kernels.plant_step's packed output as (qdd (n,), [qdd; reactions] (n_x,), joint moments
-    (n_joints, 3), ground rows (2, 9), q (n,), qd (n,), joint positions P (n + 1, 3)): views."""
-    a = n + n_x
-    b = a + 3 * n_joints
-    c = b + 18
-    return (out[:n], out[n:a], out[a:b].reshape(n_joints, 3), out[b:c].reshape(2, 9), out[c:c + n],
-            out[c + n:c + 2 * n], out[c + 2 * n:].reshape(n + 1, 3))
+    """kernels.plant_step's packed output as ([qdd; reactions] (n_x,), joint moments (n_joints, 3),
+    ground rows (2, 9), joint positions P (n + 1, 3)): views."""
+    b = n_x + 3 * n_joints
+    return out[:n_x], out[n_x:b].reshape(n_joints, 3), out[b:b + 18].reshape(2, 9), out[b + 18:].reshape(n + 1, 3)
 
 
 class _TickConstants:
@@ -145,7 +142,7 @@ class _TickConstants:
         self.joint_point_index = lay.joint_point_index
         _, self.n_x, self.n_joints = step_sizes(model, chain)
         self.out_size = step_output_size(self.n, self.n_x, self.n_joints)
-        self.ground_at = self.n + self.n_x + 3 * self.n_joints      # where step_outputs' ground rows start
+        self.ground_at = self.n_x + 3 * self.n_joints      # where step_outputs' ground rows start
         self._slots = None
 
     def reaction_slots(self, plant: "Plant") -> np.ndarray:
